@@ -1,0 +1,236 @@
+"""The command line: ``workbench <command> [options]``, a thin layer over the library.
+
+Bad input ends with one line ``error: …`` on stderr and exit status 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+from workbench.controllers import CONTROLLERS
+from workbench.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.roads import DEFAULT_ISO_DURATION, ROAD_NAMES, make_road
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    """Bad command-line input (reported as ``error: …``, exit 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        raise UsageError(message)
+
+
+def _add_parameter_options(parser: argparse.ArgumentParser) -> None:
+    """``--m-s``, ``--k1``, ``--theta-min`` … : every vehicle and gain field, by name."""
+    group = parser.add_argument_group("vehicle and controller parameters (defaults: "
+                                      "workbench.params)")
+    for cls in (Vehicle, ControllerGains):
+        for f in fields(cls):
+            group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=float,
+                               metavar="X", help=f"{cls.__name__}.{f.name} (default {f.default:g})")
+
+
+def _parameters(args) -> tuple[Vehicle, ControllerGains]:
+    def pick(cls):
+        given = {f.name: getattr(args, f.name) for f in fields(cls)
+                 if getattr(args, f.name, None) is not None}
+        return cls(**given)
+    return pick(Vehicle), pick(ControllerGains)
+
+
+def _settings(args, road_name: str) -> SimulationSettings:
+    duration = args.duration
+    if duration is None:
+        duration = 5.0 if road_name == "bump" else DEFAULT_ISO_DURATION
+    return SimulationSettings(dt=args.dt, control_period=args.control_period, tau=args.tau,
+                              duration=duration)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {text!r})") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {text!r})")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {text!r})") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {text!r})")
+    return value
+
+
+def _add_run_options(parser, with_road: bool = True) -> None:
+    if with_road:
+        parser.add_argument("--road", default="bump", choices=ROAD_NAMES,
+                            help="road profile (default bump, Eq. 20)")
+        parser.add_argument("--speed", type=float, help="vehicle speed on iso-* roads [m/s] "
+                            "(default 19, see workbench.roads.DEFAULT_ISO_SPEED)")
+        parser.add_argument("--seed", type=_seed, help="seed of an iso-* road (default 1)")
+    parser.add_argument("--tau", type=float, default=0.01, help="actuator delay [s] "
+                        "(default 0.01)")
+    parser.add_argument("--dt", type=float, default=1e-4, help="RK4 step [s] (default 1e-4)")
+    parser.add_argument("--control-period", type=float, help="controller period [s] "
+                        "(default dt)")
+    parser.add_argument("--duration", type=float, help="horizon [s] (default 5 for the bump, "
+                        f"{DEFAULT_ISO_DURATION:g} for iso-* roads)")
+    parser.add_argument("--backend", default="python", choices=["python"],
+                        help="simulation backend (default python, the reference)")
+
+
+def _cmd_simulate(args) -> int:
+    from workbench.simulation import simulate
+    vehicle, gains = _parameters(args)
+    road = make_road(args.road, args.speed, args.seed)
+    settings = _settings(args, args.road)
+    walls = []
+    result = None
+    for _ in range(args.repeat):
+        result = simulate(args.controller, road, vehicle, gains, settings,
+                          backend=args.backend, e2_theta=args.e2_theta,
+                          reference=args.reference)
+        walls.append(result.wall_seconds)
+    out = {
+        "controller": args.controller, "road": args.road, "backend": args.backend,
+        "parameters": result.parameters(),
+        "metrics": result.metrics(),
+        "constraints": result.constraints(),
+        "diverged": result.diverged, "diverged_at": result.diverged_at,
+        "wall_seconds_per_run": statistics.median(walls),
+        "repeat": args.repeat,
+        "road_details": road.as_dict(),
+        "reference": args.reference or "0",
+        "steps": int(result.t.size),
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"{result.controller.label} on {args.road} "
+          f"({settings.duration:g} s, dt {settings.dt:g} s, tau {settings.tau:g} s, "
+          f"backend {args.backend})")
+    if result.diverged:
+        print(f"  DIVERGED at t = {result.diverged_at:.4f} s")
+    for key, value in out["metrics"].items():
+        print(f"  {key:30s} {'n/a' if value is None else f'{value:.6g}'}")
+    for key, ok in out["constraints"].items():
+        print(f"  constraint {key:19s} {'satisfied' if ok else 'VIOLATED'}")
+    print(f"  wall time per run {out['wall_seconds_per_run']:.4f} s "
+          f"(median of {args.repeat})")
+    return 0
+
+
+def _cmd_table3(args) -> int:
+    from workbench.comparison import compute_table3
+    vehicle, gains = _parameters(args)
+    table = compute_table3(vehicle, gains, backend=args.backend,
+                           progress=not args.json and sys.stderr.isatty())
+    print(table.to_json() if args.json else table.to_markdown(), end="" if not args.json
+          else "\n")
+    return 0
+
+
+def _cmd_road(args) -> int:
+    if args.step <= 0:
+        raise ValueError(f"step must be > 0 s (got {args.step!r})")
+    if args.duration is not None and args.duration <= 0:
+        raise ValueError(f"duration must be > 0 s (got {args.duration!r})")
+    road = make_road(args.road, args.speed, args.seed)
+    duration = args.duration or (5.0 if args.road == "bump" else DEFAULT_ISO_DURATION)
+    count = int(round(duration / args.step)) + 1
+    q, qdot = road.sample(args.step, count)
+    out = Path(args.out)
+    tmp = out.with_name(out.name + ".partial")
+    try:
+        with tmp.open("w", newline="") as handle:
+            writer = csv.writer(handle, lineterminator="\n")
+            writer.writerow(["t", "q", "qdot"])
+            for i in range(count):
+                writer.writerow([f"{i * args.step:.10g}", f"{q[i]:.10g}", f"{qdot[i]:.10g}"])
+        tmp.replace(out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ValueError(f"out: cannot write {out} ({exc.strerror})") from None
+    print(f"wrote {count} samples of {args.road} to {out}", file=sys.stderr)
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from workbench.report import write_report
+    index = write_report(Path(args.out), short=args.short, progress=True)
+    print(f"report written: {index}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="workbench", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("simulate", help="one time-domain run")
+    p.add_argument("--controller", default="adaptive", choices=list(CONTROLLERS))
+    _add_run_options(p)
+    p.add_argument("--e2-theta", default="estimate", choices=["estimate", "true"],
+                   help="theta in the compensation term of Eq. 6: the estimate "
+                   "(implementable, default) or the true value (oracle)")
+    p.add_argument("--reference", help="x1r(t), a sympy expression in t (default 0)")
+    p.add_argument("--repeat", type=_positive_int, default=1,
+                   help="run N times; report the median wall time per run")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    _add_parameter_options(p)
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("table3", help="the paper's Table 3 beside the workbench's")
+    p.add_argument("--backend", default="python", choices=["python"])
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    _add_parameter_options(p)
+    p.set_defaults(func=_cmd_table3)
+
+    p = sub.add_parser("road", help="write a road profile (t, q, qdot) as CSV")
+    p.add_argument("--road", default="bump", choices=ROAD_NAMES)
+    p.add_argument("--speed", type=float, help="vehicle speed on iso-* roads [m/s]")
+    p.add_argument("--seed", type=_seed, help="seed of an iso-* road (default 1)")
+    p.add_argument("--duration", type=float, help="length [s] (default 5 bump, "
+                   f"{DEFAULT_ISO_DURATION:g} iso)")
+    p.add_argument("--step", type=float, default=1e-3, help="sample step [s] (default 1e-3)")
+    p.add_argument("--out", required=True, help="CSV file to write")
+    p.set_defaults(func=_cmd_road)
+
+    p = sub.add_parser("reproduce", help="run every study and write the report")
+    p.add_argument("--out", default="report", help="report directory (default report/)")
+    p.add_argument("--short", action="store_true",
+                   help="short horizons (for tests; numbers are not Table 3's)")
+    p.set_defaults(func=_cmd_reproduce)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``workbench`` console script."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return args.func(args)
+    except (UsageError, ValueError) as exc:
+        message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

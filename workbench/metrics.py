@@ -1,0 +1,108 @@
+"""Performance metrics and the constraints of Eq. 4 for a simulation result.
+
+All RMS values are over the samples ``t = 0, dt, …, T − dt`` (ARCHITECTURE.md).
+
+Examples
+--------
+>>> import numpy as np
+>>> rms(np.array([3.0, -3.0, 3.0, -3.0]))
+3.0
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "SETTLING_FRACTION",
+    "check_constraints",
+    "compute_metrics",
+    "rms",
+    "settling_time",
+]
+
+#: Band of the settling time, as a fraction of the peak |z̈_s|.
+SETTLING_FRACTION = 0.05
+
+
+def rms(signal: np.ndarray) -> float:
+    """Root mean square over the samples."""
+    signal = np.asarray(signal, dtype=float)
+    return float(np.sqrt(np.mean(signal**2)))
+
+
+def settling_time(t: np.ndarray, signal: np.ndarray, onset: float,
+                  fraction: float = SETTLING_FRACTION) -> float | None:
+    """Time from ``onset`` until ``|signal|`` stays within ``fraction`` of its peak.
+
+    Defined as ``t_last + dt − onset``, where ``t_last`` is the last sample with
+    ``|signal| > fraction·max|signal|``: after it, every sample stays inside the band.
+    ``None`` if the signal is still outside the band at the last sample (not settled
+    within the horizon) and 0 if it never leaves the band after ``onset``.
+    """
+    t = np.asarray(t, dtype=float)
+    magnitude = np.abs(np.asarray(signal, dtype=float))
+    peak = magnitude.max(initial=0.0)
+    if peak == 0.0:
+        return 0.0
+    outside = np.flatnonzero(magnitude > fraction * peak)
+    if outside[-1] == magnitude.size - 1:
+        return None
+    dt = t[1] - t[0] if t.size > 1 else 0.0
+    return max(0.0, float(t[outside[-1]] + dt - onset))
+
+
+def compute_metrics(result) -> dict[str, float | None]:
+    """The metrics of the ``simulate --json`` output.
+
+    Keys
+    ----
+    rms_sprung_acc, peak_sprung_acc : m/s²
+        RMS and max |z̈_s| (Table 3 reports the RMS).
+    settling_time : s or None
+        :func:`settling_time` of z̈_s from the road's onset, 5 % of the peak; ``None`` for
+        a stationary random road (not defined) or if it has not settled.
+    rms_suspension_travel, max_suspension_travel : m
+        RMS and max |z_s − z_u| (Eq. 4b).
+    rms_dynamic_tire_load : N
+        RMS of ``c_u(ż_u − q̇) + k_u(z_u − q)``.
+    max_dynamic_tire_load_ratio : 1
+        max |dynamic tyre load| / static load ``(m_s + m_u)·g``.
+    rms_tracking_error : m
+        RMS of ``e1 = z_s − x1r`` (Eq. 5).
+
+    A diverged run has every metric ``None``: numbers over a run that blew up would
+    only mislead.
+    """
+    keys = ("rms_sprung_acc", "peak_sprung_acc", "settling_time", "rms_suspension_travel",
+            "max_suspension_travel", "rms_dynamic_tire_load", "max_dynamic_tire_load_ratio",
+            "rms_tracking_error")
+    if result.diverged:
+        return dict.fromkeys(keys, None)
+    travel = result.suspension_travel
+    settle = (settling_time(result.t, result.sprung_acc, result.road.onset)
+              if result.road.transient else None)
+    values = (rms(result.sprung_acc), float(np.max(np.abs(result.sprung_acc))), settle,
+              rms(travel), float(np.max(np.abs(travel))), rms(result.tire_load),
+              float(np.max(np.abs(result.tire_load))) / result.vehicle.static_tire_load,
+              rms(result.e1))
+    return dict(zip(keys, values, strict=True))
+
+
+def check_constraints(result) -> dict[str, bool]:
+    """The constraints of Eq. 4 over the whole run.
+
+    * ``tire_load`` (Eq. 4a): ``|c_u(ż_u − q̇) + k_u(z_u − q)| <= (m_s,min + m_u)·g``, with
+      ``m_s,min = 1/θ_max``, the lightest sprung mass the controller allows for.
+    * ``suspension_travel`` (Eq. 4b): ``|z_s − z_u| <= z_max``.
+
+    A diverged run satisfies neither.
+    """
+    if result.diverged:
+        return {"tire_load": False, "suspension_travel": False}
+    vehicle = result.vehicle
+    tire_limit = (1.0 / result.gains.theta_max + vehicle.m_u) * vehicle.g
+    return {
+        "tire_load": bool(np.max(np.abs(result.tire_load)) <= tire_limit),
+        "suspension_travel": bool(np.max(np.abs(result.suspension_travel)) <= vehicle.z_max),
+    }

@@ -1,0 +1,258 @@
+"""Parameters of the quarter car, the controller and a simulation.
+
+Three frozen dataclasses, validated when built: an invalid value raises ``ValueError``
+naming the field and the allowed range.
+
+* :class:`Vehicle` — Table 1 of Yao et al. (2019), with the two damping values the
+  transcription damaged decided from the evidence (see the class docstring).
+* :class:`ControllerGains` — stand-ins for the paper's missing Table 2. Every default is an
+  assumption of this workbench, not a value from the paper.
+* :class:`SimulationSettings` — the discrete-time contract (ARCHITECTURE.md).
+
+Examples
+--------
+>>> Vehicle().m_s
+324.0
+>>> Vehicle(m_s=-1.0)
+Traceback (most recent call last):
+...
+ValueError: m_s must be > 0 (got -1.0)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+
+__all__ = ["ControllerGains", "SimulationSettings", "Vehicle", "delay_steps"]
+
+#: Tolerance, relative to one step, for "is a whole number of steps".
+_INTEGER_TOLERANCE = 1e-9
+
+
+def _require_positive(obj, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be > 0 (got {value!r})")
+
+
+def _require_nonnegative(obj, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be >= 0 (got {value!r})")
+
+
+def _as_floats(obj) -> None:
+    # Frozen dataclass: normalise ints (e.g. m_s=324) to floats so JSON and hashing agree.
+    for field in fields(obj):
+        value = getattr(obj, field.name)
+        if isinstance(value, bool):
+            raise ValueError(f"{field.name} must be a number (got {value!r})")
+        if isinstance(value, int):
+            object.__setattr__(obj, field.name, float(value))
+
+
+class _Parameters:
+    """Shared helpers: ``as_dict`` and ``replace``."""
+
+    def as_dict(self) -> dict[str, float]:
+        """The fields as a plain ``dict`` (for JSON)."""
+        return asdict(self)
+
+    def replace(self, **changes):
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Vehicle(_Parameters):
+    """The nonlinear quarter car of Eq. 1 (Table 1 of the paper).
+
+    The states are measured from the static equilibrium, as in the paper: gravity does
+    not appear in Eqs. 1-2 and the cubic term acts on the deviation of the suspension
+    deflection from its static value.
+
+    Damping values. Table 1 of the transcription prints the two dampings as "?,000" and
+    "500" N·s/m with the first digit and the order lost. Tyre damping is far below
+    suspension damping in every quarter-car data set, so "?,000" is ``c_s`` and 500 is
+    ``c_u``. The first digit is the one whose passive bump response reproduces Table 3's
+    passive RMS sprung acceleration, 0.7868 m/s² over the 5 s bump run: among
+    ``c_s = 1000, 2000, …, 9000`` N·s/m only 1000 comes within 1 % (see
+    :func:`workbench.calibration.damping_digit_study`, which recomputes this, and
+    ``tests/test_calibration.py``).
+
+    Attributes
+    ----------
+    m_s : float
+        Sprung mass [kg] (nominal; the controller only knows ``θ = 1/m_s`` lies in
+        ``[theta_min, theta_max]``, Eq. 3).
+    m_u : float
+        Unsprung mass [kg].
+    k_s : float
+        Linear suspension stiffness [N/m].
+    delta_s : float
+        Cubic suspension stiffness [N/m³] (Table 1 prints N/m; the cubic term needs N/m³).
+    k_u : float
+        Tyre stiffness [N/m].
+    c_s : float
+        Suspension damping [N·s/m] (decided, see above).
+    c_u : float
+        Tyre damping [N·s/m].
+    g : float
+        Gravitational acceleration [m/s²], for the static tyre load of Eq. 4a.
+    z_max : float
+        Suspension working space [m] of Eq. 4b. Not given in the paper; 0.08 m is the
+        rattle space of the quarter-car benchmarks this controller family is tested on
+        (an assumption).
+    """
+
+    m_s: float = 324.0
+    m_u: float = 45.0
+    k_s: float = 20_000.0
+    delta_s: float = 2_000.0
+    k_u: float = 180_000.0
+    c_s: float = 1_000.0
+    c_u: float = 500.0
+    g: float = 9.81
+    z_max: float = 0.08
+
+    def __post_init__(self) -> None:
+        _as_floats(self)
+        _require_positive(self, "m_s", "m_u", "k_s", "k_u", "g", "z_max")
+        _require_nonnegative(self, "delta_s", "c_s", "c_u")
+
+    @property
+    def theta(self) -> float:
+        """True ``θ = 1/m_s`` [1/kg] (Eq. 2)."""
+        return 1.0 / self.m_s
+
+    @property
+    def static_tire_load(self) -> float:
+        """Static tyre load ``(m_s + m_u)·g`` [N]."""
+        return (self.m_s + self.m_u) * self.g
+
+
+@dataclass(frozen=True)
+class ControllerGains(_Parameters):
+    """Gains of the adaptive backstepping controller (Eqs. 9, 11, 12).
+
+    Table 2 of the paper, which held these values, is missing from every available copy.
+    Each default below is an assumption of this workbench, with its reason.
+
+    Attributes
+    ----------
+    k1 : float
+        Gain of the virtual control ``x2d = ẋ1r − k1·e1`` (Eq. 9) [1/s]. Default 10: the
+        error dynamics with ``θ̂ = θ`` are ``ė1 = −k1 e1 + e2``, ``ė2 = −e1 − k2 e2``
+        (Eqs. 7-12), whose poles with ``k1 = k2 = k`` are ``−k ± j``; ``k = 10`` puts them
+        near 1.6 Hz, above the body mode (≈1.2 Hz) so the body is held, and a decade below
+        the delay's corner ``1/τ = 100 rad/s`` so the 10 ms delay is a small phase lag.
+    k2 : float
+        Gain of the control law on ``e2`` (Eq. 12) [1/s]. Default 10 (as ``k1``).
+    r : float
+        Adaptation gain of Eq. 11 [1/(kg·N·m/s)·…]: ``θ̂̇ = r·e2·(f + u)``. Default 1e-7:
+        on the bump, ``e2·(f+u)`` reaches about 1e1 N·m/s, so θ̂ moves by a few percent
+        of θ within the event — adaptation that is visible but slower than the error
+        dynamics, as the time-scale separation of such designs assumes.
+    theta_min, theta_max : float
+        Bounds of θ = 1/m_s (Eq. 3) [1/kg]. Default: sprung mass between 250 kg and
+        450 kg (the nominal 324 kg quarter car from empty to fully loaded, an assumption).
+    theta_hat0 : float
+        Initial estimate θ̂(0) [1/kg]. Default ``1/400`` (a loaded car): deliberately not
+        the true θ, so that the estimate has something to learn.
+    """
+
+    k1: float = 10.0
+    k2: float = 10.0
+    r: float = 1e-5
+    theta_min: float = 1.0 / 450.0
+    theta_max: float = 1.0 / 250.0
+    theta_hat0: float = 1.0 / 400.0
+
+    def __post_init__(self) -> None:
+        _as_floats(self)
+        _require_positive(self, "k1", "k2", "theta_min", "theta_max")
+        _require_nonnegative(self, "r")
+        if not self.theta_min < self.theta_max:
+            raise ValueError(
+                f"theta_min must be < theta_max (got theta_min={self.theta_min!r}, "
+                f"theta_max={self.theta_max!r})"
+            )
+        if not self.theta_min <= self.theta_hat0 <= self.theta_max:
+            raise ValueError(
+                f"theta_hat0 must lie in [theta_min, theta_max] = "
+                f"[{self.theta_min!r}, {self.theta_max!r}] (got {self.theta_hat0!r})"
+            )
+
+
+def _whole_multiple(value: float, step: float) -> int | None:
+    n = round(value / step)
+    if abs(value - n * step) <= _INTEGER_TOLERANCE * step:
+        return n
+    return None
+
+
+@dataclass(frozen=True)
+class SimulationSettings(_Parameters):
+    """The discrete-time contract of a simulation (ARCHITECTURE.md).
+
+    Attributes
+    ----------
+    dt : float
+        RK4 step [s], > 0.
+    control_period : float or None
+        Controller sample period [s]; a whole multiple of ``dt``. ``None`` means ``dt``.
+    tau : float
+        Actuator delay τ [s] (paper: 0.01 s); ``>= 0`` and a whole multiple of the control
+        period.
+    duration : float
+        Simulated horizon T [s]; a whole multiple of ``dt``.
+    """
+
+    dt: float = 1e-4
+    control_period: float | None = None
+    tau: float = 0.01
+    duration: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.control_period is None:
+            object.__setattr__(self, "control_period", self.dt)
+        _as_floats(self)
+        _require_positive(self, "dt", "control_period", "duration")
+        _require_nonnegative(self, "tau")
+        if _whole_multiple(self.control_period, self.dt) in (None, 0):
+            raise ValueError(
+                f"control_period must be a whole multiple (>= 1) of dt={self.dt!r} "
+                f"(got {self.control_period!r})"
+            )
+        if _whole_multiple(self.tau, self.control_period) is None:
+            raise ValueError(
+                f"tau must be >= 0 and a whole multiple of control_period="
+                f"{self.control_period!r} (got {self.tau!r})"
+            )
+        if _whole_multiple(self.duration, self.dt) in (None, 0):
+            raise ValueError(
+                f"duration must be a whole multiple (>= 1) of dt={self.dt!r} "
+                f"(got {self.duration!r})"
+            )
+
+    @property
+    def steps(self) -> int:
+        """Number of RK4 steps, ``duration/dt``."""
+        return _whole_multiple(self.duration, self.dt)
+
+    @property
+    def steps_per_control(self) -> int:
+        """RK4 steps per control period."""
+        return _whole_multiple(self.control_period, self.dt)
+
+
+def delay_steps(settings: SimulationSettings) -> int:
+    """The delay as a whole number ``d = τ / control_period`` of control periods.
+
+    >>> delay_steps(SimulationSettings())
+    100
+    """
+    return _whole_multiple(settings.tau, settings.control_period)

@@ -1,0 +1,169 @@
+"""The verification report written by ``workbench reproduce``.
+
+A report directory holds Table 3 (Markdown, CSV, JSON), Fig. 4 a-d (PNG), every notebook
+of ``notebooks/`` executed to HTML, and an ``index.html`` linking all of it. It is built in
+a temporary sibling directory and moved into place only when complete: a failed run
+leaves the previous report (or nothing) behind, never half a report.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import html
+import os
+import shutil
+import tempfile
+import time
+from importlib import resources
+from pathlib import Path
+
+__all__ = ["NOTEBOOKS", "SHORT_ENV", "execute_notebook", "notebook_path", "write_report"]
+
+#: Notebooks of the report, in order, with their titles.
+NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4"}
+#: Environment variable that puts notebooks in short mode (short horizons, for tests).
+SHORT_ENV = "WORKBENCH_SHORT"
+
+
+def notebook_path(name: str) -> Path:
+    """Path of a shipped notebook (``notebooks/`` in the repository, package data when
+    installed)."""
+    try:  # installed: package data of ``workbench.notebooks``
+        path = resources.files("workbench.notebooks") / name
+    except ModuleNotFoundError:  # source tree or editable install: the repository's folder
+        path = Path(__file__).resolve().parent.parent / "notebooks" / name
+    if not path.is_file():
+        raise ValueError(f"notebook {name!r} is not installed (looked in {path})")
+    return Path(str(path))
+
+
+@contextlib.contextmanager
+def _environment(**values: str):
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for key, value in old.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def execute_notebook(name: str, workdir: Path, short: bool = False, timeout: int = 600):
+    """Execute a notebook with nbclient (errors stop it) and return the executed node."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    notebook = nbformat.read(notebook_path(name), as_version=4)
+    with _environment(**{SHORT_ENV: "1" if short else "0"}):
+        client = NotebookClient(notebook, timeout=timeout, kernel_name="python3",
+                                resources={"metadata": {"path": str(workdir)}})
+        client.execute()
+    return notebook
+
+
+def _notebook_html(notebook) -> str:
+    from nbconvert import HTMLExporter
+    body, _ = HTMLExporter().from_notebook_node(notebook)
+    return body
+
+
+def _index_html(entries: list[tuple[str, str]], findings: list[str], seconds: float) -> str:
+    items = "\n".join(f'<li><a href="{html.escape(href)}">{html.escape(title)}</a></li>'
+                      for href, title in entries)
+    found = "\n".join(f"<li>{html.escape(f)}</li>" for f in findings)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>Suspension workbench: verification report</title>
+<style>body {{ font-family: sans-serif; max-width: 52em; margin: 2em auto; }}</style>
+</head><body>
+<h1>Verification report</h1>
+<p>Yao et al., "Adaptive control of a nonlinear suspension with time-delay compensation",
+J. Vibroengineering 21(3), 2019 — recomputed by the suspension workbench.</p>
+<h2>Findings</h2>
+<ul>
+{found}
+</ul>
+<h2>Contents</h2>
+<ul>
+{items}
+</ul>
+<p>Generated in {seconds:.1f} s.</p>
+</body></html>
+"""
+
+
+def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
+    """Run every study and write the report directory ``out``; return its ``index.html``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        Report directory; replaced as a whole if it exists.
+    short : bool
+        Short horizons (2 s bump, 2 s C road): for tests, not Table 3's numbers.
+    progress : bool
+        Progress bar on stderr.
+    """
+    from tqdm import tqdm
+
+    from workbench.comparison import compute_table3
+    from workbench.figures import FIG4_PANELS, fig4_panel
+
+    started = time.perf_counter()
+    out = Path(out).resolve()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out must be a directory (got the file {out})")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    stages = ["Table 3", "Fig. 4", *NOTEBOOKS, "index"]
+    bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
+    try:
+        bar.set_postfix_str("Table 3 (6 simulations)")
+        kwargs = {"iso_duration": 2.0, "bump_duration": 2.0} if short else {}
+        table = compute_table3(**kwargs)
+        (tmp / "table3.md").write_text(table.to_markdown())
+        (tmp / "table3.csv").write_text(table.to_csv())
+        (tmp / "table3.json").write_text(table.to_json())
+        bar.update()
+
+        bar.set_postfix_str("Fig. 4")
+        import matplotlib.pyplot as plt
+        entries = [("table3.md", "Table 3 (Markdown)"), ("table3.csv", "Table 3 (CSV)"),
+                   ("table3.json", "Table 3 (JSON)")]
+        for panel, (_, _, title) in FIG4_PANELS.items():
+            fig = fig4_panel(table.results, panel)
+            fig.savefig(tmp / f"fig4{panel}.png", dpi=120)
+            plt.close(fig)
+            entries.append((f"fig4{panel}.png", f"Fig. 4{title[1:]}"))
+        bar.update()
+
+        for name, title in NOTEBOOKS.items():
+            bar.set_postfix_str(f"notebook {name}")
+            executed = execute_notebook(name, tmp, short=short)
+            html_name = name.replace(".ipynb", ".html")
+            (tmp / html_name).write_text(_notebook_html(executed))
+            entries.insert(0, (html_name, title))
+            bar.update()
+
+        bar.set_postfix_str("index")
+        index = tmp / "index.html"
+        index.write_text(_index_html(entries, table.findings(),
+                                     time.perf_counter() - started))
+        bar.update()
+        # Swap in the complete report.
+        backup = None
+        if out.exists():
+            backup = out.with_name(f".{out.name}.old-{os.getpid()}")
+            out.rename(backup)
+        tmp.rename(out)
+        if backup is not None:
+            shutil.rmtree(backup, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    finally:
+        bar.close()
+    return out / "index.html"

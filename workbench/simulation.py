@@ -1,0 +1,342 @@
+"""Fixed-step simulation of the delayed closed loop (the contract of ARCHITECTURE.md).
+
+One period of the contract, for control step ``k`` at ``t_k = k·T_c``:
+
+1. sample the state ``x(t_k)``; the compensation integral is exactly
+   ``I_k = T_c·(u_{k−d} + … + u_{k−1})`` (zero-order hold, commands before ``t = 0`` are 0);
+2. compute ``e1, e2``, the command ``u_k`` (Eq. 12) and the adaptive rate (Eq. 11) with θ̂_k;
+3. the plant receives ``u_{k−d}`` during the period (``d = τ/T_c``), integrated by classical
+   RK4 with step ``dt`` (``T_c/dt`` steps), the road evaluated at the RK4 stage times;
+4. ``θ̂_{k+1} = clip(θ̂_k + T_c·θ̂̇_k, θ_min, θ_max)`` (forward Euler with projection).
+
+Samples are taken at the start of every RK4 step, ``t = 0, dt, …, T − dt``; the reported
+sprung acceleration is the plant's ``z̈_s`` there. A run that leaves the sane region
+(non-finite state or ``|z_s|`` or ``|z_u|`` > 1 m) stops: ``diverged = True`` with the time.
+
+Backends share this contract; ``"python"`` (reference) loops over lambdified model
+functions. Other backends plug into :data:`BACKENDS` with the same signature.
+
+Examples
+--------
+>>> result = simulate("passive", "bump")
+>>> round(result.metrics()["rms_sprung_acc"], 4)
+0.7867
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from workbench import lowering, model
+from workbench.controllers import Controller, get_controller
+from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.roads import Road, make_road
+
+__all__ = [
+    "BACKENDS",
+    "DIVERGENCE_BOUND",
+    "Reference",
+    "RoadSamples",
+    "SimulationResult",
+    "simulate",
+]
+
+#: |z_s| or |z_u| beyond this [m] counts as divergence.
+DIVERGENCE_BOUND = 1.0
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference ``x1r(t)`` of Eq. 5 and its derivatives, from a sympy expression in t.
+
+    Parameters
+    ----------
+    expression : sympy.Expr or str
+        A smooth function of ``t`` [m], e.g. ``"0.01*sin(2*pi*t)"``. Default 0.
+    """
+
+    expression: sp.Expr | str = 0
+
+    def __post_init__(self) -> None:
+        try:
+            expr = sp.sympify(self.expression, locals={"t": model.t})
+        except (sp.SympifyError, TypeError, SyntaxError) as exc:
+            raise ValueError(f"reference must be an expression in t (got {self.expression!r})"
+                             ) from exc
+        extra = expr.free_symbols - {model.t}
+        if extra:
+            raise ValueError(f"reference may depend on t only (got symbols {extra})")
+        object.__setattr__(self, "expression", expr)
+
+    @property
+    def is_zero(self) -> bool:
+        return self.expression == 0
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x1r, ẋ1r, ẍ1r)`` at the times ``t``."""
+        derivatives = [self.expression, sp.diff(self.expression, model.t),
+                       sp.diff(self.expression, model.t, 2)]
+        out = []
+        for expr in derivatives:
+            fn = sp.lambdify(model.t, expr, modules="numpy")
+            out.append(np.broadcast_to(np.asarray(fn(t), dtype=float), t.shape).copy())
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class RoadSamples:
+    """The road at every RK4 stage time: start (right limit), midpoint, end (left limit).
+
+    Each array has one entry per RK4 step; ``*_end[k]`` is the left limit at ``t_{k+1}``.
+    """
+
+    q_start: np.ndarray
+    qdot_start: np.ndarray
+    q_mid: np.ndarray
+    qdot_mid: np.ndarray
+    q_end: np.ndarray
+    qdot_end: np.ndarray
+
+    @classmethod
+    def from_road(cls, road: Road, settings: SimulationSettings) -> RoadSamples:
+        n = settings.steps
+        q, qdot = road.sample(settings.dt / 2, 2 * n + 1, "right")
+        if road.smooth:
+            q_left, qdot_left = q, qdot
+        else:
+            q_left, qdot_left = road.sample(settings.dt / 2, 2 * n + 1, "left")
+        return cls(q[0:-1:2], qdot[0:-1:2], q[1::2], qdot[1::2],
+                   q_left[2::2], qdot_left[2::2])
+
+
+@dataclass
+class SimulationResult:
+    """One simulation: named sample arrays at ``t = 0, dt, …`` and what produced them.
+
+    Attributes
+    ----------
+    t, z_s, zdot_s, z_u, zdot_u : numpy.ndarray
+        Time [s] and states [m, m/s] at the start of each RK4 step.
+    u, u_applied : numpy.ndarray
+        Command ``u(t)`` and the force reaching the plant ``u(t − τ)`` [N].
+    theta_hat : numpy.ndarray
+        Estimate θ̂ [1/kg] used in the command.
+    e1, e2 : numpy.ndarray
+        Error coordinates (Eqs. 5-6) [m, m/s].
+    q, qdot : numpy.ndarray
+        Road [m, m/s].
+    sprung_acc : numpy.ndarray
+        Plant sprung-mass acceleration ``z̈_s`` [m/s²].
+    tire_load : numpy.ndarray
+        Dynamic tyre load ``c_u(ż_u − q̇) + k_u(z_u − q)`` [N] (Eq. 4a).
+    diverged : bool
+        Whether the run left the sane region; then the arrays end there.
+    diverged_at : float or None
+        Time [s] of the first sample outside it.
+    """
+
+    controller: Controller
+    road: Road
+    vehicle: Vehicle
+    gains: ControllerGains
+    settings: SimulationSettings
+    e2_theta: str
+    backend: str
+    t: np.ndarray
+    z_s: np.ndarray
+    zdot_s: np.ndarray
+    z_u: np.ndarray
+    zdot_u: np.ndarray
+    u: np.ndarray
+    u_applied: np.ndarray
+    theta_hat: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    sprung_acc: np.ndarray
+    tire_load: np.ndarray
+    diverged: bool = False
+    diverged_at: float | None = None
+    wall_seconds: float = field(default=math.nan)
+
+    @property
+    def suspension_travel(self) -> np.ndarray:
+        """Suspension deflection ``z_s − z_u`` [m] (Eq. 4b)."""
+        return self.z_s - self.z_u
+
+    def metrics(self) -> dict[str, float | None]:
+        """The metrics of :func:`workbench.metrics.compute_metrics`."""
+        from workbench.metrics import compute_metrics
+        return compute_metrics(self)
+
+    def constraints(self) -> dict[str, bool]:
+        """The constraint checks of :func:`workbench.metrics.check_constraints`."""
+        from workbench.metrics import check_constraints
+        return check_constraints(self)
+
+    def parameters(self) -> dict:
+        """All parameters of the run, flat (the ``parameters`` object of the JSON)."""
+        speed = getattr(self.road, "speed", None)
+        seed = getattr(self.road, "seed", None)
+        return {**self.vehicle.as_dict(), **self.settings.as_dict(), **self.gains.as_dict(),
+                "e2_theta": self.e2_theta, "speed": speed,
+                "seed": None if seed is None else int(seed)}
+
+    def plot(self, axes=None):
+        """Sprung acceleration, tracking error, suspension travel and force against time."""
+        from workbench.figures import plot_result
+        return plot_result(self, axes)
+
+
+def _prepare_python(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
+                    e2_theta: str) -> Callable[..., dict]:
+    """Reference backend: a plain Python loop over the lambdified model."""
+    rhs = lowering.plant_function(vehicle)
+    outputs = lowering.output_function(vehicle)
+    control = lowering.control_function(controller, vehicle, gains, e2_theta)
+
+    def run(settings, road, reference):
+        return _run_python(rhs, outputs, control, gains, settings, road, reference)
+    return run
+
+
+def _run_python(rhs, outputs, control, gains: ControllerGains, settings: SimulationSettings,
+                road: RoadSamples, reference: tuple[np.ndarray, np.ndarray, np.ndarray],
+                ) -> dict:
+    n = settings.steps
+    per_control = settings.steps_per_control
+    dt, period = settings.dt, settings.control_period
+    half = dt / 2
+    d = delay_steps(settings)
+    lo, hi = gains.theta_min, gains.theta_max
+
+    names = ("z_s", "zdot_s", "z_u", "zdot_u", "u", "u_applied", "theta_hat", "e1", "e2",
+             "sprung_acc", "tire_load")
+    rec = {name: [0.0] * n for name in names}
+    q_s, qd_s = road.q_start.tolist(), road.qdot_start.tolist()
+    q_m, qd_m = road.q_mid.tolist(), road.qdot_mid.tolist()
+    q_e, qd_e = road.q_end.tolist(), road.qdot_end.tolist()
+    r0, r1, r2 = (a.tolist() for a in reference)
+
+    x1 = x2 = x3 = x4 = 0.0
+    theta_hat = gains.theta_hat0
+    ring = [0.0] * d  # u_{k−d} … u_{k−1}; ring[head] is the oldest
+    head = 0
+    in_flight = 0.0  # Σ of the ring
+    u_cmd = u_app = rate = e1 = e2 = 0.0
+    diverged_at = None
+    steps_done = n
+    for k in range(n):
+        if k % per_control == 0:
+            j = k // per_control
+            u_cmd, rate, e1, e2 = control(x1, x2, x3, x4, period * in_flight, theta_hat,
+                                          r0[j], r1[j], r2[j])
+            if d:
+                u_app = ring[head]
+                ring[head] = u_cmd
+                head = head + 1 if head + 1 < d else 0
+                in_flight += u_cmd - u_app
+            else:
+                u_app = u_cmd
+        acc, tire = outputs(x1, x2, x3, x4, u_app, q_s[k], qd_s[k])
+        for name, value in zip(names, (x1, x2, x3, x4, u_cmd, u_app, theta_hat, e1, e2,
+                                       acc, tire), strict=True):
+            rec[name][k] = value
+        # Classical RK4 with the held force u_app.
+        a1, a2, a3, a4 = rhs(x1, x2, x3, x4, u_app, q_s[k], qd_s[k])
+        b1, b2, b3, b4 = rhs(x1 + half * a1, x2 + half * a2, x3 + half * a3, x4 + half * a4,
+                             u_app, q_m[k], qd_m[k])
+        c1, c2, c3, c4 = rhs(x1 + half * b1, x2 + half * b2, x3 + half * b3, x4 + half * b4,
+                             u_app, q_m[k], qd_m[k])
+        d1, d2, d3, d4 = rhs(x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
+                             u_app, q_e[k], qd_e[k])
+        x1 += dt / 6 * (a1 + 2 * b1 + 2 * c1 + d1)
+        x2 += dt / 6 * (a2 + 2 * b2 + 2 * c2 + d2)
+        x3 += dt / 6 * (a3 + 2 * b3 + 2 * c3 + d3)
+        x4 += dt / 6 * (a4 + 2 * b4 + 2 * c4 + d4)
+        if (k + 1) % per_control == 0:
+            theta_hat = min(max(theta_hat + period * rate, lo), hi)
+        if not (abs(x1) <= DIVERGENCE_BOUND and abs(x3) <= DIVERGENCE_BOUND
+                and math.isfinite(x2) and math.isfinite(x4)):
+            diverged_at = (k + 1) * dt
+            steps_done = k + 1
+            break
+    arrays = {name: np.asarray(values[:steps_done]) for name, values in rec.items()}
+    arrays["final_state"] = np.array([x1, x2, x3, x4])
+    arrays["steps"] = steps_done
+    arrays["diverged_at"] = diverged_at
+    return arrays
+
+
+#: Backends by name. ``prepare(controller, vehicle, gains, e2_theta)`` does the start-up
+#: work (code generation, compilation) and returns ``run(settings, road_samples,
+#: reference) -> dict`` of the sample arrays, ``final_state``, ``steps``, ``diverged_at``.
+#: Only ``run`` is timed.
+BACKENDS: dict[str, Callable[..., Callable[..., dict]]] = {"python": _prepare_python}
+
+
+def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump",
+             vehicle: Vehicle | None = None, gains: ControllerGains | None = None,
+             settings: SimulationSettings | None = None, *, backend: str = "python",
+             e2_theta: str = "estimate", reference: Reference | str | None = None,
+             ) -> SimulationResult:
+    """Simulate one closed loop on one road.
+
+    Parameters
+    ----------
+    controller : str or Controller
+        ``"passive"``, ``"adaptive"`` or ``"adaptive-nocomp"``.
+    road : str or Road
+        ``"bump"``, ``"iso-a"`` … ``"iso-h"`` (default speed and seed) or a :class:`Road`.
+    vehicle, gains, settings
+        Parameters (defaults: :mod:`workbench.params`).
+    backend : str
+        ``"python"`` (reference).
+    e2_theta : {"estimate", "true"}
+        θ in the compensation term of Eq. 6: θ̂ (implementable) or the true θ (oracle).
+    reference : Reference or str, optional
+        ``x1r(t)`` (default 0).
+
+    Returns
+    -------
+    SimulationResult
+    """
+    controller = get_controller(controller)
+    road = make_road(road) if isinstance(road, str) else road
+    vehicle = vehicle or Vehicle()
+    gains = gains or ControllerGains()
+    settings = settings or SimulationSettings()
+    if backend not in BACKENDS:
+        allowed = ", ".join(repr(b) for b in BACKENDS)
+        raise ValueError(f"backend must be one of {allowed} (got {backend!r})")
+    if e2_theta not in ("estimate", "true"):
+        raise ValueError(f"e2_theta must be 'estimate' or 'true' (got {e2_theta!r})")
+    if reference is None or isinstance(reference, str | int | float | sp.Expr):
+        reference = Reference(0 if reference is None else reference)
+
+    samples = RoadSamples.from_road(road, settings)
+    control_times = np.arange(-(-settings.steps // settings.steps_per_control)) \
+        * settings.control_period
+    ref = reference.evaluate(control_times)
+    run = BACKENDS[backend](controller, vehicle, gains, e2_theta)
+    start = time.perf_counter()
+    out = run(settings, samples, ref)
+    wall = time.perf_counter() - start
+    steps = out["steps"]
+    return SimulationResult(
+        controller=controller, road=road, vehicle=vehicle, gains=gains, settings=settings,
+        e2_theta=e2_theta, backend=backend, t=np.arange(steps) * settings.dt,
+        z_s=out["z_s"], zdot_s=out["zdot_s"], z_u=out["z_u"], zdot_u=out["zdot_u"],
+        u=out["u"], u_applied=out["u_applied"], theta_hat=out["theta_hat"],
+        e1=out["e1"], e2=out["e2"], q=samples.q_start[:steps], qdot=samples.qdot_start[:steps],
+        sprung_acc=out["sprung_acc"], tire_load=out["tire_load"],
+        diverged=out["diverged_at"] is not None, diverged_at=out["diverged_at"],
+        wall_seconds=wall,
+    )
