@@ -56,7 +56,10 @@ def parameter_values(vehicle: Vehicle, gains: ControllerGains | None = None,
 
 
 def _lambdify(arguments, expressions, values) -> Callable:
-    numeric = [sp.sympify(e).xreplace(values) for e in expressions]
+    # 17 significant digits: the printed constants round-trip to the same doubles (the
+    # default 15 would move θ_min = 1/450 and break the projection's bound test).
+    exact = {symbol: sp.Float(value, 17) for symbol, value in values.items()}
+    numeric = [sp.sympify(e).xreplace(exact) for e in expressions]
     return sp.lambdify(arguments, numeric, modules="math", cse=True)
 
 

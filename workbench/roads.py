@@ -131,11 +131,15 @@ class Bump(Road):
         _check_side(side)
         t = np.asarray(t, dtype=float)
         omega = math.pi / self.length
-        phase = omega * (t - self.start)
         end = self.start + self.length
+        # Times within rounding of an end (a grid j·h never hits 1.25 exactly) are the end.
+        tol = 1e-9 * max(1.0, end)
+        at_start, at_end = np.abs(t - self.start) <= tol, np.abs(t - end) <= tol
+        t = np.where(at_start, self.start, np.where(at_end, end, t))
         inside = (t > self.start) & (t < end)
+        phase = omega * (t - self.start)
         # One-sided values at the two jumps of q̇ (q itself is continuous, 0 at both ends).
-        on_edge = (t == self.start) if side == "right" else (t == end)
+        on_edge = at_start if side == "right" else at_end
         q = np.where(inside, self.height * np.sin(phase), 0.0)
         qdot = np.where(inside | on_edge, self.height * omega * np.cos(phase), 0.0)
         return q, qdot

@@ -135,6 +135,9 @@ class SimulationResult:
         Plant sprung-mass acceleration ``z̈_s`` [m/s²].
     tire_load : numpy.ndarray
         Dynamic tyre load ``c_u(ż_u − q̇) + k_u(z_u − q)`` [N] (Eq. 4a).
+    final_state : numpy.ndarray
+        State ``(z_s, ż_s, z_u, ż_u)`` after the last step, at ``t = T`` (or where the run
+        diverged).
     diverged : bool
         Whether the run left the sane region; then the arrays end there.
     diverged_at : float or None
@@ -162,6 +165,7 @@ class SimulationResult:
     qdot: np.ndarray
     sprung_acc: np.ndarray
     tire_load: np.ndarray
+    final_state: np.ndarray
     diverged: bool = False
     diverged_at: float | None = None
     wall_seconds: float = field(default=math.nan)
@@ -337,6 +341,6 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
         u=out["u"], u_applied=out["u_applied"], theta_hat=out["theta_hat"],
         e1=out["e1"], e2=out["e2"], q=samples.q_start[:steps], qdot=samples.qdot_start[:steps],
         sprung_acc=out["sprung_acc"], tire_load=out["tire_load"],
-        diverged=out["diverged_at"] is not None, diverged_at=out["diverged_at"],
+        final_state=out["final_state"], diverged=out["diverged_at"] is not None, diverged_at=out["diverged_at"],
         wall_seconds=wall,
     )

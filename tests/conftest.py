@@ -1,0 +1,52 @@
+"""Shared fixtures and helper roads for the tests."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import matplotlib
+import numpy as np
+import pytest
+
+from workbench.roads import Road
+
+matplotlib.use("Agg")
+
+
+@dataclass(frozen=True)
+class SineRoad(Road):
+    """q = amplitude·sin(ω t), smooth, for closed-form comparisons."""
+
+    amplitude: float = 0.01
+    omega: float = 10.0
+    name: str = field(default="sine", init=False)
+    transient: bool = field(default=False, init=False)
+
+    def evaluate(self, t, side="right"):
+        t = np.asarray(t, dtype=float)
+        return (self.amplitude * np.sin(self.omega * t),
+                self.amplitude * self.omega * np.cos(self.omega * t))
+
+
+@dataclass(frozen=True)
+class ZeroRoad(Road):
+    """q ≡ 0."""
+
+    name: str = field(default="zero", init=False)
+
+    def evaluate(self, t, side="right"):
+        t = np.asarray(t, dtype=float)
+        return np.zeros_like(t), np.zeros_like(t)
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    import matplotlib.pyplot as plt
+    plt.close("all")
+
+
+def relative_error(a, b) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), math.ulp(1.0)))

@@ -1,0 +1,115 @@
+"""The lowered model against equations typed independently here from the paper."""
+
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from workbench import model
+from workbench.controllers import CONTROLLERS
+from workbench.lowering import control_function, output_function, plant_function
+from workbench.params import ControllerGains, Vehicle
+
+RNG = np.random.default_rng(20190321)
+
+
+def random_vehicle():
+    return Vehicle(m_s=RNG.uniform(200, 500), m_u=RNG.uniform(20, 80),
+                   k_s=RNG.uniform(1e4, 5e4), delta_s=RNG.uniform(0, 1e6),
+                   k_u=RNG.uniform(1e5, 3e5), c_s=RNG.uniform(0, 5e3), c_u=RNG.uniform(0, 2e3))
+
+
+def hand_plant(v, x, u_tau, q, qd):
+    zs, vs, zu, vu = x
+    fs = v.c_s * (vs - vu) + v.k_s * (zs - zu) + v.delta_s * (zs - zu) ** 3
+    ft = v.c_u * (vu - qd) + v.k_u * (zu - q)
+    return [vs, (-fs + u_tau) / v.m_s, vu, (fs - ft - u_tau) / v.m_u], ft
+
+
+@pytest.mark.parametrize("trial", range(10))
+def test_plant_matches_newton(trial):
+    v = random_vehicle()
+    for _ in range(100):
+        x = RNG.normal(0, [0.05, 0.5, 0.02, 1.0])
+        u_tau, q, qd = RNG.normal(0, [500, 0.05, 1.0])
+        expected, tire = hand_plant(v, x, u_tau, q, qd)
+        np.testing.assert_allclose(plant_function(v)(*x, u_tau, q, qd), expected,
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(output_function(v)(*x, u_tau, q, qd), [expected[1], tire],
+                                   rtol=1e-12, atol=1e-9)
+
+
+def hand_control(v, g, x, integral, th, ref, compensation, theta_e2):
+    zs, vs, zu, vu = x
+    r0, r1, r2 = ref
+    e1 = zs - r0
+    x2d = r1 - g.k1 * e1
+    x2d_dot = r2 - g.k1 * (vs - r1)
+    e2 = vs - x2d + (theta_e2 * integral if compensation else 0.0)
+    fs = v.c_s * (vs - vu) + v.k_s * (zs - zu) + v.delta_s * (zs - zu) ** 3
+    u = fs + (x2d_dot - g.k2 * e2 - e1) / th
+    rate = g.r * e2 * (-fs + u)
+    if (th >= g.theta_max and rate > 0) or (th <= g.theta_min and rate < 0):
+        rate = 0.0
+    return [u, rate, e1, e2]
+
+
+@pytest.mark.parametrize("name", ["adaptive", "adaptive-nocomp"])
+@pytest.mark.parametrize("e2_theta", ["estimate", "true"])
+def test_control_law_matches_eqs_5_to_12(name, e2_theta):
+    c = CONTROLLERS[name]
+    for trial in range(500):
+        if trial % 50 == 0:
+            v = random_vehicle()
+            g = ControllerGains(k1=RNG.uniform(1, 50), k2=RNG.uniform(1, 50),
+                                r=RNG.uniform(0, 1e-3))
+        th = RNG.choice([g.theta_min, g.theta_max, RNG.uniform(g.theta_min, g.theta_max)])
+        x = RNG.normal(0, [0.05, 0.5, 0.02, 1.0])
+        integral = RNG.normal(0, 5.0)
+        ref = RNG.normal(0, [0.01, 0.1, 1.0])
+        got = control_function(c, v, g, e2_theta)(*x, integral, th, *ref)
+        theta_e2 = th if e2_theta == "estimate" else 1 / v.m_s
+        expected = hand_control(v, g, x, integral, th, ref, c.compensation, theta_e2)
+        np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-14)
+
+
+def test_passive_commands_nothing():
+    f = control_function(CONTROLLERS["passive"], Vehicle(), ControllerGains())
+    u, rate, e1, _ = f(0.01, 0.2, 0.0, 0.0, 3.0, 0.003, 0.0, 0.0, 0.0)
+    assert (u, rate) == (0.0, 0.0) and e1 == 0.01
+
+
+def test_eq1a_with_the_typo_fixed_gives_eq2():
+    zdd_s, zdd_u = sp.symbols("zdd_s zdd_u")
+    eq1a, eq1b = model.newton_residuals(zdd_s, zdd_u)
+    sol = sp.solve([eq1a, eq1b], [zdd_s, zdd_u], dict=True)[0]
+    rhs = model.plant_rhs().subs(model.theta, 1 / model.m_s)
+    assert sp.simplify(sol[zdd_s] - rhs[1]) == 0
+    assert sp.simplify(sol[zdd_u] - rhs[3]) == 0
+
+
+def test_adaptive_law_cancels_theta_tilde_term():
+    # With theta_hat in place of theta: θ(f + u) = θ̂(f + u) − θ̃(f + u) (Eqs. 8, 10, 12).
+    exprs = model.control_expressions(True, True, "true")
+    f_plus_u = model.suspension_force_f() + exprs.u
+    w = model.virtual_control_rate() - model.k2 * exprs.e2 - model.error_e1()
+    assert sp.simplify(model.theta_hat * f_plus_u - w) == 0
+
+
+def test_time_derivative_refuses_unmeasured():
+    with pytest.raises(ValueError, match="cannot differentiate"):
+        model._time_derivative(model.zdot_s * model.k1)
+
+
+def test_e2_theta_validated():
+    with pytest.raises(ValueError, match="e2_theta must be"):
+        model.control_expressions(True, True, "guess")
+
+
+def test_lyapunov_candidate_nonnegative():
+    v = model.lyapunov_candidate(model.e1, model.e2, model.I, model.theta_hat - model.theta)
+    fn = sp.lambdify((model.e1, model.e2, model.I, model.theta_hat, model.theta, model.r), v)
+    for _ in range(100):
+        assert fn(*RNG.normal(size=3), RNG.uniform(1e-3, 5e-3), 1 / 324, 1e-5) >= 0
+    assert math.isclose(fn(0, 0, 0, 1 / 324, 1 / 324, 1e-5), 0.0)

@@ -1,0 +1,171 @@
+"""The simulator against closed forms, limits and its own contract."""
+
+import numpy as np
+import pytest
+from conftest import SineRoad, ZeroRoad, relative_error
+from scipy.linalg import expm
+
+from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.roads import Bump
+from workbench.simulation import Reference, simulate
+
+
+def linear_passive_matrices(v: Vehicle):
+    """Equations of motion of the linear (δ_s = 0) passive car, written out by hand."""
+    a = np.array([
+        [0, 1, 0, 0],
+        [-v.k_s / v.m_s, -v.c_s / v.m_s, v.k_s / v.m_s, v.c_s / v.m_s],
+        [0, 0, 0, 1],
+        [v.k_s / v.m_u, v.c_s / v.m_u, -(v.k_s + v.k_u) / v.m_u, -(v.c_s + v.c_u) / v.m_u],
+    ])
+    b_q = np.array([0, 0, 0, v.k_u / v.m_u])
+    b_qd = np.array([0, 0, 0, v.c_u / v.m_u])
+    return a, b_q, b_qd
+
+
+@pytest.mark.slow
+def test_linear_passive_sinusoidal_steady_state():
+    vehicle = Vehicle(delta_s=0.0)
+    road = SineRoad(amplitude=0.01, omega=12.0)
+    result = simulate("passive", road, vehicle,
+                      settings=SimulationSettings(duration=14.0))
+    a, b_q, b_qd = linear_passive_matrices(vehicle)
+    s = 1j * road.omega
+    h = np.linalg.solve(s * np.eye(4) - a, b_q + s * b_qd)  # x = Re(h·A·e^{jωt}/j)
+    tail = result.t > 12.0
+    t = result.t[tail]
+    phasor = road.amplitude * np.exp(1j * road.omega * t) / 1j
+    expected_zs = np.real(h[0] * phasor)
+    expected_acc = np.real((a[1] @ h) * phasor)
+    assert relative_error(result.z_s[tail], expected_zs) < 1e-5
+    assert relative_error(result.sprung_acc[tail], expected_acc) < 1e-5
+
+
+def _final_state(controller, dt, control_period=None, road=None):
+    settings = SimulationSettings(dt=dt, control_period=control_period or dt, duration=2.0)
+    result = simulate(controller, road or Bump(), Vehicle(delta_s=2e7), settings=settings)
+    return result.final_state
+
+
+@pytest.mark.parametrize("controller, control_period", [("passive", None),
+                                                         ("adaptive", 2e-3)])
+def test_rk4_fourth_order(controller, control_period):
+    # Same discrete controller (fixed control period), the plant integrated at dt, dt/2, dt/4.
+    x = [_final_state(controller, dt, control_period) for dt in (2e-3, 1e-3, 5e-4)]
+    ratio = np.linalg.norm(x[0] - x[1]) / np.linalg.norm(x[1] - x[2])
+    assert 13.0 < ratio < 19.0, ratio
+
+
+def test_one_sided_bump_values_keep_fourth_order():
+    # Without the left limit at the end of the step crossing t = 1.25 s, RK4 drops to order 1.
+    class RightOnlyBump(Bump):
+        def evaluate(self, t, side="right"):
+            return super().evaluate(t, "right")
+
+    x = [_final_state("passive", dt, road=RightOnlyBump()) for dt in (2e-3, 1e-3, 5e-4)]
+    ratio = np.linalg.norm(x[0] - x[1]) / np.linalg.norm(x[1] - x[2])
+    assert ratio < 4.0  # the fix matters: the test above would fail without it
+
+
+@pytest.mark.parametrize("control_period", [1e-4, 5e-4])
+def test_delay_line_exact(control_period):
+    settings = SimulationSettings(control_period=control_period, duration=2.0)
+    result = simulate("adaptive", "bump", settings=settings)
+    per = settings.steps_per_control
+    d = delay_steps(settings)
+    u = result.u[::per]
+    applied = result.u_applied[::per]
+    assert np.all(applied[:d] == 0.0)
+    assert np.array_equal(applied[d:], u[:-d])
+    assert np.abs(u).max() > 100.0  # the test saw real commands
+    # Held between control instants.
+    held = result.u.reshape(-1, per)
+    assert np.all(held == held[:, :1])
+
+
+def test_no_delay_applies_command_at_once():
+    result = simulate("adaptive", "bump", settings=SimulationSettings(tau=0.0, duration=2.0))
+    assert np.array_equal(result.u, result.u_applied)
+
+
+@pytest.mark.parametrize("controller", ["passive", "adaptive", "adaptive-nocomp"])
+def test_zero_road_zero_response(controller):
+    result = simulate(controller, ZeroRoad(), settings=SimulationSettings(duration=0.5))
+    for name in ("z_s", "zdot_s", "z_u", "zdot_u", "u", "sprung_acc", "tire_load", "e2"):
+        assert np.all(getattr(result, name) == 0.0), name
+    assert np.all(result.theta_hat == ControllerGains().theta_hat0)
+
+
+def test_error_dynamics_closed_form_without_delay():
+    # τ = 0, θ̂ = θ, r = 0: Eqs. 7-12 give ė1 = −k1 e1 + e2, ė2 = −e1 − k2 e2 exactly,
+    # whatever the road (u cancels the suspension forces). Reference x1r = A sin(ωt).
+    vehicle = Vehicle()
+    gains = ControllerGains(k1=8.0, k2=5.0, r=0.0, theta_hat0=vehicle.theta)
+    settings = SimulationSettings(tau=0.0, dt=1e-4, duration=2.0)
+    result = simulate("adaptive", "bump", vehicle, gains, settings,
+                      reference=Reference("0.01*sin(2*pi*t)"))
+    m = np.array([[-gains.k1, 1.0], [-1.0, -gains.k2]])
+    e0 = np.array([result.e1[0], result.e2[0]])
+    assert e0[1] == pytest.approx(-0.01 * 2 * np.pi)  # e2(0) = −ẋ1r(0)
+    expected = np.array([(expm(m * t) @ e0)[0] for t in result.t[::100]])
+    # The zero-order hold of the command costs O(dt) against the continuous law.
+    assert relative_error(result.e1[::100], expected) < 5e-3
+
+
+def test_oracle_equals_estimate_when_estimate_is_exact():
+    vehicle = Vehicle()
+    gains = ControllerGains(r=0.0, theta_hat0=vehicle.theta)
+    settings = SimulationSettings(duration=2.0)
+    a = simulate("adaptive", "bump", vehicle, gains, settings, e2_theta="estimate")
+    b = simulate("adaptive", "bump", vehicle, gains, settings, e2_theta="true")
+    np.testing.assert_allclose(a.sprung_acc, b.sprung_acc, rtol=1e-12, atol=1e-12)
+    c = simulate("adaptive", "bump", vehicle, ControllerGains(r=0.0), settings,
+                 e2_theta="true")
+    assert not np.allclose(a.sprung_acc, c.sprung_acc)
+
+
+def test_projection_keeps_estimate_in_bounds():
+    gains = ControllerGains(r=1.0)  # absurdly fast adaptation: it must hit the bounds
+    result = simulate("adaptive-nocomp", "bump", gains=gains,
+                      settings=SimulationSettings(duration=2.0))
+    assert result.theta_hat.min() >= gains.theta_min
+    assert result.theta_hat.max() <= gains.theta_max
+    on_bound = np.isclose(result.theta_hat, gains.theta_min) | np.isclose(
+        result.theta_hat, gains.theta_max)
+    assert on_bound.any()
+
+
+def test_divergence_is_a_result():
+    # Without compensation, high gains and a long delay the loop is unstable.
+    gains = ControllerGains(k1=60.0, k2=60.0)
+    settings = SimulationSettings(tau=0.05, duration=5.0)
+    result = simulate("adaptive-nocomp", "bump", gains=gains, settings=settings)
+    assert result.diverged and 1.0 < result.diverged_at < 5.0
+    assert result.t.size == round(result.diverged_at / settings.dt)
+    assert all(v is None for v in result.metrics().values())
+    assert result.constraints() == {"tire_load": False, "suspension_travel": False}
+
+
+def test_table3_passive_bump_within_one_percent():
+    # Published value (Table 3): 0.7868 m/s².
+    result = simulate("passive", "bump")
+    assert result.metrics()["rms_sprung_acc"] == pytest.approx(0.7868, rel=0.01)
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="backend must be one of"):
+        simulate("passive", "bump", backend="fortran")
+    with pytest.raises(ValueError, match="e2_theta must be"):
+        simulate("adaptive", "bump", e2_theta="maybe")
+    with pytest.raises(ValueError, match="reference may depend on t only"):
+        Reference("x + t")
+    with pytest.raises(ValueError, match="controller must be one of"):
+        simulate("lqr", "bump")
+    with pytest.raises(ValueError, match="road must be one of"):
+        simulate("passive", "cobbles")
+
+
+def test_result_plot():
+    result = simulate("adaptive", "bump", settings=SimulationSettings(duration=1.5))
+    fig = result.plot()
+    assert len(fig.axes) == 4
