@@ -1,0 +1,50 @@
+import numpy as np
+import pytest
+
+from workbench.metrics import rms, settling_time
+from workbench.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.simulation import simulate
+
+
+def test_rms_of_sine():
+    t = np.arange(100_000) / 100_000
+    assert rms(np.sin(2 * np.pi * 5 * t)) == pytest.approx(1 / np.sqrt(2), rel=1e-9)
+
+
+def test_settling_time_closed_form():
+    t = np.arange(0, 10, 1e-3)
+    a = np.where(t >= 1.0, np.exp(-(t - 1.0)) * np.cos(40 * (t - 1.0)), 0.0)
+    # Envelope e^{-(t-1)} falls to 5 % at t − 1 = ln 20; the last peak outside is just before.
+    got = settling_time(t, a, onset=1.0)
+    assert np.log(20) - 2 * np.pi / 40 <= got <= np.log(20) + 1e-3
+    assert settling_time(t, np.sin(t), onset=0.0) is None or settling_time(
+        t, np.sin(t), onset=0.0) > 9.0
+    assert settling_time(t, np.ones_like(t), onset=0.0) is None
+    assert settling_time(t, np.zeros_like(t), onset=0.0) == 0.0
+
+
+def test_metrics_of_a_run_are_consistent():
+    result = simulate("adaptive", "bump", settings=SimulationSettings(duration=3.0))
+    m = result.metrics()
+    assert m["rms_sprung_acc"] == pytest.approx(np.sqrt(np.mean(result.sprung_acc**2)))
+    assert m["peak_sprung_acc"] >= m["rms_sprung_acc"]
+    assert m["max_suspension_travel"] == pytest.approx(
+        np.max(np.abs(result.z_s - result.z_u)))
+    v = result.vehicle
+    assert m["max_dynamic_tire_load_ratio"] == pytest.approx(
+        np.max(np.abs(result.tire_load)) / ((v.m_s + v.m_u) * v.g))
+    assert m["rms_tracking_error"] == pytest.approx(rms(result.z_s))  # x1r = 0
+    assert 0 < m["settling_time"] < 2.0
+
+
+def test_constraints_report_violations():
+    tight = Vehicle(z_max=0.01)
+    result = simulate("passive", "bump", tight, settings=SimulationSettings(duration=2.0))
+    assert result.constraints()["suspension_travel"] is False
+    ok = simulate("passive", "bump", settings=SimulationSettings(duration=2.0))
+    assert ok.constraints() == {"tire_load": True, "suspension_travel": True}
+    # Eq. 4a uses the lightest admissible sprung mass 1/θ_max.
+    heavy_bound = ControllerGains(theta_max=1 / 5.0, theta_hat0=1 / 300)
+    low = simulate("passive", "bump", gains=heavy_bound, settings=SimulationSettings(
+        duration=2.0))
+    assert low.constraints()["tire_load"] is False
