@@ -13,7 +13,7 @@ def run(capsys, *argv):
 
 
 def test_simulate_json_schema(capsys):
-    code, out, err = run(capsys, "simulate", "--controller", "passive", "--road", "bump",
+    code, out, _ = run(capsys, "simulate", "--controller", "passive", "--road", "bump",
                          "--json")
     assert code == 0
     data = json.loads(out)
@@ -68,7 +68,7 @@ def test_simulate_repeat_and_options(capsys):
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_input_one_line_exit_2(capsys, argv, words):
-    code, out, err = run(capsys, *argv)
+    code, _, err = run(capsys, *argv)
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), err

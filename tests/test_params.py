@@ -12,13 +12,13 @@ def test_defaults_are_table1():
 @pytest.mark.parametrize("field", ["m_s", "m_u", "k_s", "k_u", "g", "z_max"])
 @pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf")])
 def test_vehicle_rejects_nonpositive(field, value):
-    with pytest.raises(ValueError, match=f"^{field} must be > 0"):
+    with pytest.raises(ValueError, match=rf"^{field} must be > 0"):
         Vehicle(**{field: value})
 
 
 @pytest.mark.parametrize("field", ["delta_s", "c_s", "c_u"])
 def test_vehicle_rejects_negative_damping(field):
-    with pytest.raises(ValueError, match=f"^{field} must be >= 0"):
+    with pytest.raises(ValueError, match=rf"^{field} must be >= 0"):
         Vehicle(**{field: -1.0})
 
 
@@ -27,9 +27,9 @@ def test_gains_theta_bounds_order():
         ControllerGains(theta_min=0.004, theta_max=0.004)
     with pytest.raises(ValueError, match="theta_hat0 must lie in"):
         ControllerGains(theta_hat0=0.01)
-    with pytest.raises(ValueError, match="^k1 must be > 0"):
+    with pytest.raises(ValueError, match=r"^k1 must be > 0"):
         ControllerGains(k1=0)
-    with pytest.raises(ValueError, match="^r must be >= 0"):
+    with pytest.raises(ValueError, match=r"^r must be >= 0"):
         ControllerGains(r=-1e-6)
 
 

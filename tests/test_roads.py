@@ -1,3 +1,4 @@
+import itertools
 import math
 
 import numpy as np
@@ -52,10 +53,10 @@ def test_iso_welch_psd_within_20_percent(road_class, speed):
     fs = 200.0
     q, qdot = road.sample(1 / fs, int(400 * fs))
     f, pxx = signal.welch(q, fs=fs, nperseg=4096)
-    f_v, pvv = signal.welch(qdot, fs=fs, nperseg=4096)
+    _, pvv = signal.welch(qdot, fs=fs, nperseg=4096)
     lo, hi = 2 * road.n_min * speed, min(0.5 * road.n_max * speed, fs / 4)
     edges = np.geomspace(lo, hi, 9)
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
+    for a, b in itertools.pairwise(edges):
         band = (f >= a) & (f < b)
         expected = np.mean(road.temporal_psd(f[band]))
         assert np.mean(pxx[band]) == pytest.approx(expected, rel=0.2), (a, b)

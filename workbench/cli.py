@@ -151,7 +151,7 @@ def _cmd_road(args) -> int:
         raise ValueError(f"duration must be > 0 s (got {args.duration!r})")
     road = make_road(args.road, args.speed, args.seed)
     duration = args.duration or (5.0 if args.road == "bump" else DEFAULT_ISO_DURATION)
-    count = int(round(duration / args.step)) + 1
+    count = round(duration / args.step) + 1
     q, qdot = road.sample(args.step, count)
     out = Path(args.out)
     tmp = out.with_name(out.name + ".partial")

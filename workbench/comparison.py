@@ -68,7 +68,7 @@ class Table3:
             passive = self.cell(road, "passive").workbench
             for controller in ("adaptive", "adaptive-nocomp"):
                 value = self.cell(road, controller).workbench
-                ours = (None if passive is None or value is None
+                ours = (None if not passive or value is None  # diverged, or no motion
                         else 100.0 * (passive - value) / passive)
                 rows.append({"road": road, "controller": controller,
                              "paper_percent": TABLE3_REDUCTIONS_PERCENT[road][controller],
@@ -128,8 +128,8 @@ class Table3:
         return buffer.getvalue()
 
     def to_markdown(self) -> str:
-        def num(value, fmt):
-            return "diverged" if value is None else format(value, fmt)
+        def num(value, fmt, missing="diverged"):
+            return missing if value is None else format(value, fmt)
 
         lines = ["RMS sprung-mass acceleration [m/s²]: the paper's Table 3 (reference) "
                  "beside the workbench's.", "",
@@ -144,7 +144,7 @@ class Table3:
         for row in self.reductions():
             lines.append(f"| {CONTROLLERS[row['controller']].label} | "
                          f"{ROAD_LABELS[row['road']]} | {row['paper_percent']:.2f} % | "
-                         f"{num(row['workbench_percent'], '.2f')} % |")
+                         f"{num(row['workbench_percent'], '.2f', 'n/a')} % |")
         lines += ["", "Findings:", ""] + [f"- {f}" for f in self.findings()]
         return "\n".join(lines) + "\n"
 

@@ -118,6 +118,9 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         raise ValueError(f"out must be a directory (got the file {out})")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp's 0700 would make the report private
     stages = ["Table 3", "Fig. 4", *NOTEBOOKS, "index"]
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
     try:
@@ -134,7 +137,8 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         entries = [("table3.md", "Table 3 (Markdown)"), ("table3.csv", "Table 3 (CSV)"),
                    ("table3.json", "Table 3 (JSON)")]
         for panel, (_, _, title) in FIG4_PANELS.items():
-            fig = fig4_panel(table.results, panel)
+            road = FIG4_PANELS[panel][0]
+            fig = fig4_panel(table.results, panel, (0.5, 3.0) if road == "bump" else None)
             fig.savefig(tmp / f"fig4{panel}.png", dpi=120)
             plt.close(fig)
             entries.append((f"fig4{panel}.png", f"Fig. 4{title[1:]}"))

@@ -341,6 +341,7 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
         u=out["u"], u_applied=out["u_applied"], theta_hat=out["theta_hat"],
         e1=out["e1"], e2=out["e2"], q=samples.q_start[:steps], qdot=samples.qdot_start[:steps],
         sprung_acc=out["sprung_acc"], tire_load=out["tire_load"],
-        final_state=out["final_state"], diverged=out["diverged_at"] is not None, diverged_at=out["diverged_at"],
+        final_state=out["final_state"], diverged=out["diverged_at"] is not None,
+        diverged_at=out["diverged_at"],
         wall_seconds=wall,
     )

@@ -1,0 +1,62 @@
+"""The report is complete or absent; the notebook runs (short mode)."""
+
+import json
+
+import pytest
+
+from workbench import report
+from workbench.cli import main
+from workbench.comparison import compute_table3 as _compute_table3
+
+
+@pytest.mark.slow
+def test_reproduce_short_writes_complete_report(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["reproduce", "--out", str(out), "--short"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {"index.html", "table3.md", "table3.csv", "table3.json",
+                     "fig4a.png", "fig4b.png", "fig4c.png", "fig4d.png",
+                     "01_time_domain.html"}
+    index = (out / "index.html").read_text()
+    for name in names - {"index.html"}:
+        assert name in index
+    assert len(json.loads((out / "table3.json").read_text())["cells"]) == 6
+    html = (out / "01_time_domain.html").read_text()
+    assert "Short mode" in html and "Traceback" not in html
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_failed_reproduce_leaves_previous_report(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "index.html").write_text("old")
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("notebook failed")
+
+    monkeypatch.setattr(report, "execute_notebook", boom)
+    monkeypatch.setattr("workbench.comparison.compute_table3", lambda **kw: _tiny_table())
+    with pytest.raises(RuntimeError, match="notebook failed"):
+        report.write_report(out, short=True, progress=False)
+    assert (out / "index.html").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["report"]
+
+
+def test_failed_reproduce_creates_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(report, "execute_notebook",
+                        lambda *a, **k: (_ for _ in ()).throw(RuntimeError("x")))
+    monkeypatch.setattr("workbench.comparison.compute_table3", lambda **kw: _tiny_table())
+    with pytest.raises(RuntimeError):
+        report.write_report(tmp_path / "new", short=True, progress=False)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_out_must_be_a_directory(tmp_path, capsys):
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert main(["reproduce", "--out", str(target), "--short"]) == 2
+    assert "out must be a directory" in capsys.readouterr().err
+
+
+def _tiny_table():
+    return _compute_table3(iso_duration=0.05, bump_duration=0.05)
