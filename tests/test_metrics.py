@@ -48,3 +48,20 @@ def test_constraints_report_violations():
     low = simulate("passive", "bump", gains=heavy_bound, settings=SimulationSettings(
         duration=2.0))
     assert low.constraints()["tire_load"] is False
+
+
+def test_delay_mismatch_decomposition():
+    # z̈_s = θ[f(t) − f(t−τ)] + θ·W(t−τ)/θ̂(t−τ), W = ẋ2d − k2 e2 − e1 = −k1 ż_s − k2 e2 − e1
+    # for x1r = 0 (Eqs. 2b, 9, 12), with W from the recorded errors, typed here by hand.
+    from workbench.metrics import delay_mismatch_acceleration
+
+    result = simulate("adaptive", "bump", settings=SimulationSettings(duration=2.0))
+    g, lag = result.gains, 100
+    mismatch = delay_mismatch_acceleration(result)
+    w = -g.k1 * result.zdot_s - g.k2 * result.e2 - result.e1
+    np.testing.assert_allclose((result.sprung_acc - mismatch)[lag:],
+                               (result.vehicle.theta * w / result.theta_hat)[:-lag],
+                               rtol=1e-9, atol=1e-9)
+    assert np.abs(mismatch).max() > 0.1
+    assert np.all(delay_mismatch_acceleration(
+        simulate("passive", "bump", settings=SimulationSettings(duration=1.0))) == 0)

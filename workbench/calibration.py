@@ -13,8 +13,8 @@
 
 Examples
 --------
->>> round(expected_passive_rms_acc(IsoRoad(speed=20.0)), 3)
-1.128
+>>> round(expected_passive_rms_acc(IsoRoad(speed=19.0)), 3)
+1.111
 """
 
 from __future__ import annotations

@@ -31,6 +31,7 @@ __all__ = [
     "output_function",
     "parameter_values",
     "plant_function",
+    "suspension_force_function",
 ]
 
 #: Argument order of :func:`plant_function`'s callable.
@@ -74,6 +75,14 @@ def output_function(vehicle: Vehicle) -> Callable[..., list[float]]:
     """``(x, u(t−τ), q, q̇) -> [z̈_s, dynamic tyre force]`` (Eq. 2b, Eq. 4a)."""
     expressions = [model.plant_rhs()[1], model.dynamic_tire_force()]
     return _lambdify(PLANT_ARGUMENTS, expressions, parameter_values(vehicle))
+
+
+@lru_cache(maxsize=32)
+def suspension_force_function(vehicle: Vehicle) -> Callable[..., float]:
+    """``(z_s, ż_s, z_u, ż_u) -> f(z, t)`` [N] (below Eq. 2), numpy-vectorised."""
+    values = {s: sp.Float(v, 17) for s, v in parameter_values(vehicle).items()}
+    return sp.lambdify(model.STATES, model.suspension_force_f().xreplace(values),
+                       modules="numpy")
 
 
 @lru_cache(maxsize=64)

@@ -17,6 +17,7 @@ __all__ = [
     "SETTLING_FRACTION",
     "check_constraints",
     "compute_metrics",
+    "delay_mismatch_acceleration",
     "rms",
     "settling_time",
 ]
@@ -87,6 +88,29 @@ def compute_metrics(result) -> dict[str, float | None]:
               float(np.max(np.abs(result.tire_load))) / result.vehicle.static_tire_load,
               rms(result.e1))
     return dict(zip(keys, values, strict=True))
+
+
+def delay_mismatch_acceleration(result) -> np.ndarray:
+    """The part of z̈_s that the delayed force cancellation leaves: ``θ·[f(t) − f(t − τ)]``.
+
+    The plant receives ``u(t − τ)`` and Eq. 12 makes ``u = −f + W/θ̂``, so by Eq. 2b
+    ``z̈_s = θ·[f(t) − f(t − τ)] + θ·W(t − τ)/θ̂(t − τ)``: the first term is what no
+    definition of ``e2`` can reach, since ``f(t)`` is driven by the road through the
+    suspension deflection. Zero before ``t = τ`` (no command has arrived) and for the
+    passive car.
+    """
+    if not result.controller.active:
+        return np.zeros_like(result.t)
+    from workbench.lowering import suspension_force_function
+    from workbench.params import delay_steps
+    f = suspension_force_function(result.vehicle)(result.z_s, result.zdot_s, result.z_u,
+                                                 result.zdot_u)
+    lag = delay_steps(result.settings) * result.settings.steps_per_control
+    out = np.zeros_like(f)
+    if lag < f.size:
+        out[lag:] = result.vehicle.theta * (f[lag:] - f[:f.size - lag])
+    out[:lag] = 0.0
+    return out
 
 
 def check_constraints(result) -> dict[str, bool]:

@@ -20,7 +20,7 @@ Examples
 >>> plant_rhs()[0]
 zdot_s
 >>> virtual_control_rate()
--k1*(-x1r_dot + zdot_s) + x1r_ddot
+k1*x1r_dot - k1*zdot_s + x1r_ddot
 """
 
 from __future__ import annotations

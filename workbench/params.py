@@ -152,10 +152,11 @@ class ControllerGains(_Parameters):
     k2 : float
         Gain of the control law on ``e2`` (Eq. 12) [1/s]. Default 10 (as ``k1``).
     r : float
-        Adaptation gain of Eq. 11 [1/(kg·N·m/s)·…]: ``θ̂̇ = r·e2·(f + u)``. Default 1e-7:
-        on the bump, ``e2·(f+u)`` reaches about 1e1 N·m/s, so θ̂ moves by a few percent
-        of θ within the event — adaptation that is visible but slower than the error
-        dynamics, as the time-scale separation of such designs assumes.
+        Adaptation gain of Eq. 11 [1/(kg·J)]: ``θ̂̇ = r·e2·(f + u)``. Default 1e-5. With
+        ``ė2 ∋ −θ̃·(f + u)`` (Eqs. 8-12) the pair (e2, θ̃) oscillates at
+        ``ω_a ≈ √r·|f + u|``; ``|f + u|`` is a few hundred N RMS on the bump and the C road,
+        so ``ω_a ≈ 1-3 rad/s``: adaptation slower than the error dynamics (k ≈ 10 rad/s),
+        the time-scale separation such designs assume.
     theta_min, theta_max : float
         Bounds of θ = 1/m_s (Eq. 3) [1/kg]. Default: sprung mass between 250 kg and
         450 kg (the nominal 324 kg quarter car from empty to fully loaded, an assumption).

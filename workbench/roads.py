@@ -57,8 +57,8 @@ ROAD_NAMES = ("bump", *(f"iso-{c.lower()}" for c in ISO_CLASSES))
 DEFAULT_ISO_SPEED = 19.0
 #: Duration [s] of an ISO road run when none is given (not stated in the paper): the
 #: shortest of 5, 10, 20, 40 s at which the passive RMS sprung acceleration varies by less
-#: than 5 % between seeds (measured 13.7 %, 7.2 %, 4.2 %, 3.3 % over seeds 1-10 by
-#: :func:`workbench.calibration.iso_duration_spread`).
+#: than 5 % between seeds (measured at 19 m/s over seeds 1-10: 13.8 %, 7.3 %, 4.1 %,
+#: 3.3 %, by :func:`workbench.calibration.iso_duration_spread`).
 DEFAULT_ISO_DURATION = 20.0
 
 

@@ -20,7 +20,7 @@ Examples
 --------
 >>> result = simulate("passive", "bump")
 >>> round(result.metrics()["rms_sprung_acc"], 4)
-0.7867
+0.7888
 """
 
 from __future__ import annotations
