@@ -55,13 +55,17 @@ def test_delay_mismatch_decomposition():
     # for x1r = 0 (Eqs. 2b, 9, 12), with W from the recorded errors, typed here by hand.
     from workbench.metrics import delay_mismatch_acceleration
 
-    result = simulate("adaptive", "bump", settings=SimulationSettings(duration=2.0))
-    g, lag = result.gains, 100
-    mismatch = delay_mismatch_acceleration(result)
-    w = -g.k1 * result.zdot_s - g.k2 * result.e2 - result.e1
-    np.testing.assert_allclose((result.sprung_acc - mismatch)[lag:],
-                               (result.vehicle.theta * w / result.theta_hat)[:-lag],
-                               rtol=1e-9, atol=1e-9)
-    assert np.abs(mismatch).max() > 0.1
+    for per in (1, 10):  # control period dt and 10·dt (held commands)
+        settings = SimulationSettings(duration=2.0, control_period=per * 1e-4)
+        result = simulate("adaptive", "bump", settings=settings)
+        g, d = result.gains, 100 // per
+        mismatch = delay_mismatch_acceleration(result)
+        w = -g.k1 * result.zdot_s - g.k2 * result.e2 - result.e1
+        source = (np.arange(result.t.size) // per - d) * per
+        ok = source >= 0
+        np.testing.assert_allclose((result.sprung_acc - mismatch)[ok],
+                                   (result.vehicle.theta * w / result.theta_hat)[source[ok]],
+                                   rtol=1e-9, atol=1e-9)
+        assert np.abs(mismatch).max() > 0.1
     assert np.all(delay_mismatch_acceleration(
         simulate("passive", "bump", settings=SimulationSettings(duration=1.0))) == 0)

@@ -65,3 +65,25 @@ def test_settings_reject(kwargs, message):
 def test_frozen():
     with pytest.raises(AttributeError):
         Vehicle().m_s = 1.0  # type: ignore[misc]
+
+
+def test_numpy_numbers_accepted_and_strings_rejected():
+    import numpy as np
+    assert Vehicle(m_s=np.int64(324)).m_s == 324.0
+    assert isinstance(Vehicle(m_s=np.float32(300)).m_s, float)
+    with pytest.raises(ValueError, match="theta_hat0 must be a real number"):
+        ControllerGains(theta_hat0="0.003")
+
+
+def test_long_fine_runs_are_whole_multiples():
+    # n·dt rounding grows with n: the test is on the ratio.
+    assert SimulationSettings(dt=1e-5, duration=100.0).steps == 10_000_000
+    assert SimulationSettings(dt=2e-5, control_period=2e-5, duration=1000.0,
+                              tau=0.01).steps == 50_000_000
+
+
+def test_size_caps():
+    with pytest.raises(ValueError, match="tau/control_period must be <="):
+        SimulationSettings(tau=1e6)
+    with pytest.raises(ValueError, match="duration/dt must be <="):
+        SimulationSettings(duration=1e12)

@@ -105,6 +105,11 @@ def test_iso_seed_and_class():
     ({"seed": 1.5}, "seed must be an integer >= 0"),
     ({"period": 0.0}, "period must be > 0"),
     ({"n_min": 3.0}, "n_min and n_max"),
+    ({"speed": True}, "speed must be a finite real"),
+    ({"waviness": float("nan")}, "waviness must be a finite real"),
+    ({"waviness": -2.0}, "waviness must be in"),
+    ({"n_max": float("inf")}, "n_max must be a finite real"),
+    ({"speed": 1e6, "period": 1e4}, "harmonics"),
 ])
 def test_iso_rejects(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -120,4 +125,6 @@ def test_make_road():
         make_road("bump", speed=10.0)
     with pytest.raises(ValueError, match="height must be > 0"):
         Bump(height=0.0)
+    with pytest.raises(ValueError, match="height must be a finite real"):
+        Bump(height=True)
     assert math.isclose(Bump().onset, 1.0)

@@ -94,7 +94,8 @@ def delay_mismatch_acceleration(result) -> np.ndarray:
     """The part of z̈_s that the delayed force cancellation leaves: ``θ·[f(t) − f(t − τ)]``.
 
     The plant receives ``u(t − τ)`` and Eq. 12 makes ``u = −f + W/θ̂``, so by Eq. 2b
-    ``z̈_s = θ·[f(t) − f(t − τ)] + θ·W(t − τ)/θ̂(t − τ)``: the first term is what no
+    ``z̈_s = θ·[f(t) − f(t − τ)] + θ·W(t − τ)/θ̂(t − τ)`` (under the hold, ``t − τ`` means
+    the start of the control period whose command is arriving): the first term is what no
     definition of ``e2`` can reach, since ``f(t)`` is driven by the road through the
     suspension deflection. Zero before ``t = τ`` (no command has arrived) and for the
     passive car.
@@ -105,11 +106,13 @@ def delay_mismatch_acceleration(result) -> np.ndarray:
     from workbench.params import delay_steps
     f = suspension_force_function(result.vehicle)(result.z_s, result.zdot_s, result.z_u,
                                                  result.zdot_u)
-    lag = delay_steps(result.settings) * result.settings.steps_per_control
+    # The force held during sample j was commanded at the start of control period
+    # (j // per) − d, from the state sampled there.
+    per = result.settings.steps_per_control
+    source = (np.arange(f.size) // per - delay_steps(result.settings)) * per
+    arrived = source >= 0
     out = np.zeros_like(f)
-    if lag < f.size:
-        out[lag:] = result.vehicle.theta * (f[lag:] - f[:f.size - lag])
-    out[:lag] = 0.0
+    out[arrived] = result.vehicle.theta * (f[arrived] - f[source[arrived]])
     return out
 
 

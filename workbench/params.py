@@ -22,36 +22,42 @@ ValueError: m_s must be > 0 (got -1.0)
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass, fields, replace
 
-__all__ = ["ControllerGains", "SimulationSettings", "Vehicle", "delay_steps"]
+__all__ = ["MAX_DELAY_STEPS", "MAX_STEPS", "ControllerGains", "SimulationSettings",
+           "Vehicle", "delay_steps"]
 
-#: Tolerance, relative to one step, for "is a whole number of steps".
+#: Tolerance on ``value/step`` (relative to the count) for "is a whole number of steps".
 _INTEGER_TOLERANCE = 1e-9
+#: Largest number of RK4 steps in one run, and of control periods in the delay line: a
+#: larger run would not fit the memory of the sample arrays (a few GB).
+MAX_STEPS = 100_000_000
+MAX_DELAY_STEPS = 10_000_000
 
 
 def _require_positive(obj, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be > 0 (got {value!r})")
 
 
 def _require_nonnegative(obj, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
-        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+        if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be >= 0 (got {value!r})")
 
 
 def _as_floats(obj) -> None:
-    # Frozen dataclass: normalise ints (e.g. m_s=324) to floats so JSON and hashing agree.
+    # Frozen dataclass: every field a plain float (numpy numbers and ints included), so
+    # that JSON, hashing and the generated code see one type.
     for field in fields(obj):
         value = getattr(obj, field.name)
-        if isinstance(value, bool):
-            raise ValueError(f"{field.name} must be a number (got {value!r})")
-        if isinstance(value, int):
-            object.__setattr__(obj, field.name, float(value))
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"{field.name} must be a real number (got {value!r})")
+        object.__setattr__(obj, field.name, float(value))
 
 
 class _Parameters:
@@ -189,8 +195,9 @@ class ControllerGains(_Parameters):
 
 
 def _whole_multiple(value: float, step: float) -> int | None:
-    n = round(value / step)
-    if abs(value - n * step) <= _INTEGER_TOLERANCE * step:
+    ratio = value / step
+    n = round(ratio)
+    if abs(ratio - n) <= _INTEGER_TOLERANCE * max(1, n):
         return n
     return None
 
@@ -209,7 +216,8 @@ class SimulationSettings(_Parameters):
         Actuator delay τ [s] (paper: 0.01 s); ``>= 0`` and a whole multiple of the control
         period.
     duration : float
-        Simulated horizon T [s]; a whole multiple of ``dt``.
+        Simulated horizon T [s]; a whole multiple of ``dt``, at most :data:`MAX_STEPS`
+        steps (the delay at most :data:`MAX_DELAY_STEPS` control periods).
     """
 
     dt: float = 1e-4
@@ -238,6 +246,12 @@ class SimulationSettings(_Parameters):
                 f"duration must be a whole multiple (>= 1) of dt={self.dt!r} "
                 f"(got {self.duration!r})"
             )
+        if self.steps > MAX_STEPS:
+            raise ValueError(f"duration/dt must be <= {MAX_STEPS} steps "
+                             f"(got {self.steps})")
+        if delay_steps(self) > MAX_DELAY_STEPS:
+            raise ValueError(f"tau/control_period must be <= {MAX_DELAY_STEPS} periods "
+                             f"(got {delay_steps(self)})")
 
     @property
     def steps(self) -> int:

@@ -27,6 +27,7 @@ Examples
 from __future__ import annotations
 
 import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
@@ -36,6 +37,7 @@ __all__ = [
     "DEFAULT_ISO_DURATION",
     "DEFAULT_ISO_SPEED",
     "ISO_CLASSES",
+    "MAX_HARMONICS",
     "ROAD_NAMES",
     "Bump",
     "IsoRoad",
@@ -96,6 +98,17 @@ class Road(ABC):
         return {"name": self.name}
 
 
+#: Most harmonics an ISO realisation may hold (memory of its evaluation).
+MAX_HARMONICS = 5_000_000
+
+
+def _real(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+            or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite real number (got {value!r})")
+    return float(value)
+
+
 def _check_side(side: str) -> None:
     if side not in ("right", "left"):
         raise ValueError(f"side must be 'right' or 'left' (got {side!r})")
@@ -116,11 +129,12 @@ class Bump(Road):
     smooth: bool = field(default=False, init=False)
 
     def __post_init__(self) -> None:
+        for attr in ("height", "length", "start"):
+            object.__setattr__(self, attr, _real(getattr(self, attr), attr))
         for attr in ("height", "length"):
-            value = getattr(self, attr)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{attr} must be > 0 (got {value!r})")
-        if not (math.isfinite(self.start) and self.start >= 0):
+            if getattr(self, attr) <= 0:
+                raise ValueError(f"{attr} must be > 0 (got {getattr(self, attr)!r})")
+        if self.start < 0:
             raise ValueError(f"start must be >= 0 (got {self.start!r})")
 
     @property
@@ -183,16 +197,24 @@ class IsoRoad(Road):
     def __post_init__(self) -> None:
         if self.road_class not in ISO_CLASSES:
             raise ValueError(f"road_class must be one of A-H (got {self.road_class!r})")
-        if not (math.isfinite(self.speed) and self.speed > 0):
+        for attr in ("speed", "period", "n_min", "n_max", "waviness"):
+            object.__setattr__(self, attr, _real(getattr(self, attr), attr))
+        if not self.speed > 0:
             raise ValueError(f"speed must be > 0 m/s (got {self.speed!r})")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) \
                 or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0 (got {self.seed!r})")
-        if not (math.isfinite(self.period) and self.period > 0):
+        if not self.period > 0:
             raise ValueError(f"period must be > 0 s (got {self.period!r})")
         if not (0 < self.n_min < self.n_max):
             raise ValueError(f"n_min and n_max must satisfy 0 < n_min < n_max "
                              f"(got {self.n_min!r}, {self.n_max!r})")
+        if not 0 < self.waviness <= 10:
+            raise ValueError(f"waviness must be in (0, 10] (got {self.waviness!r})")
+        count = self.n_max * self.speed * self.period - self.n_min * self.speed * self.period
+        if count > MAX_HARMONICS:
+            raise ValueError(f"speed·period·(n_max − n_min) must be <= {MAX_HARMONICS} "
+                             f"harmonics (got {count:.3g}): lower speed or period")
         harmonics = np.arange(math.ceil(self.n_min * self.speed * self.period),
                               math.floor(self.n_max * self.speed * self.period) + 1)
         if harmonics.size == 0:
