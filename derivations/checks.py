@@ -135,6 +135,8 @@ def semidefinite_verdict(expr: sp.Expr, variables, parameter: sp.Symbol | None =
     region = sp.Interval.open(0, sp.oo)
     for minor in principal_minors(m):
         free = minor.free_symbols
+        if free and minor.is_nonnegative:  # by the symbols' assumptions (θ, r > 0, …)
+            continue
         if parameter is not None and parameter in free:
             if free - {parameter}:
                 raise ValueError(f"minor {minor} depends on more than {parameter}")
@@ -170,3 +172,21 @@ def _counterexample(m: sp.Matrix, variables, sample: dict) -> str:
     point = ", ".join(f"{v} = {c:.4g}" for v, c in zip(variables, vector, strict=True))
     given = f" with {sp.sstr(sample)}" if sample else ""
     return f"counterexample at {point}{given}: rhs - lhs = {values[0]:.4g} < 0"
+
+
+def format_table(checks: list[Check], width: int = 100) -> str:
+    """The checks as a plain-text table: id, equations, verdict, condition, reason."""
+    import textwrap
+    lines = [f"{'id':<20} {'eq.':<12} {'verdict':<16} condition / reason", "-" * width]
+    for c in checks:
+        head = f"{c.id:<20} {','.join(c.equations):<12} {c.verdict:<16} "
+        body = (f"[{c.condition}] " if c.condition else "") + c.detail
+        wrapped = textwrap.wrap(body, width - len(head)) or [""]
+        lines.append(head + wrapped[0])
+        lines += [" " * len(head) + more for more in wrapped[1:]]
+    return "\n".join(lines)
+
+
+def main(checks: list[Check]) -> None:
+    """Print a table of ``checks`` (the ``python -m derivations.<group>`` entry)."""
+    print(format_table(checks))

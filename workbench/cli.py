@@ -169,6 +169,22 @@ def _cmd_road(args) -> int:
     return 0
 
 
+def _cmd_derive(args) -> int:
+    import derivations
+    from derivations.checks import Check, format_table
+    document = derivations.run()
+    if args.json:
+        print(json.dumps(document, indent=2))
+        return 0
+    checks = [Check(**c) for c in document["checks"]]
+    print(format_table(checks))
+    counts = {v: sum(c.verdict == v for c in checks)
+              for v in ("holds", "holds-if", "fails", "not-established")}
+    print("\n" + ", ".join(f"{n} {v}" for v, n in counts.items())
+          + f" — {document['seconds']:.1f} s")
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from workbench.report import write_report
     index = write_report(Path(args.out), short=args.short, progress=True)
@@ -208,6 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=float, default=1e-3, help="sample step [s] (default 1e-3)")
     p.add_argument("--out", required=True, help="CSV file to write")
     p.set_defaults(func=_cmd_road)
+
+    p = sub.add_parser("derive", help="symbolic checks of Eqs. 1-19, a verdict per claim")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.set_defaults(func=_cmd_derive)
 
     p = sub.add_parser("reproduce", help="run every study and write the report")
     p.add_argument("--out", default="report", help="report directory (default report/)")

@@ -1,0 +1,323 @@
+"""Eqs. 13-19: the Lyapunov argument, step by step.
+
+Everything is in the error coordinates ``(e1, e2, J = ∫_{t−τ}^{t} u ds, θ̃)`` with
+``Δu = u(t) − u(t−τ)``; ``ė1, ė2`` are the derived closed-loop dynamics of
+:mod:`derivations.control_adaptation`, ``J̇ = Δu`` is sympy's Leibniz rule and θ̃̇ = θ̂̇ the
+model's adaptive law (inside the projection bounds; on them :func:`check_eq11` applies).
+The inequalities are decided exactly as quadratic forms (:mod:`derivations.checks`).
+
+Run: ``python -m derivations.lyapunov``.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from derivations.checks import (
+    Check,
+    identity_verdict,
+    main,
+    quadratic_form_matrix,
+    semidefinite_verdict,
+)
+from derivations.control_adaptation import closed_loop
+from derivations.trajectory import (
+    DELTA_U,
+    E1,
+    E2,
+    FU,
+    THETA_HAT_DOT,
+    THETA_TILDE,
+    J,
+    t,
+)
+from workbench import model as wb
+from workbench.params import ControllerGains
+
+__all__ = [
+    "LAM",
+    "check_eq13",
+    "check_eq14_alpha",
+    "check_eq15a",
+    "check_eq15b",
+    "check_eq16_bound",
+    "check_eq16_identity",
+    "check_eq16_implementable",
+    "check_eq17",
+    "check_eq18",
+    "check_eq19",
+    "check_eq19_solution",
+    "checks",
+    "paper",
+    "v_dot",
+]
+
+#: λ of Eqs. 17-19 (``lambda`` is a Python keyword, so conditions name it ``lam``).
+LAM = sp.Symbol("lam", real=True)
+_V0, _ALPHA = sp.symbols("v0 alpha", real=True)
+#: The adaptation gain, "a positive constant" (below Eq. 11). The model allows r = 0
+#: (adaptation off), for which Eq. 13 is undefined.
+_R = sp.Symbol("r", positive=True)
+#: The workbench's default θ_max, to say what a condition means for a real car.
+_THETA_MAX_DEFAULT = sp.nsimplify(ControllerGains().theta_max)
+
+
+def paper() -> dict[str, sp.Expr]:
+    """The paper's expressions, retyped from Eqs. 13-19 (in the error coordinates)."""
+    theta, k1, k2 = wb.theta, wb.k1, wb.k2
+    return {
+        "V": wb.lyapunov_candidate(E1, E2, J, THETA_TILDE).subs(wb.r, _R),           # 13
+        "15a": (E1 * J, E1**2 + J**2 / 4),                                           # lhs, rhs
+        "15b": (DELTA_U * J, J**2 + DELTA_U**2 / 4),
+        "16-identity": -k1 * E1**2 - k2 * E2**2 - E1 * theta * J + theta * DELTA_U * J,
+        "16-bound": -(k1 - theta) * E1**2 - k2 * E2**2 + 2 * theta * J**2 + DELTA_U**2 / 4,
+        "alpha": DELTA_U**2 / 4,
+        "17": sp.Min(k1 - wb.theta_max, k2, -2 * wb.theta_max, 0, evaluate=False),
+        "19": _ALPHA / (2 * LAM) + (_V0 - _ALPHA / (2 * LAM)) * sp.exp(-2 * LAM * t),
+    }
+
+
+def v_dot(estimate: bool = False) -> sp.Expr:
+    """V̇ of Eq. 13 along the closed loop (inside the projection bounds).
+
+    ``estimate`` uses the implementable e2 (θ̂(t) in Eq. 6) in V and in the dynamics.
+    """
+    v = paper()["V"]
+    e1_dot, e2_dot = closed_loop(estimate)
+    rate = wb.adaptive_rate_raw(E2, FU - wb.suspension_force_f()).subs(wb.r, _R)
+    e2_dot = e2_dot.subs(THETA_HAT_DOT, rate)
+    return sp.expand(sp.diff(v, E1) * e1_dot + sp.diff(v, E2) * e2_dot
+                     + sp.diff(v, J) * DELTA_U + sp.diff(v, THETA_TILDE) * rate)
+
+
+def check_eq13() -> Check:
+    """V of Eq. 13 is positive definite in (e1, e2, J, θ̃)."""
+    m = quadratic_form_matrix(paper()["V"], [E1, E2, J, THETA_TILDE])
+    leading = [m[:k, :k].det() for k in range(1, 5)]
+    ok = all(sp.simplify(d).is_positive for d in leading)
+    text = (r"v = \tfrac12 e_1^2 + \tfrac12 e_2^2 + \tfrac12\theta\Big(\int_{t-\tau}^{t}"
+            r"u\,ds\Big)^2 + \tfrac12 r^{-1}\tilde\theta^2 > 0")
+    return Check("eq13", ["13", "14"], text, "holds" if ok else "fails", None,
+                 f"leading principal minors {sp.sstr(leading)} are positive for θ, r > 0 "
+                 "(Sylvester): v is positive definite, so its sublevel set A of Eq. 14 is "
+                 "a compact ellipsoid" if ok else f"leading minors {sp.sstr(leading)}")
+
+
+def check_eq14_alpha() -> Check:
+    """Eq. 14's claim that on A the delayed increment u(t) − u(t−τ) is bounded."""
+    state_free = wb.control_law().free_symbols & {wb.z_u, wb.zdot_u}
+    text = (r"\text{on } A:\ \|u(t) - u(t-\tau)\| \text{ has a maximum}")
+    return Check(
+        "eq14-alpha", ["14", "16"], text, "not-established", None,
+        f"u(t) of Eq. 12 depends on {sorted(map(str, state_free))} (through f_cs, f_ks), "
+        "which are not coordinates of A = {v <= ζ}; and u(t − τ) is a past value, not a "
+        "function of the present (e1, e2, ∫u, θ̃). So v <= ζ bounds neither u(t) nor "
+        "u(t − τ): a bound on α = ¼Δu² needs a bound on the unsprung-mass (zero) dynamics, "
+        "which the paper does not analyse. Continuity of u gives boundedness on compact "
+        "time intervals only.")
+
+
+def check_eq15a(claim: tuple[sp.Expr, sp.Expr] | None = None) -> Check:
+    """Eq. 15a: e1·∫u ≤ e1² + ¼(∫u)² for all values."""
+    lhs, rhs = paper()["15a"] if claim is None else claim
+    verdict, condition, detail = semidefinite_verdict(rhs - lhs, [E1, J])
+    text = (r"e_1\int_{t-\tau}^{t}u\,ds \le e_1^2 + \tfrac14\Big(\int_{t-\tau}^{t}"
+            r"u\,ds\Big)^2")
+    return Check("eq15a", ["15a"], text, verdict, condition,
+                 detail + "; rhs − lhs = (e1 − J/2)², Eq. 16 needs it with −e1, which holds "
+                 "likewise ((e1 + J/2)² >= 0)" if verdict == "holds" else detail)
+
+
+def check_eq15b(claim: tuple[sp.Expr, sp.Expr] | None = None) -> Check:
+    """Eq. 15b: Δu·∫u ≤ (∫u)² + ¼Δu² for all values."""
+    lhs, rhs = paper()["15b"] if claim is None else claim
+    verdict, condition, detail = semidefinite_verdict(rhs - lhs, [J, DELTA_U])
+    text = (r"(u(t)-u(t-\tau))\int_{t-\tau}^{t}u\,ds \le \Big(\int_{t-\tau}^{t}u\,ds\Big)^2"
+            r" + \tfrac14[u(t)-u(t-\tau)]^2")
+    return Check("eq15b", ["15b"], text, verdict, condition, detail)
+
+
+def check_eq16_identity(claim: sp.Expr | None = None) -> Check:
+    """Eq. 16, first line: V̇ as an identity along the closed loop."""
+    claim = paper()["16-identity"] if claim is None else claim
+    derived = v_dot()
+    text = (r"\dot v = -k_1e_1^2 - k_2e_2^2 - e_1\theta\int_{t-\tau}^{t}u\,ds + "
+            r"\theta[u(t)-u(t-\tau)]\int_{t-\tau}^{t}u\,ds")
+    if identity_verdict(derived - claim):
+        return Check("eq16-identity", ["13", "16"], text, "holds", None,
+                     "V̇ from Eqs. 7-12 (e1·e2 terms cancel, the θ̃ terms cancel by Eq. 11, "
+                     "J̇ = Δu by Leibniz) equals the printed expression; inside the "
+                     "projection bounds (on them V̇ is smaller, see eq11)")
+    return Check("eq16-identity", ["13", "16"], text, "fails", None,
+                 f"derived V̇ − claim = {sp.sstr(sp.factor(derived - claim))}",
+                 correct=sp.latex(sp.Eq(sp.Symbol(r"\dot v"), derived)))
+
+
+def check_eq16_implementable() -> Check:
+    """V̇ for the implementable e2 (θ̂(t) in Eq. 6): the terms the paper's V̇ lacks."""
+    extra = sp.factor_terms(sp.expand(v_dot(estimate=True) - paper()["16-identity"]))
+    text = (r"e_2 = x_2 - x_{2d} + \hat\theta\int u\,ds\ \Rightarrow\ \dot v = "
+            r"-k_1e_1^2 - k_2e_2^2 - e_1\theta\int u\,ds + \theta\Delta u\int u\,ds")
+    if identity_verdict(extra):
+        return Check("eq16-implementable", ["6", "16"], text, "holds", None,
+                     "no extra terms")
+    return Check("eq16-implementable", ["6", "11", "16"], text, "fails", None,
+                 f"with θ̂ in Eq. 6 (what a controller can compute) V̇ gains "
+                 f"{sp.sstr(sp.collect(extra, [THETA_TILDE, J]))} (J = ∫u, Deltau = Δu, "
+                 "thetatilde = θ̂ − θ): sign-indefinite terms in θ̃ that Eq. 11 does not "
+                 "cancel, so the paper's argument does not cover the implementable "
+                 "controller",
+                 correct=sp.latex(sp.Eq(sp.Symbol(r"\dot v"), v_dot(estimate=True))))
+
+
+def check_eq16_bound(claim: sp.Expr | None = None) -> Check:
+    """Eq. 16, second line: the bound on V̇ (via 15a, 15b), as a quadratic form."""
+    bound = paper()["16-bound"] if claim is None else claim
+    verdict, condition, detail = semidefinite_verdict(
+        bound - paper()["16-identity"], [E1, E2, J, DELTA_U], wb.theta,
+        sample={wb.theta: sp.Rational(1, 324)})
+    text = (r"\dot v \le -(k_1-\theta)e_1^2 - k_2e_2^2 + 2\theta\Big(\int_{t-\tau}^{t}u\,ds"
+            r"\Big)^2 + \alpha,\quad \alpha = \tfrac14[u(t)-u(t-\tau)]^2")
+    if verdict == "holds-if":
+        # The route the paper names: 15a (with −e1) on −θe1J and 15b on θΔuJ.
+        _, rhs_a = paper()["15a"]
+        _, rhs_b = paper()["15b"]
+        route = (-wb.k1 * E1**2 - wb.k2 * E2**2 + wb.theta * rhs_a.subs(E1, -E1)
+                 + wb.theta * rhs_b)
+        slack = sp.expand(bound - route)
+        _, route_condition, _ = semidefinite_verdict(slack, [E1, E2, J, DELTA_U], wb.theta)
+        detail += (f"; by 15a and 15b as the paper names them, v̇ <= {sp.sstr(route)}, and "
+                   f"the printed bound exceeds that by {sp.sstr(slack)} (>= 0 when "
+                   f"{route_condition}; θ = 1/m_s <= 1 for any car above 1 kg)")
+    return Check("eq16-bound", ["15a", "15b", "16"], text, verdict, condition, detail,
+                 correct=None)
+
+
+def check_eq17(lam: sp.Expr | None = None) -> Check:
+    """Eq. 17: is λ a positive decay rate, as Eqs. 18-19 use it?"""
+    lam = paper()["17"] if lam is None else lam
+    args = lam.args if isinstance(lam, sp.Min) else (lam,)
+    negative = [a for a in args if a.is_negative]
+    text = r"\lambda = \min\{k_1-\theta_{\max},\ k_2,\ -2\theta_{\max},\ 0\}"
+    if negative:
+        example = negative[0].subs(wb.theta_max, _THETA_MAX_DEFAULT)
+        return Check(
+            "eq17", ["17", "18", "19"], text, "fails", None,
+            f"the set contains {sp.sstr(negative[0])} < 0 (θ_max > 0), so λ <= "
+            f"{sp.sstr(negative[0])} < 0 for every choice of gains: λ is never a decay "
+            f"rate, and −2λv in Eq. 18 is a growth term (at θ_max = {_THETA_MAX_DEFAULT}: "
+            f"λ <= {example})",
+            correct=r"\lambda \le " + sp.latex(negative[0]) + " < 0")
+    return Check("eq17", ["17", "18", "19"], text, "holds-if",
+                 sp.sstr(sp.And(*[sp.Gt(a, 0) for a in args])),
+                 "λ > 0 exactly when every entry of the min is positive")
+
+
+def check_eq18(lam: sp.Expr | None = None) -> Check:
+    """Eq. 18 from Eq. 16: for which λ does v̇ <= −2λv + α follow?"""
+    lam_paper = paper()["17"] if lam is None else lam
+    p = paper()
+    form = -2 * LAM * p["V"] - (p["16-bound"] - p["alpha"])
+    m = quadratic_form_matrix(form, [E1, E2, J, THETA_TILDE])
+    if not m.is_diagonal():
+        raise ValueError("the Eq. 18 form is expected to be diagonal")
+    # Each diagonal coefficient >= 0 is linear in λ: λ <= bound_i.
+    bounds = [sp.solve(sp.Eq(m[i, i], 0), LAM)[0] for i in range(4)]
+    worst = [sp.simplify(b.subs(wb.theta, wb.theta_max)) for b in bounds]  # θ <= θ_max
+    needed = sp.Min(*worst)
+    per_term = ", ".join(f"{name}: λ <= {sp.sstr(b)}"
+                         for name, b in zip(("e1²", "e2²", "(∫u)²", "θ̃²"), worst, strict=True))
+    text = r"\dot v \le -2\lambda v + \alpha"
+    # The paper's λ = min{…}: λ <= b holds iff some entry is <= b.
+    unmet = []
+    for b in worst:
+        holds = [sp.simplify(sp.Le(a, b)) for a in lam_paper.args] \
+            if isinstance(lam_paper, sp.Min) else [sp.simplify(sp.Le(lam_paper, b))]
+        if sp.true in holds:
+            continue
+        unmet.append((b, [h for h in holds if h is not sp.false]))
+    correct = (r"\dot v \le -2\lambda v + \alpha\ \text{ for }\ \lambda \le " +
+               sp.latex(needed) + r"\ (<0)")
+    if not unmet:
+        return Check("eq18", ["16", "17", "18"], text, "holds", None,
+                     f"the given λ satisfies λ <= {sp.sstr(needed)}")
+    conditions = [_weakest_lower_bound(options) for _, options in unmet]
+    condition = sp.And(*conditions)
+    at_default = condition.subs(wb.theta_max, _THETA_MAX_DEFAULT)
+    return Check(
+        "eq18", ["16", "17", "18"], text, "holds-if", sp.sstr(condition),
+        f"every diagonal coefficient of −2λv − (bound − α) must be >= 0 ({per_term}), so "
+        f"Eq. 18 follows for λ <= {sp.sstr(needed)} and only for such λ. The paper's λ "
+        f"meets that only if {sp.sstr(condition)}, i.e. a lightest sprung mass 1/θ_max of "
+        f"at most {sp.sstr(1 / _solve_bound(condition))} kg: at the default θ_max = "
+        f"{_THETA_MAX_DEFAULT} the condition is {bool(at_default)}. Either way λ < 0.",
+        correct=correct)
+
+
+def _solve_bound(condition) -> sp.Expr:
+    """The number L of a condition ``theta_max >= L``."""
+    return sp.solve(sp.Eq(condition.lhs, condition.rhs), wb.theta_max)[0]
+
+
+def _weakest_lower_bound(options) -> sp.Expr:
+    """Of conditions ``θ_max >= L_i`` (L_i may hold k1 > 0), the one implied by the others.
+
+    Each option is solved for θ_max; an option whose bound exceeds another's for every
+    admissible k1 is dropped (θ_max >= k1 + 2 implies θ_max >= 1).
+    """
+    bounds = [sp.solve(sp.Eq(o.lhs, o.rhs), wb.theta_max)[0] for o in options]
+    keep = [i for i, b in enumerate(bounds)
+            if not any(j != i and (b - other).is_positive for j, other in enumerate(bounds))]
+    return sp.Or(*[sp.Ge(wb.theta_max, bounds[i]) for i in keep])
+
+
+def check_eq19_solution(bound: sp.Expr | None = None) -> Check:
+    """Eq. 19 as the solution of the comparison equation ẏ = −2λy + α, y(0) = v(0)."""
+    y = paper()["19"] if bound is None else bound
+    residual = sp.simplify(sp.diff(y, t) - (-2 * LAM * y + _ALPHA))
+    initial = sp.simplify(y.subs(t, 0) - _V0)
+    text = (r"v(t) \le \frac{\alpha}{2\lambda} + \Big(v(0) - \frac{\alpha}{2\lambda}\Big)"
+            r"e^{-2\lambda t}")
+    if residual == 0 and initial == 0:
+        return Check("eq19-solution", ["18", "19"], text, "holds-if", "Ne(lam, 0)",
+                     "solves ẏ = −2λy + α with y(0) = v(0) (sympy), so by the comparison "
+                     "lemma it bounds v for λ ≠ 0 (lam = λ) and a constant α; α = ¼Δu² "
+                     "varies, so α must be read as its supremum, which eq14-alpha finds "
+                     "unestablished")
+    return Check("eq19-solution", ["18", "19"], text, "fails", None,
+                 f"ẏ + 2λy − α = {sp.sstr(residual)}, y(0) − v(0) = {sp.sstr(initial)}",
+                 correct=r"v(t) \le \frac{\alpha}{2\lambda} + \Big(v(0) - "
+                         r"\frac{\alpha}{2\lambda}\Big)e^{-2\lambda t}")
+
+
+def check_eq19(lam_needed: sp.Expr | None = None) -> Check:
+    """Eq. 19's conclusion: e1, e2 and ∫u stay bounded as t → ∞."""
+    y = paper()["19"]
+    # Eq. 18 needs λ <= −2 (check_eq18); at any such λ the bound grows without limit.
+    lam_value = sp.Integer(-2) if lam_needed is None else lam_needed
+    limit = sp.limit(y.subs(LAM, lam_value).subs({_V0: 1, _ALPHA: 1}), t, sp.oo)
+    text = (r"t\to\infty:\ e_1,\ e_2,\ \int_{t-\tau}^{t}u\,ds\ \text{bounded}")
+    if limit.is_finite:
+        return Check("eq19", ["17", "18", "19"], text, "holds-if", "lam > 0",
+                     f"at λ = {lam_value} the bound tends to {limit}")
+    return Check(
+        "eq19", ["14", "17", "18", "19"], text, "not-established", None,
+        f"Eq. 18 follows from Eq. 16 only for λ <= min(k1 − θ_max, k2, −2) < 0 (eq18), and "
+        f"at such λ Eq. 19's bound grows like e^(2|λ|t) (at λ = {lam_value}, v(0) = α = 1 it "
+        f"tends to {limit}); the α it uses is a supremum nobody has shown to exist "
+        "(eq14-alpha). Missing for the stability claim: a v̇ with a negative (∫u)² term "
+        "(e.g. a Lyapunov-Krasovskii functional with ∫_{t−τ}^{t}∫_s^t u² dr ds), a bound of "
+        "u(t) − u(t−τ) by the state including the unsprung mass, and an analysis that "
+        "covers θ̂ in Eq. 6 (eq16-implementable).")
+
+
+def checks() -> list[Check]:
+    """Every check of this group."""
+    return [check_eq13(), check_eq14_alpha(), check_eq15a(), check_eq15b(),
+            check_eq16_identity(), check_eq16_implementable(), check_eq16_bound(),
+            check_eq17(), check_eq18(), check_eq19_solution(), check_eq19()]
+
+
+if __name__ == "__main__":
+    main(checks())
+
