@@ -90,9 +90,10 @@ def v_dot(estimate: bool = False) -> sp.Expr:
                      + sp.diff(v, J) * DELTA_U + sp.diff(v, THETA_TILDE) * rate)
 
 
-def check_eq13() -> Check:
+def check_eq13(v: sp.Expr | None = None) -> Check:
     """V of Eq. 13 is positive definite in (e1, e2, J, θ̃)."""
-    m = quadratic_form_matrix(paper()["V"], [E1, E2, J, THETA_TILDE])
+    v = paper()["V"] if v is None else v
+    m = quadratic_form_matrix(v, [E1, E2, J, THETA_TILDE])
     leading = [m[:k, :k].det() for k in range(1, 5)]
     ok = all(sp.simplify(d).is_positive for d in leading)
     text = (r"v = \tfrac12 e_1^2 + \tfrac12 e_2^2 + \tfrac12\theta\Big(\int_{t-\tau}^{t}"
@@ -241,6 +242,12 @@ def check_eq18(lam: sp.Expr | None = None) -> Check:
     if not unmet:
         return Check("eq18", ["16", "17", "18"], text, "holds", None,
                      f"the given λ satisfies λ <= {sp.sstr(needed)}")
+    impossible = [b for b, options in unmet if not options]
+    if impossible:
+        return Check("eq18", ["16", "17", "18"], text, "fails", None,
+                     f"the given λ = {sp.sstr(lam_paper)} can never satisfy λ <= "
+                     f"{sp.sstr(impossible[0])}; Eq. 18 needs λ <= {sp.sstr(needed)}",
+                     correct=correct)
     conditions = [_weakest_lower_bound(options) for _, options in unmet]
     condition = sp.And(*conditions)
     at_default = condition.subs(wb.theta_max, _THETA_MAX_DEFAULT)

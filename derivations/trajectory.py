@@ -87,20 +87,6 @@ def time_derivative(expr_t: sp.Expr) -> sp.Expr:
     return sp.diff(expr_t, t).doit().xreplace(plant)
 
 
-def to_symbols(expr_t: sp.Expr) -> sp.Expr:
-    """Back from functions of time to the model's plain symbols (where possible)."""
-    x1r = _x1r_t(t)
-    inverse = {v: k for k, v in state_functions().items()}
-    inverse.update({sp.diff(x1r, t, 2): model.x1r_ddot, sp.diff(x1r, t): model.x1r_dot,
-                    x1r: model.x1r, compensation_integral(): model.I,
-                    u_t(t - TAU): model.u_delayed, u_t(t): model.u})
-    # Replace derivatives first (longest first), then the functions themselves.
-    out = expr_t
-    for key in sorted(inverse, key=sp.count_ops, reverse=True):
-        out = out.subs(key, inverse[key])
-    return out
-
-
 # --- Error coordinates ----------------------------------------------------------------------
 
 #: Symbols of the error coordinates: e1, e2, J = ∫_{t−τ}^{t} u ds, θ̃ = θ̂ − θ, and the

@@ -16,13 +16,15 @@ def test_reproduce_short_writes_complete_report(tmp_path, capsys):
     names = {p.name for p in out.iterdir()}
     assert names == {"index.html", "table3.md", "table3.csv", "table3.json",
                      "fig4a.png", "fig4b.png", "fig4c.png", "fig4d.png",
-                     "01_time_domain.html"}
+                     "01_time_domain.html", "02_derivations.html", "derive.json"}
     index = (out / "index.html").read_text()
     for name in names - {"index.html"}:
         assert name in index
     assert len(json.loads((out / "table3.json").read_text())["cells"]) == 6
     html = (out / "01_time_domain.html").read_text()
     assert "Short mode" in html and "Traceback" not in html
+    derivation_html = (out / "02_derivations.html").read_text()
+    assert "eq16-bound" in derivation_html and "not-established" in derivation_html
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 

@@ -1,7 +1,8 @@
 """The verification report written by ``workbench reproduce``.
 
-A report directory holds Table 3 (Markdown, CSV, JSON), Fig. 4 a-d (PNG), every notebook
-of ``notebooks/`` executed to HTML, and an ``index.html`` linking all of it. It is built in
+A report directory holds Table 3 (Markdown, CSV, JSON), Fig. 4 a-d (PNG), the verdicts of
+the symbolic verification (``derive.json``), every notebook of ``notebooks/`` executed to
+HTML, and an ``index.html`` linking all of it. It is built in
 a temporary sibling directory and moved into place only when complete: a failed run
 leaves the previous report (or nothing) behind, never half a report.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import html
+import json
 import os
 import shutil
 import tempfile
@@ -20,7 +22,8 @@ from pathlib import Path
 __all__ = ["NOTEBOOKS", "SHORT_ENV", "execute_notebook", "notebook_path", "write_report"]
 
 #: Notebooks of the report, in order, with their titles.
-NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4"}
+NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
+             "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19"}
 #: Environment variable that puts notebooks in short mode (short horizons, for tests).
 SHORT_ENV = "WORKBENCH_SHORT"
 
@@ -121,7 +124,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
     umask = os.umask(0)
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp's 0700 would make the report private
-    stages = ["Table 3", "Fig. 4", *NOTEBOOKS, "index"]
+    stages = ["Table 3", "Fig. 4", "derivations", *NOTEBOOKS, "index"]
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
     try:
         bar.set_postfix_str("Table 3 (6 simulations)")
@@ -144,17 +147,27 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
             entries.append((f"fig4{panel}.png", f"Fig. 4{title[1:]}"))
         bar.update()
 
+        bar.set_postfix_str("symbolic verification")
+        import derivations
+        derived = derivations.run()
+        (tmp / "derive.json").write_text(json.dumps(derived, indent=2))
+        entries.append(("derive.json", "Symbolic verification: verdicts (JSON)"))
+        bar.update()
+
         for name, title in NOTEBOOKS.items():
             bar.set_postfix_str(f"notebook {name}")
             executed = execute_notebook(name, tmp, short=short)
             html_name = name.replace(".ipynb", ".html")
             (tmp / html_name).write_text(_notebook_html(executed))
-            entries.insert(0, (html_name, title))
+            entries.insert(list(NOTEBOOKS).index(name), (html_name, title))
             bar.update()
 
         bar.set_postfix_str("index")
         index = tmp / "index.html"
-        index.write_text(_index_html(entries, table.findings(),
+        verdicts = [f"Eq. {', '.join(c['equations'])} ({c['id']}): {c['verdict']}"
+                    + (f" if {c['condition']}" if c["condition"] else "")
+                    for c in derived["checks"]]
+        index.write_text(_index_html(entries, table.findings() + verdicts,
                                      time.perf_counter() - started))
         bar.update()
         # Swap in the complete report.
