@@ -93,7 +93,7 @@ def quadratic_form_matrix(expr: sp.Expr, variables) -> sp.Matrix:
     """
     variables = list(variables)
     poly = sp.Poly(sp.expand(expr), *variables)
-    if any(sum(monomial) != 2 for monomial in poly.monoms()):
+    if not poly.is_zero and any(sum(monomial) != 2 for monomial in poly.monoms()):
         raise ValueError("not a homogeneous quadratic form in the given variables")
     n = len(variables)
     m = sp.zeros(n, n)
@@ -131,6 +131,8 @@ def semidefinite_verdict(expr: sp.Expr, variables, parameter: sp.Symbol | None =
         ``("holds", None, …)``, ``("holds-if", "<sympy condition>", …)`` or
         ``("fails", None, "<counterexample>")``.
     """
+    if parameter is not None and not parameter.is_positive:
+        raise ValueError(f"parameter {parameter} must be declared positive")
     m = quadratic_form_matrix(expr, variables)
     region = sp.Interval.open(0, sp.oo)
     for minor in principal_minors(m):
@@ -166,7 +168,8 @@ def semidefinite_verdict(expr: sp.Expr, variables, parameter: sp.Symbol | None =
 def _counterexample(m: sp.Matrix, variables, sample: dict) -> str:
     numeric = m.subs(sample)
     if numeric.free_symbols:
-        return f"the form's matrix {sp.sstr(m.tolist())} is indefinite"
+        return (f"the form's matrix {sp.sstr(m.tolist())} has a negative principal minor "
+                "for every admissible parameter value: not positive semidefinite")
     values, vectors = np.linalg.eigh(np.array(numeric.evalf(), dtype=float))
     vector = vectors[:, 0]
     point = ", ".join(f"{v} = {c:.4g}" for v, c in zip(variables, vector, strict=True))

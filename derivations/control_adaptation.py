@@ -123,12 +123,13 @@ def check_eq11(law: sp.Expr | None = None) -> Check:
         return Check("eq11", ["10", "11"], text, "fails", None,
                      f"at the bounds V̇ keeps {sp.sstr(at_max)} and {sp.sstr(at_min)}")
     return Check(
-        "eq11", ["3", "10", "11"], text, "holds-if",
-        "(theta_min <= theta) & (theta <= theta_max)",
+        "eq11", ["3", "10", "11"], text, "holds", None,
         "inside the bounds the law cancels the θ̃·e2·(f + u) term of V̇ exactly; on a bound "
         "with the rate pointing out the model's law stops (θ̂̇ = 0) and V̇ keeps "
-        "−θ̃·e2·(f + u), which is ≤ 0 exactly when the true θ lies in [θ_min, θ_max] "
-        "(Eq. 3)")
+        "−θ̃·e2·(f + u), which is <= 0 exactly when the true θ lies in [θ_min, θ_max] — "
+        "the paper's own hypothesis (Eq. 3), hence 'holds'. Also needed, and given by the "
+        "projection: θ̂(0) in [θ_min, θ_max] so that 1/θ̂ in Eq. 12 exists; the switching "
+        "law has solutions in the Filippov sense.")
 
 
 def checks() -> list[Check]:

@@ -123,14 +123,16 @@ def check_eq6_implementable() -> Check:
     pretty = sp.collect(sp.expand(extra.subs(sp.Derivative(theta_hat_t(t), t), rate)
                                   .subs(theta_hat_t(t), wb.theta + theta_tilde)),
                         [compensation_integral(), theta_tilde])
-    text = (r"e_2 = x_2 - x_{2d} + \hat\theta\int_{t-\tau}^{t}u(s)\,ds\ \Rightarrow\ "
-            r"\dot e_2 = \theta[f(z,t) + u(t)] - \dot x_{2d}")
+    text = (r"\text{(workbench)}\ e_2 = x_2 - x_{2d} + \hat\theta\int_{t-\tau}^{t}u(s)\,ds"
+            r"\ \Rightarrow\ \dot e_2 = \theta[f(z,t) + u(t)] - \dot x_{2d}")
     if identity_verdict(extra):
         return Check("eq6-implementable", ["6", "8"], text, "holds", None,
                      "no extra terms with θ̂(t) in Eq. 6")
     return Check(
-        "eq6-implementable", ["6", "8"], text, "fails", None,
-        "Eq. 6 needs the unknown θ; a controller must use θ̂(t). Then ė2 = θ[f + u(t)] "
+        "eq6-implementable", ["6", "8"], text, "not-established", None,
+        "the workbench's question, not a claim of the paper: the paper's analysis does not "
+        "cover an implementable controller. Eq. 6 needs the unknown θ; a controller must "
+        "use θ̂(t). Then ė2 = θ[f + u(t)] "
         f"− ẋ2d + ({sp.sstr(pretty)}) with θ̃ = θ̂ − θ: the delayed force no longer "
         "cancels unless θ̂ = θ, and the adaptation rate enters ė2.",
         correct=sp.latex(sp.Eq(sp.Symbol(r"\dot e_2"), sp.Symbol(r"\theta[f + u(t)] - "

@@ -17,6 +17,7 @@ from derivations.checks import (
     Check,
     identity_verdict,
     main,
+    principal_minors,
     quadratic_form_matrix,
     semidefinite_verdict,
 )
@@ -45,6 +46,7 @@ __all__ = [
     "check_eq16_implementable",
     "check_eq17",
     "check_eq18",
+    "check_eq18_from_bound",
     "check_eq19",
     "check_eq19_solution",
     "checks",
@@ -157,13 +159,15 @@ def check_eq16_identity(claim: sp.Expr | None = None) -> Check:
 def check_eq16_implementable() -> Check:
     """V̇ for the implementable e2 (θ̂(t) in Eq. 6): the terms the paper's V̇ lacks."""
     extra = sp.factor_terms(sp.expand(v_dot(estimate=True) - paper()["16-identity"]))
-    text = (r"e_2 = x_2 - x_{2d} + \hat\theta\int u\,ds\ \Rightarrow\ \dot v = "
-            r"-k_1e_1^2 - k_2e_2^2 - e_1\theta\int u\,ds + \theta\Delta u\int u\,ds")
+    text = (r"\text{(workbench)}\ e_2 = x_2 - x_{2d} + \hat\theta\int u\,ds\ \Rightarrow\ "
+            r"\dot v = -k_1e_1^2 - k_2e_2^2 - e_1\theta\int u\,ds + \theta\Delta u\int u\,ds")
     if identity_verdict(extra):
         return Check("eq16-implementable", ["6", "16"], text, "holds", None,
                      "no extra terms")
-    return Check("eq16-implementable", ["6", "11", "16"], text, "fails", None,
-                 f"with θ̂ in Eq. 6 (what a controller can compute) V̇ gains "
+    return Check("eq16-implementable", ["6", "11", "16"], text, "not-established", None,
+                 "the workbench's question, not a claim of the paper: the paper's argument "
+                 "uses the unknown θ inside e2 (Eq. 6, hence Eq. 12). "
+                 f"With θ̂ in Eq. 6 (what a controller can compute) V̇ gains "
                  f"{sp.sstr(sp.collect(extra, [THETA_TILDE, J]))} (J = ∫u, Deltau = Δu, "
                  "thetatilde = θ̂ − θ): sign-indefinite terms in θ̃ that Eq. 11 does not "
                  "cancel, so the paper's argument does not cover the implementable "
@@ -201,21 +205,121 @@ def check_eq17(lam: sp.Expr | None = None) -> Check:
     negative = [a for a in args if a.is_negative]
     text = r"\lambda = \min\{k_1-\theta_{\max},\ k_2,\ -2\theta_{\max},\ 0\}"
     if negative:
-        example = negative[0].subs(wb.theta_max, _THETA_MAX_DEFAULT)
+        value = sp.Min(*args)  # sympy orders the entries by the symbols' signs
+        example = value.subs(wb.theta_max, _THETA_MAX_DEFAULT)
         return Check(
             "eq17", ["17", "18", "19"], text, "fails", None,
-            f"the set contains {sp.sstr(negative[0])} < 0 (θ_max > 0), so λ <= "
-            f"{sp.sstr(negative[0])} < 0 for every choice of gains: λ is never a decay "
-            f"rate, and −2λv in Eq. 18 is a growth term (at θ_max = {_THETA_MAX_DEFAULT}: "
-            f"λ <= {example})",
-            correct=r"\lambda \le " + sp.latex(negative[0]) + " < 0")
+            f"the set contains {sp.sstr(negative[0])} < 0 (θ_max > 0), so λ < 0 for every "
+            f"choice of gains; with k1, k2 > 0 the minimum is exactly λ = {sp.sstr(value)} "
+            f"(the entry 0 alone already forces λ <= 0). λ is never a decay rate, and −2λv in "
+            f"Eq. 18 is a growth term (at θ_max = {_THETA_MAX_DEFAULT}: λ = {example})",
+            correct=r"\lambda = " + sp.latex(value) + " < 0")
     return Check("eq17", ["17", "18", "19"], text, "holds-if",
                  sp.sstr(sp.And(*[sp.Gt(a, 0) for a in args])),
                  "λ > 0 exactly when every entry of the min is positive")
 
 
+def _nonnegative_for_all_theta(minors) -> list[sp.Expr] | None:
+    """Conditions on the gains under which every minor is >= 0 for all θ in (0, θ_max].
+
+    Each minor is factored; positive factors and even powers are dropped. What remains
+    must be linear in θ (Eq. 3 allows any θ <= θ_max): its worst case is θ = θ_max when it
+    decreases with θ and θ → 0 when it increases. Returns ``None`` when some minor is
+    negative whatever the gains.
+    """
+    theta, conditions = wb.theta, []
+    for minor in minors:
+        minor = sp.factor(minor)
+        if minor.is_nonnegative:
+            continue
+        numerator, _ = sp.fraction(minor)  # denominators are products of r, numbers
+        coefficient, factors = sp.factor_list(numerator)
+        sign = 1 if coefficient > 0 else -1
+        rest = sp.Integer(sign)
+        for factor, power in factors:
+            if factor.is_positive or power % 2 == 0:
+                continue
+            rest *= factor**power
+        if rest.is_number:
+            if rest < 0:
+                return None
+            continue
+        slope = sp.diff(rest, theta)
+        if sp.diff(slope, theta) != 0:
+            raise ValueError(f"minor not linear in theta: {rest}")
+        worst = rest.subs(theta, wb.theta_max if slope.is_negative else 0)
+        worst = sp.factor(worst)
+        kept = sp.Integer(1)
+        for factor, power in sp.factor_list(worst)[1]:
+            if not (factor.is_positive or power % 2 == 0):
+                kept *= factor**power
+        if sp.factor_list(worst)[0] < 0:
+            kept = -kept
+        if kept.is_number:
+            if kept < 0:
+                return None
+            continue
+        conditions.append(sp.Ge(kept, 0))
+    return _strongest(conditions)
+
+
+def _strongest(conditions: list[sp.Expr]) -> list[sp.Expr]:
+    """Of conditions linear in k1 (``k1 >= L_i``), keep those no other one implies."""
+    bounds, other = [], []
+    for c in conditions:
+        expr = c.lhs - c.rhs
+        if wb.k1 in expr.free_symbols and sp.diff(expr, wb.k1).is_positive \
+                and sp.diff(expr, wb.k1, 2) == 0:
+            bounds.append(sp.solve(sp.Eq(expr, 0), wb.k1)[0])
+        else:
+            other.append(c)
+    keep = [b for i, b in enumerate(bounds)
+            if not any(j != i and (other_b - b).is_positive
+                       for j, other_b in enumerate(bounds))]
+    return [sp.Ge(wb.k1, b) for b in dict.fromkeys(keep)] + other
+
+
 def check_eq18(lam: sp.Expr | None = None) -> Check:
-    """Eq. 18 from Eq. 16: for which λ does v̇ <= −2λv + α follow?"""
+    """Eq. 18 from Eq. 16's identity: does v̇ <= −2λv + α hold with λ of Eq. 17?
+
+    With v̇ the exact expression of Eq. 16 (first line) and α = ¼Δu², the claim is that the
+    quadratic form −2λv + α − v̇ in (e1, e2, ∫u, θ̃, Δu) is positive semidefinite, for
+    every θ in (0, θ_max].
+    """
+    lam = paper()["17"] if lam is None else lam
+    p = paper()
+    lam_value = sp.Min(*lam.args) if isinstance(lam, sp.Min) else lam  # evaluated
+    form = -2 * lam_value * p["V"] + p["alpha"] - p["16-identity"]
+    m = quadratic_form_matrix(form, [E1, E2, J, THETA_TILDE, DELTA_U])
+    conditions = _nonnegative_for_all_theta(principal_minors(m))
+    text = r"\dot v \le -2\lambda v + \alpha"
+    if conditions is None:
+        return Check("eq18", ["16", "17", "18"], text, "fails", None,
+                     f"with λ = {sp.sstr(lam_value)} a principal minor of −2λv + α − v̇ is "
+                     "negative for every choice of gains",
+                     correct=r"\lambda \le \min\{k_2,\,-\theta_{\max}\}\ \text{and}\ "
+                             r"(k_1-\lambda)(-\lambda-\theta) \ge \theta/4")
+    if not conditions:
+        return Check("eq18", ["16", "17", "18"], text, "holds", None,
+                     f"with λ = {sp.sstr(lam_value)} −2λv + α − v̇ is positive semidefinite "
+                     "for every admissible value")
+    condition = sp.And(*conditions)
+    defaults = ControllerGains()
+    at_default = bool(condition.subs({wb.theta_max: _THETA_MAX_DEFAULT,
+                                      wb.k1: sp.nsimplify(defaults.k1)}))
+    return Check(
+        "eq18", ["16", "17", "18"], text, "holds-if", sp.sstr(condition),
+        f"the paper's λ is {sp.sstr(lam_value)} (eq17). From the exact v̇ (Eq. 16, first "
+        f"line), −2λv + α − v̇ is positive semidefinite for all θ in (0, θ_max] exactly when "
+        f"{sp.sstr(condition)} (all principal minors >= 0, worst case θ = θ_max); at the "
+        f"default gains (k1 = {defaults.k1:g}, θ_max = {_THETA_MAX_DEFAULT}) that is "
+        f"{at_default}. So Eq. 18 can hold, but only with λ <= 0: it bounds growth, not decay "
+        "(eq19). Through the printed bound instead of the identity it needs more "
+        "(eq18-from-bound).")
+
+
+def check_eq18_from_bound(lam: sp.Expr | None = None) -> Check:
+    """Eq. 18 from Eq. 16's printed bound: for which λ does v̇ <= −2λv + α follow?"""
     lam_paper = paper()["17"] if lam is None else lam
     p = paper()
     form = -2 * LAM * p["V"] - (p["16-bound"] - p["alpha"])
@@ -228,7 +332,8 @@ def check_eq18(lam: sp.Expr | None = None) -> Check:
     needed = sp.Min(*worst)
     per_term = ", ".join(f"{name}: λ <= {sp.sstr(b)}"
                          for name, b in zip(("e1²", "e2²", "(∫u)²", "θ̃²"), worst, strict=True))
-    text = r"\dot v \le -2\lambda v + \alpha"
+    text = (r"\dot v \le -(k_1-\theta)e_1^2 - k_2e_2^2 + 2\theta\Big(\int u\Big)^2 + \alpha"
+            r"\ \Rightarrow\ \dot v \le -2\lambda v + \alpha")
     # The paper's λ = min{…}: λ <= b holds iff some entry is <= b.
     unmet = []
     for b in worst:
@@ -240,24 +345,24 @@ def check_eq18(lam: sp.Expr | None = None) -> Check:
     correct = (r"\dot v \le -2\lambda v + \alpha\ \text{ for }\ \lambda \le " +
                sp.latex(needed) + r"\ (<0)")
     if not unmet:
-        return Check("eq18", ["16", "17", "18"], text, "holds", None,
+        return Check("eq18-from-bound", ["16", "17", "18"], text, "holds", None,
                      f"the given λ satisfies λ <= {sp.sstr(needed)}")
     impossible = [b for b, options in unmet if not options]
     if impossible:
-        return Check("eq18", ["16", "17", "18"], text, "fails", None,
+        return Check("eq18-from-bound", ["16", "17", "18"], text, "fails", None,
                      f"the given λ = {sp.sstr(lam_paper)} can never satisfy λ <= "
-                     f"{sp.sstr(impossible[0])}; Eq. 18 needs λ <= {sp.sstr(needed)}",
+                     f"{sp.sstr(impossible[0])}; this route needs λ <= {sp.sstr(needed)}",
                      correct=correct)
     conditions = [_weakest_lower_bound(options) for _, options in unmet]
     condition = sp.And(*conditions)
     at_default = condition.subs(wb.theta_max, _THETA_MAX_DEFAULT)
     return Check(
-        "eq18", ["16", "17", "18"], text, "holds-if", sp.sstr(condition),
+        "eq18-from-bound", ["16", "17", "18"], text, "holds-if", sp.sstr(condition),
         f"every diagonal coefficient of −2λv − (bound − α) must be >= 0 ({per_term}), so "
-        f"Eq. 18 follows for λ <= {sp.sstr(needed)} and only for such λ. The paper's λ "
-        f"meets that only if {sp.sstr(condition)}, i.e. a lightest sprung mass 1/θ_max of "
-        f"at most {sp.sstr(1 / _solve_bound(condition))} kg: at the default θ_max = "
-        f"{_THETA_MAX_DEFAULT} the condition is {bool(at_default)}. Either way λ < 0.",
+        f"from the printed bound Eq. 18 follows for λ <= {sp.sstr(needed)} and only for such "
+        f"λ. The paper's λ meets that only if {sp.sstr(condition)}, i.e. a lightest sprung "
+        f"mass 1/θ_max of at most {sp.sstr(1 / _solve_bound(condition))} kg: at the default "
+        f"θ_max = {_THETA_MAX_DEFAULT} the condition is {bool(at_default)}. Either way λ < 0.",
         correct=correct)
 
 
@@ -297,32 +402,37 @@ def check_eq19_solution(bound: sp.Expr | None = None) -> Check:
                          r"\frac{\alpha}{2\lambda}\Big)e^{-2\lambda t}")
 
 
-def check_eq19(lam_needed: sp.Expr | None = None) -> Check:
+def check_eq19(lam: sp.Expr | None = None) -> Check:
     """Eq. 19's conclusion: e1, e2 and ∫u stay bounded as t → ∞."""
-    y = paper()["19"]
-    # Eq. 18 needs λ <= −2 (check_eq18); at any such λ the bound grows without limit.
-    lam_value = sp.Integer(-2) if lam_needed is None else lam_needed
-    limit = sp.limit(y.subs(LAM, lam_value).subs({_V0: 1, _ALPHA: 1}), t, sp.oo)
+    p = paper()
+    lam = sp.Min(*p["17"].args) if lam is None else lam  # the paper's λ, evaluated
+    limit = sp.limit(p["19"].subs(LAM, lam).subs({_V0: 1, _ALPHA: 1}), t, sp.oo)
     text = (r"t\to\infty:\ e_1,\ e_2,\ \int_{t-\tau}^{t}u\,ds\ \text{bounded}")
     if limit.is_finite:
         return Check("eq19", ["17", "18", "19"], text, "holds-if", "lam > 0",
-                     f"at λ = {lam_value} the bound tends to {limit}")
+                     f"at λ = {sp.sstr(lam)} the bound tends to {limit}")
+    # No positive λ can satisfy Eq. 18: at e1 = e2 = θ̃ = Δu = 0, J ≠ 0, v̇ = α = 0 while
+    # −2λv = −λθJ² < 0.
+    point = {E1: 0, E2: 0, THETA_TILDE: 0, DELTA_U: 0}
+    gap = sp.factor((-2 * LAM * p["V"] + p["alpha"] - p["16-identity"]).subs(point))
     return Check(
         "eq19", ["14", "17", "18", "19"], text, "not-established", None,
-        f"Eq. 18 follows from Eq. 16 only for λ <= min(k1 − θ_max, k2, −2) < 0 (eq18), and "
-        f"at such λ Eq. 19's bound grows like e^(2|λ|t) (at λ = {lam_value}, v(0) = α = 1 it "
-        f"tends to {limit}); the α it uses is a supremum nobody has shown to exist "
-        "(eq14-alpha). Missing for the stability claim: a v̇ with a negative (∫u)² term "
-        "(e.g. a Lyapunov-Krasovskii functional with ∫_{t−τ}^{t}∫_s^t u² dr ds), a bound of "
-        "u(t) − u(t−τ) by the state including the unsprung mass, and an analysis that "
-        "covers θ̂ in Eq. 6 (eq16-implementable).")
+        f"no λ > 0 can satisfy Eq. 18: at e1 = e2 = θ̃ = Δu = 0 with ∫u = J ≠ 0, v̇ = α = 0 "
+        f"but −2λv + α − v̇ = {sp.sstr(gap)}, negative for λ > 0; so Eq. 18 holds at best "
+        f"with λ <= 0 (eq18), and Eq. 19's bound then grows: at the paper's λ = "
+        f"{sp.sstr(lam)}, with v(0) = α = 1, it tends to {limit} as t → ∞. The α it uses is a "
+        "supremum nobody has shown to exist (eq14-alpha). Missing for the stability claim: "
+        "a v̇ with a negative (∫u)² term (e.g. a Lyapunov-Krasovskii functional with "
+        "∫_{t−τ}^{t}∫_s^t u² dr ds), a bound of u(t) − u(t−τ) by the state including the "
+        "unsprung mass, and an analysis that covers θ̂ in Eq. 6 (eq16-implementable).")
 
 
 def checks() -> list[Check]:
     """Every check of this group."""
     return [check_eq13(), check_eq14_alpha(), check_eq15a(), check_eq15b(),
             check_eq16_identity(), check_eq16_implementable(), check_eq16_bound(),
-            check_eq17(), check_eq18(), check_eq19_solution(), check_eq19()]
+            check_eq17(), check_eq18(), check_eq18_from_bound(), check_eq19_solution(),
+            check_eq19()]
 
 
 if __name__ == "__main__":

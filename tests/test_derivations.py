@@ -18,11 +18,12 @@ from workbench.cli import main
 
 EXPECTED = {
     "eq2": "holds", "eq1a-transcription": "fails", "eq8-leibniz": "holds", "eq7": "holds",
-    "eq8": "holds", "eq6-implementable": "fails", "eq9": "holds", "eq12": "holds",
-    "eq11": "holds-if", "eq13": "holds", "eq14-alpha": "not-established",
+    "eq8": "holds", "eq6-implementable": "not-established", "eq9": "holds", "eq12": "holds",
+    "eq11": "holds", "eq13": "holds", "eq14-alpha": "not-established",
     "eq15a": "holds", "eq15b": "holds", "eq16-identity": "holds",
-    "eq16-implementable": "fails", "eq16-bound": "holds-if", "eq17": "fails",
-    "eq18": "holds-if", "eq19-solution": "holds-if", "eq19": "not-established",
+    "eq16-implementable": "not-established", "eq16-bound": "holds-if", "eq17": "fails",
+    "eq18": "holds-if", "eq18-from-bound": "holds-if", "eq19-solution": "holds-if",
+    "eq19": "not-established",
 }
 REQUIRED = {"eq2", "eq7", "eq8", "eq11", "eq12", "eq15a", "eq15b", "eq16-identity",
             "eq16-bound", "eq17", "eq18", "eq19"}
@@ -43,9 +44,9 @@ def test_conditions_are_exact_and_parsable(document):
     by_id = {c["id"]: c for c in document["checks"]}
     theta, theta_max = sp.Symbol("theta"), sp.Symbol("theta_max")
     assert sp.sympify(by_id["eq16-bound"]["condition"]) == (theta <= sp.Rational(7, 4))
-    assert sp.sympify(by_id["eq18"]["condition"]) == (theta_max >= 1)
-    assert sp.sympify(by_id["eq11"]["condition"]) == sp.And(
-        sp.Symbol("theta_min") <= theta, theta <= theta_max)
+    k1 = sp.Symbol("k1")
+    assert sp.sympify(by_id["eq18"]["condition"]) == (k1 >= sp.Rational(1, 4) - 2 * theta_max)
+    assert sp.sympify(by_id["eq18-from-bound"]["condition"]) == (theta_max >= 1)
     for c in document["checks"]:
         assert (c["condition"] is not None) == (c["verdict"] == "holds-if")
 
@@ -58,6 +59,20 @@ def test_eq16_bound_condition_is_sharp():
     for value, sign in ((1.74, 1), (1.76, -1)):
         smallest = np.linalg.eigvalsh(np.array(m.subs(wb.theta, value), dtype=float))[0]
         assert np.sign(smallest) == sign or (sign == 1 and smallest > -1e-12)
+
+
+def test_eq18_condition_is_sharp_numerically():
+    # −2λv + α − v̇ with the paper's λ = −2θ_max: PSD for all θ <= θ_max iff
+    # k1 + 2θ_max >= 1/4. Check the smallest eigenvalue either side, at θ = θ_max.
+    from derivations.checks import quadratic_form_matrix
+    p = ly.paper()
+    form = (-2 * (-2 * wb.theta_max) * p["V"] + p["alpha"] - p["16-identity"])
+    m = quadratic_form_matrix(form, [E1, E2, J, THETA_TILDE, DELTA_U])
+    r = next(s for s in m.free_symbols if s.name == "r")
+    for k1, sign in ((0.25 - 2 * 0.01 + 0.02, 1), (0.25 - 2 * 0.01 - 0.02, -1)):
+        values = {wb.k1: k1, wb.k2: 5.0, wb.theta_max: 0.01, wb.theta: 0.01, r: 1e-5}
+        smallest = np.linalg.eigvalsh(np.array(m.subs(values), dtype=float))[0]
+        assert np.sign(smallest) == sign, (k1, smallest)
 
 
 def test_json_command(capsys):
@@ -99,6 +114,12 @@ def test_eq9_and_eq12_wrong_sign():
     assert ca.check_eq12(-wb.k2 * E2 + E1 - THETA_TILDE * FU).verdict == "fails"
 
 
+def test_semidefinite_verdict_refuses_unsigned_parameter():
+    x, y, a = sp.symbols("x y a")
+    with pytest.raises(ValueError, match="must be declared positive"):
+        semidefinite_verdict((a**2 - 1) * x**2 + y**2, [x, y], a)
+
+
 def test_eq11_wrong_law():
     assert ca.check_eq11(-wb.r * E2 * FU).verdict == "fails"
     assert ca.check_eq11(2 * wb.r * E2 * FU).verdict == "fails"
@@ -123,8 +144,10 @@ def test_eq16_identity_and_bound_wrong_sign():
 
 def test_eq17_eq18_on_corrected_lambda():
     good = sp.Min(wb.k1 - wb.theta_max, wb.k2, -2)
-    assert ly.check_eq18(good).verdict == "holds"
-    assert ly.check_eq18(wb.k2 + 1).verdict == "fails"
+    assert ly.check_eq18_from_bound(good).verdict == "holds"
+    assert ly.check_eq18_from_bound(wb.k2 + 1).verdict == "fails"
+    assert ly.check_eq18(wb.k2 + 1).verdict == "fails"      # e2² coefficient k2 − λ < 0
+    assert ly.check_eq18(-wb.k2 - wb.k1 - 1).verdict in ("holds", "holds-if")
     assert ly.check_eq17(sp.Min(wb.k1, wb.k2)).verdict == "holds-if"
 
 
@@ -133,6 +156,7 @@ def test_eq19_wrong_solution_and_positive_rate():
     wrong = alpha / (2 * lam) + (v0 - alpha / (2 * lam)) * sp.exp(2 * lam * t)
     assert ly.check_eq19_solution(wrong).verdict == "fails"
     assert ly.check_eq19(sp.Integer(2)).verdict == "holds-if"
+    assert ly.check_eq19().verdict == "not-established"
 
 
 def test_implementable_terms_vanish_for_the_oracle():
