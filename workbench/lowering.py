@@ -27,11 +27,14 @@ from workbench.params import ControllerGains, Vehicle
 __all__ = [
     "CONTROL_ARGUMENTS",
     "PLANT_ARGUMENTS",
+    "adaptive_update_function",
+    "casadi_numeric",
     "control_function",
     "output_function",
     "parameter_values",
     "plant_function",
     "suspension_force_function",
+    "to_casadi",
 ]
 
 #: Argument order of :func:`plant_function`'s callable.
@@ -86,6 +89,16 @@ def suspension_force_function(vehicle: Vehicle) -> Callable[..., float]:
 
 
 @lru_cache(maxsize=64)
+def adaptive_update_function(gains: ControllerGains, control_period: float,
+                             ) -> Callable[[float, float], float]:
+    """``(θ̂, θ̂̇) -> θ̂_next`` over one control period (Euler and clip, Eq. 11)."""
+    values = {model.PARAMETERS[n]: getattr(gains, n) for n in ("theta_min", "theta_max")}
+    values[model.T_c] = control_period
+    return _lambdify((model.theta_hat, model.theta_hat_rate),
+                     [model.discrete_adaptive_update()], values)
+
+
+@lru_cache(maxsize=64)
 def control_function(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
                      e2_theta: str = "estimate") -> Callable[..., list[float]]:
     """``(x, I, θ̂, x1r, ẋ1r, ẍ1r) -> [u, θ̂̇, e1, e2]`` (Eqs. 5, 6, 11, 12).
@@ -96,3 +109,97 @@ def control_function(controller: Controller, vehicle: Vehicle, gains: Controller
     exprs = model.control_expressions(controller.active, controller.compensation, e2_theta)
     return _lambdify(CONTROL_ARGUMENTS, [exprs.u, exprs.theta_hat_rate, exprs.e1, exprs.e2],
                      parameter_values(vehicle, gains))
+
+
+# --- sympy → casadi SX ------------------------------------------------------------------
+
+def to_casadi(expr: sp.Expr, inputs: dict):
+    """Translate a sympy expression into casadi SX, node by node.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        Numbers, symbols, ``+``, ``*``, powers, ``sin``/``cos``/``exp``/``sqrt``/``Abs``,
+        relationals, ``And``/``Or`` and ``Piecewise`` (as nested ``if_else``).
+    inputs : dict
+        ``{sympy.Symbol: casadi.SX}`` for every free symbol.
+
+    Shared subexpressions become shared SX nodes (memoised), so casadi's code generator
+    computes each once.
+    """
+    import casadi as ca
+
+    memo: dict = {}
+    unary = {sp.sin: ca.sin, sp.cos: ca.cos, sp.exp: ca.exp, sp.Abs: ca.fabs,
+             sp.tanh: ca.tanh, sp.log: ca.log}
+    nary = {sp.Min: ca.fmin, sp.Max: ca.fmax}
+
+    def walk(e):
+        if e in memo:
+            return memo[e]
+        if e in inputs:
+            out = inputs[e]
+        elif e.is_Number:
+            out = ca.SX(float(e))
+        elif e is sp.true:
+            out = ca.SX(1.0)
+        elif e is sp.false:
+            out = ca.SX(0.0)
+        elif e.is_Add:
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = out + walk(a)
+        elif e.is_Mul:
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = out * walk(a)
+        elif e.is_Pow:
+            base, exponent = e.args
+            if exponent == 2:
+                b = walk(base)
+                out = b * b
+            elif exponent == 3:
+                b = walk(base)
+                out = b * b * b
+            elif exponent == -1:
+                out = 1.0 / walk(base)
+            elif exponent == sp.Rational(1, 2):
+                out = ca.sqrt(walk(base))
+            else:
+                out = walk(base) ** walk(exponent)
+        elif e.func in unary:
+            out = unary[e.func](walk(e.args[0]))
+        elif e.func in nary:
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = nary[e.func](out, walk(a))
+        elif isinstance(e, sp.Piecewise):
+            out = walk(e.args[-1][0])
+            for value, condition in reversed(e.args[:-1]):
+                out = ca.if_else(walk(condition), walk(value), out)
+        elif isinstance(e, sp.And):
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = ca.logic_and(out, walk(a))
+        elif isinstance(e, sp.Or):
+            out = walk(e.args[0])
+            for a in e.args[1:]:
+                out = ca.logic_or(out, walk(a))
+        elif isinstance(e, sp.Not):
+            out = ca.logic_not(walk(e.args[0]))
+        elif e.is_Relational:
+            lhs, rhs = walk(e.lhs), walk(e.rhs)
+            out = {"<": lhs < rhs, "<=": lhs <= rhs, ">": lhs > rhs, ">=": lhs >= rhs,
+                   "==": lhs == rhs, "!=": lhs != rhs}[e.rel_op]
+        else:
+            raise ValueError(f"cannot lower {e.func.__name__} to casadi: {e}")
+        memo[e] = out
+        return out
+
+    return walk(sp.sympify(expr))
+
+
+def casadi_numeric(expr: sp.Expr, values: dict) -> sp.Expr:
+    """``expr`` with parameter values substituted exactly (as for :func:`plant_function`)."""
+    exact = {symbol: sp.Float(value, 17) for symbol, value in values.items()}
+    return sp.sympify(expr).xreplace(exact)

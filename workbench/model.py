@@ -34,6 +34,7 @@ __all__ = [
     "STATES",
     "ControlExpressions",
     "I",
+    "T_c",
     "adaptive_law",
     "adaptive_rate_raw",
     "c_s",
@@ -41,6 +42,7 @@ __all__ = [
     "control_expressions",
     "control_law",
     "delta_s",
+    "discrete_adaptive_update",
     "dynamic_tire_force",
     "e1",
     "e2",
@@ -66,6 +68,7 @@ __all__ = [
     "t",
     "theta",
     "theta_hat",
+    "theta_hat_rate",
     "theta_max",
     "theta_min",
     "u",
@@ -257,6 +260,20 @@ def adaptive_law(e2_expr: sp.Expr | None = None, u_expr: sp.Expr = u) -> sp.Piec
     outward = sp.Or(sp.And(theta_hat >= theta_max, rate > 0),
                     sp.And(theta_hat <= theta_min, rate < 0))
     return sp.Piecewise((0, outward), (rate, True), evaluate=False)
+
+
+#: Control period T_c and the adaptive rate, symbols of the discrete adaptive update.
+T_c = sp.Symbol("T_c", positive=True)
+theta_hat_rate = sp.Symbol("theta_hat_rate", real=True)
+
+
+def discrete_adaptive_update() -> sp.Expr:
+    """One control period of Eq. 11: forward Euler, then the clip to [θ_min, θ_max].
+
+    ``θ̂_{k+1} = min(max(θ̂_k + T_c·θ̂̇_k, θ_min), θ_max)`` (ARCHITECTURE.md): the clip
+    keeps the estimate inside Eq. 3's set when a step overshoots a bound.
+    """
+    return sp.Min(sp.Max(theta_hat + T_c * theta_hat_rate, theta_min), theta_max)
 
 
 def lyapunov_candidate(e1_expr: sp.Expr, e2_expr: sp.Expr, integral: sp.Expr,

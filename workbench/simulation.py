@@ -200,18 +200,21 @@ class SimulationResult:
 
 
 def _prepare_python(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
-                    e2_theta: str) -> Callable[..., dict]:
+                    settings: SimulationSettings, e2_theta: str) -> Callable[..., dict]:
     """Reference backend: a plain Python loop over the lambdified model."""
     rhs = lowering.plant_function(vehicle)
     outputs = lowering.output_function(vehicle)
     control = lowering.control_function(controller, vehicle, gains, e2_theta)
+    adapt = lowering.adaptive_update_function(gains, settings.control_period)
 
-    def run(settings, road, reference):
-        return _run_python(rhs, outputs, control, gains, settings, road, reference)
+    def run(road, reference):
+        return _run_python(rhs, outputs, control, adapt, gains.theta_hat0, settings, road,
+                           reference)
     return run
 
 
-def _run_python(rhs, outputs, control, gains: ControllerGains, settings: SimulationSettings,
+def _run_python(rhs, outputs, control, adapt, theta_hat0: float,
+                settings: SimulationSettings,
                 road: RoadSamples, reference: tuple[np.ndarray, np.ndarray, np.ndarray],
                 ) -> dict:
     n = settings.steps
@@ -219,7 +222,6 @@ def _run_python(rhs, outputs, control, gains: ControllerGains, settings: Simulat
     dt, period = settings.dt, settings.control_period
     half = dt / 2
     d = delay_steps(settings)
-    lo, hi = gains.theta_min, gains.theta_max
 
     names = ("z_s", "zdot_s", "z_u", "zdot_u", "u", "u_applied", "theta_hat", "e1", "e2",
              "sprung_acc", "tire_load")
@@ -230,7 +232,7 @@ def _run_python(rhs, outputs, control, gains: ControllerGains, settings: Simulat
     r0, r1, r2 = (a.tolist() for a in reference)
 
     x1 = x2 = x3 = x4 = 0.0
-    theta_hat = gains.theta_hat0
+    theta_hat = theta_hat0
     ring = [0.0] * d  # u_{k−d} … u_{k−1}; ring[head] is the oldest
     head = 0
     in_flight = 0.0  # Σ of the ring
@@ -266,7 +268,7 @@ def _run_python(rhs, outputs, control, gains: ControllerGains, settings: Simulat
         x3 += dt / 6 * (a3 + 2 * b3 + 2 * c3 + d3)
         x4 += dt / 6 * (a4 + 2 * b4 + 2 * c4 + d4)
         if (k + 1) % per_control == 0:
-            theta_hat = min(max(theta_hat + period * rate, lo), hi)
+            (theta_hat,) = adapt(theta_hat, rate)
         if not (abs(x1) <= DIVERGENCE_BOUND and abs(x3) <= DIVERGENCE_BOUND
                 and math.isfinite(x2) and math.isfinite(x4)):
             diverged_at = (k + 1) * dt
@@ -279,11 +281,13 @@ def _run_python(rhs, outputs, control, gains: ControllerGains, settings: Simulat
     return arrays
 
 
-#: Backends by name. ``prepare(controller, vehicle, gains, e2_theta)`` does the start-up
-#: work (code generation, compilation) and returns ``run(settings, road_samples,
-#: reference) -> dict`` of the sample arrays, ``final_state``, ``steps``, ``diverged_at``.
-#: Only ``run`` is timed.
+#: Backends by name. ``prepare(controller, vehicle, gains, settings, e2_theta)`` does the
+#: start-up work (code generation, compilation) and returns ``run(road_samples, reference)
+#: -> dict`` of the sample arrays, ``final_state``, ``steps``, ``diverged_at``. Only ``run``
+#: is timed. The compiled backends live in :mod:`workbench.backends`.
 BACKENDS: dict[str, Callable[..., Callable[..., dict]]] = {"python": _prepare_python}
+#: Backends registered on first use by :mod:`workbench.backends`.
+COMPILED_BACKENDS = ("casadi", "c")
 
 
 def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump",
@@ -302,7 +306,8 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
     vehicle, gains, settings
         Parameters (defaults: :mod:`workbench.params`).
     backend : str
-        ``"python"`` (reference).
+        ``"python"`` (reference loop), ``"casadi"`` (casadi's virtual machine, one call) or
+        ``"c"`` (generated C, compiled, one call).
     e2_theta : {"estimate", "true"}
         θ in the compensation term of Eq. 6: θ̂ (implementable) or the true θ (oracle).
     reference : Reference or str, optional
@@ -317,8 +322,10 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
     vehicle = vehicle or Vehicle()
     gains = gains or ControllerGains()
     settings = settings or SimulationSettings()
+    if backend in COMPILED_BACKENDS and backend not in BACKENDS:
+        import workbench.backends  # noqa: F401  (registers them)
     if backend not in BACKENDS:
-        allowed = ", ".join(repr(b) for b in BACKENDS)
+        allowed = ", ".join(repr(b) for b in ("python", *COMPILED_BACKENDS))
         raise ValueError(f"backend must be one of {allowed} (got {backend!r})")
     if e2_theta not in ("estimate", "true"):
         raise ValueError(f"e2_theta must be 'estimate' or 'true' (got {e2_theta!r})")
@@ -329,9 +336,9 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
     control_times = np.arange(-(-settings.steps // settings.steps_per_control)) \
         * settings.control_period
     ref = reference.evaluate(control_times)
-    run = BACKENDS[backend](controller, vehicle, gains, e2_theta)
+    run = BACKENDS[backend](controller, vehicle, gains, settings, e2_theta)
     start = time.perf_counter()
-    out = run(settings, samples, ref)
+    out = run(samples, ref)
     wall = time.perf_counter() - start
     steps = out["steps"]
     return SimulationResult(
