@@ -13,6 +13,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
+from workbench.codegen import CompilerNotFoundError
 from workbench.controllers import CONTROLLERS
 from workbench.params import ControllerGains, SimulationSettings, Vehicle
 from workbench.roads import DEFAULT_ISO_DURATION, ROAD_NAMES, make_road
@@ -89,8 +90,10 @@ def _add_run_options(parser, with_road: bool = True) -> None:
                         "(default dt)")
     parser.add_argument("--duration", type=float, help="horizon [s] (default 5 for the bump, "
                         f"{DEFAULT_ISO_DURATION:g} for iso-* roads)")
-    parser.add_argument("--backend", default="python", choices=["python"],
-                        help="simulation backend (default python, the reference)")
+    parser.add_argument("--backend", default="python", choices=["python", "casadi", "c"],
+                        help="simulation backend: python (reference loop, default), casadi "
+                        "(casadi's virtual machine), c (generated C, compiled once per "
+                        "parameter set)")
 
 
 def _cmd_simulate(args) -> int:
@@ -210,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("table3", help="the paper's Table 3 beside the workbench's")
-    p.add_argument("--backend", default="python", choices=["python"])
+    p.add_argument("--backend", default="python", choices=["python", "casadi", "c"])
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p)
     p.set_defaults(func=_cmd_table3)
@@ -243,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return args.func(args)
-    except (UsageError, ValueError) as exc:
+    except (UsageError, ValueError, CompilerNotFoundError) as exc:
         message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         print(f"error: {message}", file=sys.stderr)
         return 2

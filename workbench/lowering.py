@@ -146,13 +146,9 @@ def to_casadi(expr: sp.Expr, inputs: dict):
         elif e is sp.false:
             out = ca.SX(0.0)
         elif e.is_Add:
-            out = walk(e.args[0])
-            for a in e.args[1:]:
-                out = out + walk(a)
+            out = _balanced([walk(a) for a in e.args], lambda a, b: a + b)
         elif e.is_Mul:
-            out = walk(e.args[0])
-            for a in e.args[1:]:
-                out = out * walk(a)
+            out = _balanced([walk(a) for a in e.args], lambda a, b: a * b)
         elif e.is_Pow:
             base, exponent = e.args
             if exponent == 2:
@@ -197,6 +193,17 @@ def to_casadi(expr: sp.Expr, inputs: dict):
         return out
 
     return walk(sp.sympify(expr))
+
+
+def _balanced(terms: list, combine):
+    """Combine ``terms`` pairwise as a balanced tree: depth log2(n) instead of n, so the
+    generated C has short dependency chains (the RK4 step is latency-bound)."""
+    while len(terms) > 1:
+        paired = [combine(terms[i], terms[i + 1]) for i in range(0, len(terms) - 1, 2)]
+        if len(terms) % 2:
+            paired.append(terms[-1])
+        terms = paired
+    return terms[0]
 
 
 def casadi_numeric(expr: sp.Expr, values: dict) -> sp.Expr:

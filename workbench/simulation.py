@@ -111,8 +111,20 @@ class RoadSamples:
             q_left, qdot_left = q, qdot
         else:
             q_left, qdot_left = road.sample(settings.dt / 2, 2 * n + 1, "left")
-        return cls(q[0:-1:2], qdot[0:-1:2], q[1::2], qdot[1::2],
-                   q_left[2::2], qdot_left[2::2])
+        # One contiguous 6 × N block (compiled backends take it as is); fields are its rows.
+        matrix = np.vstack([q[0:-1:2], qdot[0:-1:2], q[1::2], qdot[1::2],
+                            q_left[2::2], qdot_left[2::2]])
+        return cls(*matrix)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The six rows as one C-contiguous 6 × N array (no copy when built by from_road)."""
+        base = self.q_start.base
+        if (base is not None and base.shape == (6, self.q_start.size)
+                and base.flags.c_contiguous and np.shares_memory(base, self.q_end)):
+            return base
+        return np.vstack([self.q_start, self.qdot_start, self.q_mid, self.qdot_mid,
+                          self.q_end, self.qdot_end])
 
 
 @dataclass

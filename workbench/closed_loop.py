@@ -1,0 +1,151 @@
+"""The closed loop as casadi Functions, lowered from the symbolic model.
+
+Every Function is built from the sympy expressions of :mod:`workbench.model` through
+:func:`workbench.lowering.to_casadi` with the parameters substituted as numbers; nothing is
+retyped. The same Functions feed the casadi backend (casadi's virtual machine) and the C
+code of :mod:`workbench.codegen`.
+
+Functions (names as in the generated C):
+
+* ``wb_plant(x, u_applied, q, qdot) -> xdot`` — Eq. 2;
+* ``wb_outputs(x, u_applied, q, qdot) -> [z̈_s, dynamic tyre load]``;
+* ``wb_control(x, I, theta_hat, ref) -> (u, theta_hat_rate, e1, e2)`` — Eqs. 5-12;
+* ``wb_adapt(theta_hat, theta_hat_rate) -> theta_hat_next`` — Eq. 11, Euler + clip;
+* ``wb_rk4(x, u_applied, road) -> x_next`` — one classical RK4 step, ``road`` =
+  (q, q̇) at the start, midpoint and end (left limit) of the step;
+* ``wb_controller_step(x, ref, ring, in_flight, theta_hat) -> (u, u_applied, ring_next,
+  in_flight_next, theta_hat_next, e1, e2)`` — one control period of the contract with the
+  delay line as a shift register (``ring[0]`` is the oldest command);
+* ``wb_period`` and ``wb_simulate`` — one control period of the whole loop, and the whole
+  horizon as one ``mapaccum`` over periods (for the casadi backend).
+
+Examples
+--------
+>>> from workbench.controllers import CONTROLLERS
+>>> from workbench.params import ControllerGains, SimulationSettings, Vehicle
+>>> f = casadi_functions(CONTROLLERS["passive"], Vehicle(), ControllerGains(),
+...                      SimulationSettings())
+>>> float(f["wb_plant"]([0, 0, 0, 0], 324.0, 0, 0)[1])
+1.0
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+
+from workbench import model
+from workbench.controllers import Controller
+from workbench.lowering import casadi_numeric, parameter_values, to_casadi
+from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+
+__all__ = ["OUTPUT_NAMES", "casadi_functions", "casadi_simulator"]
+
+#: Rows of the per-sample outputs, in order (the arrays of a SimulationResult).
+OUTPUT_NAMES = ("z_s", "zdot_s", "z_u", "zdot_u", "u", "u_applied", "theta_hat", "e1", "e2",
+                "sprung_acc", "tire_load")
+
+
+@lru_cache(maxsize=32)
+def casadi_functions(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
+                     settings: SimulationSettings, e2_theta: str = "estimate",
+                     ) -> dict[str, ca.Function]:
+    """The casadi Functions of one closed loop (see the module docstring).
+
+    ``settings`` fixes ``dt``, the control period and the delay ``d`` (the ring size);
+    its duration is not used.
+    """
+    values = parameter_values(vehicle, gains)
+    values[model.T_c] = settings.control_period
+
+    x = ca.SX.sym("x", 4)
+    u_applied, q, qdot = ca.SX.sym("u_applied"), ca.SX.sym("q"), ca.SX.sym("qdot")
+    integral, theta_hat = ca.SX.sym("I"), ca.SX.sym("theta_hat")
+    ref = ca.SX.sym("ref", 3)
+    rate = ca.SX.sym("theta_hat_rate")
+    signals = {**{s: x[i] for i, s in enumerate(model.STATES)},
+               model.u_delayed: u_applied, model.q: q, model.qdot: qdot, model.I: integral,
+               model.theta_hat: theta_hat, model.x1r: ref[0], model.x1r_dot: ref[1],
+               model.x1r_ddot: ref[2], model.theta_hat_rate: rate}
+
+    def lower(expr):
+        return to_casadi(casadi_numeric(expr, values), signals)
+
+    xdot = ca.vertcat(*[lower(e) for e in model.plant_rhs()])
+    plant = ca.Function("wb_plant", [x, u_applied, q, qdot], [xdot],
+                        ["x", "u_applied", "q", "qdot"], ["xdot"])
+    outputs = ca.Function("wb_outputs", [x, u_applied, q, qdot],
+                          [ca.vertcat(lower(model.plant_rhs()[1]),
+                                      lower(model.dynamic_tire_force()))],
+                          ["x", "u_applied", "q", "qdot"], ["y"])
+    exprs = model.control_expressions(controller.active, controller.compensation, e2_theta)
+    control = ca.Function("wb_control", [x, integral, theta_hat, ref],
+                          [lower(exprs.u), lower(exprs.theta_hat_rate), lower(exprs.e1),
+                           lower(exprs.e2)],
+                          ["x", "I", "theta_hat", "ref"], ["u", "theta_hat_rate", "e1", "e2"])
+    adapt = ca.Function("wb_adapt", [theta_hat, rate], [lower(model.discrete_adaptive_update())],
+                        ["theta_hat", "theta_hat_rate"], ["theta_hat_next"])
+
+    # Classical RK4 (the contract): the force held, the road at the stage times.
+    road = ca.SX.sym("road", 6)  # q, q̇ at start, midpoint, end (left limit)
+    dt = settings.dt
+    k1 = plant(x, u_applied, road[0], road[1])
+    k2 = plant(x + dt / 2 * k1, u_applied, road[2], road[3])
+    k3 = plant(x + dt / 2 * k2, u_applied, road[2], road[3])
+    k4 = plant(x + dt * k3, u_applied, road[4], road[5])
+    rk4 = ca.Function("wb_rk4", [x, u_applied, road], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
+                      ["x", "u_applied", "road"], ["x_next"])
+
+    # One control period of the controller with the delay line as a shift register.
+    d = delay_steps(settings)
+    ring = ca.SX.sym("ring", max(d, 1))
+    in_flight = ca.SX.sym("in_flight")
+    u_cmd, u_rate, e1, e2 = control(x, settings.control_period * in_flight, theta_hat, ref)
+    if d:
+        applied = ring[0]
+        ring_next = ca.vertcat(ring[1:], u_cmd)
+        in_flight_next = in_flight + (u_cmd - applied)  # same order as the other backends
+    else:
+        applied, ring_next, in_flight_next = u_cmd, ring, in_flight
+    controller_step = ca.Function(
+        "wb_controller_step", [x, ref, ring, in_flight, theta_hat],
+        [u_cmd, applied, ring_next, in_flight_next, adapt(theta_hat, u_rate), e1, e2],
+        ["x", "ref", "ring", "in_flight", "theta_hat"],
+        ["u", "u_applied", "ring_next", "in_flight_next", "theta_hat_next", "e1", "e2"])
+
+    # The whole loop over one control period (per RK4 steps), outputs of every sample.
+    per = settings.steps_per_control
+    state = ca.SX.sym("state", 6 + max(d, 1))  # x(4), theta_hat, in_flight, ring
+    roads = ca.SX.sym("roads", 6, per)
+    xs, th, flight, rg = state[:4], state[4], state[5], state[6:]
+    u_k, ua_k, rg_next, flight_next, th_next, e1_k, e2_k = controller_step(xs, ref, rg, flight,
+                                                                           th)
+    columns = []
+    xk = xs
+    for j in range(per):
+        y = outputs(xk, ua_k, roads[0, j], roads[1, j])
+        columns.append(ca.vertcat(xk, u_k, ua_k, th, e1_k, e2_k, y))
+        xk = rk4(xk, ua_k, roads[:, j])
+    period = ca.Function("wb_period", [state, ref, roads],
+                         [ca.vertcat(xk, th_next, flight_next, rg_next), ca.horzcat(*columns)],
+                         ["state", "ref", "roads"], ["state_next", "samples"])
+    return {f.name(): f for f in (plant, outputs, control, adapt, rk4, controller_step,
+                                  period)}
+
+
+def casadi_simulator(functions: dict[str, ca.Function], periods: int) -> ca.Function:
+    """``wb_simulate(state0, refs, roads) -> (states, samples)`` over ``periods`` periods.
+
+    ``refs`` is 3 × periods, ``roads`` 6 × (per·periods); ``samples`` is
+    11 × (per·periods), rows :data:`OUTPUT_NAMES`, ``states`` the state after each period.
+    """
+    mapped = functions["wb_period"].mapaccum("wb_horizon", periods, [0], [0])
+    state0 = ca.MX.sym("state0", functions["wb_period"].size1_in(0))
+    refs = ca.MX.sym("refs", 3, periods)
+    per = functions["wb_period"].size2_in(2)
+    roads = ca.MX.sym("roads", 6, per * periods)
+    # mapaccum takes the roads of each period as a 6 × per block: reshape column blocks.
+    states, samples = mapped(state0, refs, roads)
+    return ca.Function("wb_simulate", [state0, refs, roads], [states, samples],
+                       ["state0", "refs", "roads"], ["states", "samples"])
