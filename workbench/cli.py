@@ -76,7 +76,7 @@ def _seed(text: str) -> int:
     return value
 
 
-def _add_run_options(parser, with_road: bool = True) -> None:
+def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) -> None:
     if with_road:
         parser.add_argument("--road", default="bump", choices=ROAD_NAMES,
                             help="road profile (default bump, Eq. 20)")
@@ -90,6 +90,8 @@ def _add_run_options(parser, with_road: bool = True) -> None:
                         "(default dt)")
     parser.add_argument("--duration", type=float, help="horizon [s] (default 5 for the bump, "
                         f"{DEFAULT_ISO_DURATION:g} for iso-* roads)")
+    if not with_backend:
+        return
     parser.add_argument("--backend", default="python", choices=["python", "casadi", "c"],
                         help="simulation backend: python (reference loop, default), casadi "
                         "(casadi's virtual machine), c (generated C, compiled once per "
@@ -188,6 +190,27 @@ def _cmd_derive(args) -> int:
     return 0
 
 
+def _cmd_codegen(args) -> int:
+    from workbench.package import PACKAGE_FILES, build_demo, run_demo, write_package
+    vehicle, gains = _parameters(args)
+    settings = _settings(args, "bump")
+    out = write_package(Path(args.out), args.controller, vehicle, gains, settings,
+                        args.e2_theta)
+    print(f"wrote {len(PACKAGE_FILES)} files to {out}: {', '.join(PACKAGE_FILES)}")
+    if args.verify:
+        from workbench.simulation import simulate
+        double = run_demo(build_demo(out, "demo"))
+        single = run_demo(build_demo(out, "demo_float"))
+        reference = simulate(args.controller, "bump", vehicle, gains, settings,
+                             e2_theta=args.e2_theta).metrics()["rms_sprung_acc"]
+        print(f"python backend rms_sprung_acc = {reference:.17g}")
+        print(f"demo (double)  rms_sprung_acc = {double['rms_sprung_acc']:.17g} "
+              f"(relative gap {abs(double['rms_sprung_acc'] / reference - 1):.2e})")
+        print(f"demo (float)   rms_sprung_acc = {single['rms_sprung_acc']:.17g} "
+              f"(relative gap {abs(single['rms_sprung_acc'] / reference - 1):.2e})")
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from workbench.report import write_report
     index = write_report(Path(args.out), short=args.short, progress=True)
@@ -231,6 +254,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("derive", help="symbolic checks of Eqs. 1-19, a verdict per claim")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=_cmd_derive)
+
+    p = sub.add_parser("codegen", help="C package of the plant and the controller, with a "
+                       "Makefile and a demo")
+    p.add_argument("--out", required=True, help="directory to write (replaced as a whole)")
+    p.add_argument("--controller", default="adaptive", choices=["adaptive", "adaptive-nocomp"])
+    _add_run_options(p, with_road=False, with_backend=False)
+    p.add_argument("--e2-theta", default="estimate", choices=["estimate", "true"])
+    p.add_argument("--verify", action="store_true", help="build and run the demo (double "
+                   "and float) and compare with the python backend")
+    _add_parameter_options(p)
+    p.set_defaults(func=_cmd_codegen)
 
     p = sub.add_parser("reproduce", help="run every study and write the report")
     p.add_argument("--out", default="report", help="report directory (default report/)")

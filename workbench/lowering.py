@@ -139,8 +139,8 @@ def to_casadi(expr: sp.Expr, inputs: dict):
             return memo[e]
         if e in inputs:
             out = inputs[e]
-        elif e.is_Number:
-            out = ca.SX(float(e))
+        elif e.is_number and not isinstance(e, sp.logic.boolalg.BooleanAtom):
+            out = ca.SX(float(e))  # numbers and constants such as pi
         elif e is sp.true:
             out = ca.SX(1.0)
         elif e is sp.false:

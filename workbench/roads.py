@@ -30,8 +30,10 @@ import math
 import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
+import sympy as sp
 
 __all__ = [
     "DEFAULT_ISO_DURATION",
@@ -141,22 +143,38 @@ class Bump(Road):
     def onset(self) -> float:  # type: ignore[override]
         return self.start
 
+    def symbolic(self) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+        """Eq. 20 in sympy: ``(q, q̇ right limit, q̇ left limit)`` as functions of ``t``.
+
+        The single definition of the bump: :meth:`evaluate` and the generated C of the
+        embedded demo both come from it. Times within rounding of an end (a grid ``j·h``
+        never hits 1.25 exactly) count as the end.
+        """
+        t = sp.Symbol("t", real=True)
+        start, length, height = (sp.Float(v, 17) for v in (self.start, self.length,
+                                                          self.height))
+        end = start + length
+        omega = sp.pi / length
+        tol = sp.Float(1e-9, 17) * max(sp.Integer(1), end)
+        at_start, at_end = sp.Abs(t - start) <= tol, sp.Abs(t - end) <= tol
+        inside = (t > start) & (t < end)
+        q = sp.Piecewise((0, at_start | at_end), (height * sp.sin(omega * (t - start)), inside),
+                         (0, True))
+        # One-sided values at the two jumps of q̇ (q itself is continuous, 0 at both ends).
+        rate = height * omega * sp.cos(omega * (t - start))
+        right = sp.Piecewise((rate.subs(t, start), at_start), (0, at_end), (rate, inside),
+                             (0, True))
+        left = sp.Piecewise((0, at_start), (rate.subs(t, end), at_end), (rate, inside),
+                            (0, True))
+        return q, right, left
+
     def evaluate(self, t, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
         _check_side(side)
         t = np.asarray(t, dtype=float)
-        omega = math.pi / self.length
-        end = self.start + self.length
-        # Times within rounding of an end (a grid j·h never hits 1.25 exactly) are the end.
-        tol = 1e-9 * max(1.0, end)
-        at_start, at_end = np.abs(t - self.start) <= tol, np.abs(t - end) <= tol
-        t = np.where(at_start, self.start, np.where(at_end, end, t))
-        inside = (t > self.start) & (t < end)
-        phase = omega * (t - self.start)
-        # One-sided values at the two jumps of q̇ (q itself is continuous, 0 at both ends).
-        on_edge = at_start if side == "right" else at_end
-        q = np.where(inside, self.height * np.sin(phase), 0.0)
-        qdot = np.where(inside | on_edge, self.height * omega * np.cos(phase), 0.0)
-        return q, qdot
+        q, right, left = _bump_functions(self)
+        return (np.broadcast_to(q(t), t.shape).astype(float),
+                np.broadcast_to((right if side == "right" else left)(t), t.shape)
+                .astype(float))
 
     def as_dict(self) -> dict:
         return {"name": self.name, "height": self.height, "start": self.start,
@@ -290,6 +308,12 @@ class IsoRoad(Road):
         return {"name": self.name, "road_class": self.road_class, "speed": self.speed,
                 "seed": int(self.seed), "period": self.period, "n_min": self.n_min,
                 "n_max": self.n_max, "gd_n0": self.gd_n0}
+
+
+@lru_cache(maxsize=8)
+def _bump_functions(bump: Bump):
+    t = sp.Symbol("t", real=True)
+    return tuple(sp.lambdify(t, e, modules="numpy") for e in bump.symbolic())
 
 
 def make_road(name: str, speed: float | None = None, seed: int | None = None) -> Road:

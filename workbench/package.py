@@ -1,0 +1,129 @@
+"""The embedded C package written by ``workbench codegen --out DIR``.
+
+Contents of ``DIR`` (complete or not created):
+
+* ``wb_model.c/.h`` — generated, double: ``wb_plant``, ``wb_outputs``, ``wb_rk4`` and the
+  bump of Eq. 20 (``wb_bump``, from :meth:`workbench.roads.Bump.symbolic`);
+* ``wb_control_gen.c/.h`` — generated, in ``wb_ctrl_real`` (double or float):
+  ``wb_control`` (Eqs. 5-12) and ``wb_adapt`` (Eq. 11, Euler + projection + clip);
+* ``wb_controller.h/.c`` — the delay-line wrapper (templates in ``workbench/c``) with a
+  fixed-size ring buffer sized from τ and the control period, in a caller-owned struct;
+* ``demo.c``, ``Makefile`` (``make`` builds ``demo``; ``make demo_float``), ``README.md``.
+
+Everything compiles with ``-std=c99 -Wall -Wextra -Wno-unused-parameter -Werror``, allocates
+nothing and keeps no writable static state (checked by ``tests/test_codegen.py``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import string
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from workbench.closed_loop import casadi_functions
+from workbench.codegen import find_compiler, generate_c, template
+from workbench.controllers import get_controller
+from workbench.lowering import to_casadi
+from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.roads import Bump
+
+__all__ = ["PACKAGE_FILES", "build_demo", "run_demo", "write_package"]
+
+#: Every file of a package.
+PACKAGE_FILES = ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h",
+                 "wb_controller.c", "wb_controller.h", "demo.c", "Makefile", "README.md")
+
+
+def _bump_function(bump: Bump) -> ca.Function:
+    import sympy as sp
+    t = sp.Symbol("t", real=True)
+    t_sx = ca.SX.sym("t")
+    values = [to_casadi(e, {t: t_sx}) for e in bump.symbolic()]
+    return ca.Function("wb_bump", [t_sx], [ca.vertcat(*values)], ["t"],
+                       ["q_qdotright_qdotleft"])
+
+
+def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | None = None,
+                  gains: ControllerGains | None = None,
+                  settings: SimulationSettings | None = None,
+                  e2_theta: str = "estimate") -> Path:
+    """Write the embedded package to ``out`` (replaced as a whole); return ``out``.
+
+    The demo simulates the bump for ``settings.duration`` with ``controller``.
+    """
+    controller_obj = get_controller(controller)
+    if not controller_obj.active:
+        raise ValueError("controller must be an active one ('adaptive' or "
+                         "'adaptive-nocomp') to generate controller code")
+    vehicle, gains = vehicle or Vehicle(), gains or ControllerGains()
+    settings = settings or SimulationSettings()
+    out = Path(out).resolve()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out must be a directory (got the file {out})")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    functions = casadi_functions(controller_obj, vehicle, gains, settings, e2_theta)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        generate_c([functions["wb_plant"], functions["wb_outputs"], functions["wb_rk4"],
+                    _bump_function(Bump())], "wb_model", tmp)
+        generate_c([functions["wb_control"], functions["wb_adapt"]], "wb_control_gen", tmp,
+                   real="wb_ctrl_real")
+        configuration = (f"controller {controller_obj.name}, e2 with "
+                         f"{'theta_hat' if e2_theta == 'estimate' else 'the true theta'}, "
+                         f"tau {settings.tau:g} s, dt {settings.dt:g} s")
+        fields = {
+            "CONFIGURATION": configuration,
+            "CONTROL_PERIOD": repr(settings.control_period),
+            "DELAY_STEPS": str(delay_steps(settings)),
+            "THETA_HAT0": repr(gains.theta_hat0),
+            "DT": repr(settings.dt),
+            "STEPS": str(settings.steps),
+            "STEPS_PER_CONTROL": str(settings.steps_per_control),
+            "PARAMETERS": "\n".join(f"| `{k}` | {v!r} |" for k, v in
+                                    {**vehicle.as_dict(), **gains.as_dict(),
+                                     **settings.as_dict()}.items()),
+        }
+        for name, target in (("wb_controller.h", "wb_controller.h"),
+                             ("wb_controller.c", "wb_controller.c"), ("demo.c", "demo.c"),
+                             ("Makefile.in", "Makefile"), ("package_README.md", "README.md")):
+            (tmp / target).write_text(string.Template(template(name)).substitute(fields))
+        umask = os.umask(0)
+        os.umask(umask)
+        tmp.chmod(0o777 & ~umask)
+        if out.exists():
+            backup = out.with_name(f".{out.name}.old-{os.getpid()}")
+            out.rename(backup)
+            tmp.rename(out)
+            shutil.rmtree(backup, ignore_errors=True)
+        else:
+            tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def build_demo(package: Path, target: str = "demo", extra_cflags: str = "") -> Path:
+    """Build ``demo`` (or ``demo_float``) of a package with its Makefile."""
+    if shutil.which("make") is None:
+        raise RuntimeError("make not found")
+    env = {**os.environ, "CC": find_compiler()}
+    if extra_cflags:
+        env["CFLAGS"] = f"-O2 {extra_cflags}"
+    done = subprocess.run(["make", "-s", "-C", str(package), target], capture_output=True,
+                          text=True, env=env)
+    if done.returncode != 0:
+        raise RuntimeError(f"building {target} failed:\n{done.stdout}{done.stderr}")
+    return Path(package) / target
+
+
+def run_demo(executable: Path, wrapper: tuple[str, ...] = ()) -> dict[str, float]:
+    """Run a demo and parse its ``key=value`` lines."""
+    done = subprocess.run([*wrapper, str(executable)], capture_output=True, text=True,
+                          check=True)
+    return {k: float(v) for k, v in (line.split("=", 1) for line in done.stdout.split())}
