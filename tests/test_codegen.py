@@ -4,89 +4,29 @@ import os
 import shutil
 import subprocess
 
-import casadi as ca
-import mpmath
-import numpy as np
 import pytest
-import sympy as sp
 
-from workbench import model
-from workbench.closed_loop import casadi_functions
 from workbench.codegen import (
     CompilerNotFoundError,
     build_library,
-    compile_shared,
     find_compiler,
-    generate_c,
+    verify_generated_c,
 )
 from workbench.controllers import CONTROLLERS
-from workbench.lowering import parameter_values
 from workbench.package import PACKAGE_FILES, build_demo, run_demo, write_package
 from workbench.params import ControllerGains, SimulationSettings, Vehicle
 from workbench.simulation import simulate
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                                 reason="no C compiler")
-RNG = np.random.default_rng(8)
-
-
-def _compiled(functions, names, tmp_path):
-    """The generated C of ``names``, compiled and loaded back as casadi externals."""
-    c_file = generate_c([functions[n] for n in names], "wb_check", tmp_path)
-    library = compile_shared(c_file.read_text(), "wb_check",
-                             flags=("-O2", "-std=c99", "-fPIC", "-shared"))
-    return {n: ca.external(n, str(library)) for n in names}
-
-
-def _mp(expr, args, values):
-    """The sympy expression evaluated by mpmath at 30 digits (the reference)."""
-    numeric = sp.sympify(expr).xreplace({s: sp.Float(v, 17) for s, v in values.items()})
-    return sp.lambdify(args, numeric, modules="mpmath")
 
 
 @pytest.mark.parametrize("name", ["adaptive", "adaptive-nocomp"])
-def test_generated_c_matches_sympy_at_random_points(tmp_path, name):
-    vehicle, gains, settings = Vehicle(), ControllerGains(r=1e-3), SimulationSettings()
-    controller = CONTROLLERS[name]
-    functions = casadi_functions(controller, vehicle, gains, settings)
-    compiled = _compiled(functions, ["wb_plant", "wb_outputs", "wb_control", "wb_adapt"],
-                         tmp_path)
-    values = {**parameter_values(vehicle, gains), model.T_c: settings.control_period}
-    plant_args = (*model.STATES, model.u_delayed, model.q, model.qdot)
-    plant = [_mp(e, plant_args, values) for e in model.plant_rhs()]
-    outputs = [_mp(e, plant_args, values)
-               for e in (model.plant_rhs()[1], model.dynamic_tire_force())]
-    exprs = model.control_expressions(True, controller.compensation)
-    control_args = (*model.STATES, model.I, model.theta_hat, model.x1r, model.x1r_dot,
-                    model.x1r_ddot)
-    control = [_mp(e, control_args, values)
-               for e in (exprs.u, exprs.theta_hat_rate, exprs.e1, exprs.e2)]
-    adapt = _mp(model.discrete_adaptive_update(), (model.theta_hat, model.theta_hat_rate),
-                values)
-    mpmath.mp.dps = 30
-
-    def close(got, expected):
-        expected = float(expected)
-        assert abs(float(got) - expected) <= 1e-12 * max(abs(expected), 1e-3), (got, expected)
-
-    for _ in range(1000):
-        x = RNG.normal(0, [0.05, 0.5, 0.02, 1.0])
-        u_app, q, qd = RNG.normal(0, [500, 0.05, 1.0])
-        got = np.asarray(compiled["wb_plant"](x, u_app, q, qd)).ravel()
-        for g, f in zip(got, plant, strict=True):
-            close(g, f(*x, u_app, q, qd))
-        got = np.asarray(compiled["wb_outputs"](x, u_app, q, qd)).ravel()
-        for g, f in zip(got, outputs, strict=True):
-            close(g, f(*x, u_app, q, qd))
-        th = RNG.choice([gains.theta_min, gains.theta_max,
-                         RNG.uniform(gains.theta_min, gains.theta_max)])
-        integral = RNG.normal(0, 5.0)
-        ref = RNG.normal(0, [0.01, 0.1, 1.0])
-        got = [float(v) for v in compiled["wb_control"](x, integral, th, ref)]
-        for g, f in zip(got, control, strict=True):
-            close(g, f(*x, integral, th, *ref))
-        rate = RNG.normal(0, 1.0)
-        close(compiled["wb_adapt"](th, rate), adapt(th, rate))
+def test_generated_c_matches_sympy_at_random_points(name):
+    # Compiled generated C against the sympy model evaluated by mpmath (30 digits).
+    worst = verify_generated_c(points=1000, controller=name)
+    assert set(worst) == {"wb_plant", "wb_outputs", "wb_control", "wb_adapt"}
+    assert max(worst.values()) < 1e-12, worst
 
 
 def test_compiled_library_is_cached(monkeypatch):

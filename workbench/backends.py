@@ -77,7 +77,7 @@ def prepare_casadi(controller: Controller, vehicle: Vehicle, gains: ControllerGa
             roads = np.hstack([roads, np.zeros((6, padded - settings.steps))])
         state0 = np.zeros(6 + max(d, 1))
         state0[4] = gains.theta_hat0
-        states, samples = simulator(state0, np.vstack(reference), roads)
+        states, samples = simulator(state0, reference, roads)
         samples = np.asarray(samples)[:, :settings.steps]
         states = np.asarray(states)
         if padded == settings.steps:
@@ -108,7 +108,7 @@ def prepare_c(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
     def run(road, reference):
         n = settings.steps
         roads = _road_matrix(road)  # 6 × N, contiguous rows: no copy
-        refs = np.ascontiguousarray(np.vstack(reference).T)  # periods × 3
+        refs = np.ascontiguousarray(reference)  # 3 × periods (no copy: already so)
         samples = np.empty((len(OUTPUT_NAMES), n))  # a row per signal: views, no copies
         ring = np.zeros(max(d, 1))
         final = np.zeros(4)

@@ -211,6 +211,15 @@ def _cmd_codegen(args) -> int:
     return 0
 
 
+def _cmd_bench(args) -> int:
+    from workbench.benchmark import format_benchmark, run_benchmark
+    doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty())
+    print(json.dumps(doc, indent=2) if args.json else format_benchmark(doc), end="")
+    if args.json:
+        print()
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from workbench.report import write_report
     index = write_report(Path(args.out), short=args.short, progress=True)
@@ -265,6 +274,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "and float) and compare with the python backend")
     _add_parameter_options(p)
     p.set_defaults(func=_cmd_codegen)
+
+    p = sub.add_parser("bench", help="speed of the backends, a hand-written C loop, "
+                       "solve_ivp and the embedded controller step")
+    p.add_argument("--repeat", type=_positive_int, default=20,
+                   help="runs per compiled backend (median; python: 5)")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("reproduce", help="run every study and write the report")
     p.add_argument("--out", default="report", help="report directory (default report/)")

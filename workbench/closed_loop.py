@@ -13,6 +13,8 @@ Functions (names as in the generated C):
 * ``wb_adapt(theta_hat, theta_hat_rate) -> theta_hat_next`` — Eq. 11, Euler + clip;
 * ``wb_rk4(x, u_applied, road) -> x_next`` — one classical RK4 step, ``road`` =
   (q, q̇) at the start, midpoint and end (left limit) of the step;
+* ``wb_step(x, u_applied, road) -> (x_next, [z̈_s, tyre load])`` — the RK4 step with the
+  sample's outputs (z̈_s is the first stage's ẋ2), for the c backend's loop;
 * ``wb_controller_step(x, ref, ring, in_flight, theta_hat) -> (u, u_applied, ring_next,
   in_flight_next, theta_hat_next, e1, e2)`` — one control period of the contract with the
   delay line as a shift register (``ring[0]`` is the oldest command);
@@ -37,7 +39,7 @@ import casadi as ca
 
 from workbench import model
 from workbench.controllers import Controller
-from workbench.lowering import casadi_numeric, parameter_values, to_casadi
+from workbench.lowering import parameter_values, to_casadi
 from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 
 __all__ = ["OUTPUT_NAMES", "casadi_functions", "casadi_simulator"]
@@ -69,8 +71,12 @@ def casadi_functions(controller: Controller, vehicle: Vehicle, gains: Controller
                model.theta_hat: theta_hat, model.x1r: ref[0], model.x1r_dot: ref[1],
                model.x1r_ddot: ref[2], model.theta_hat_rate: rate}
 
+    # Parameters enter as casadi constants, not as numbers substituted in sympy: sympy would
+    # distribute a numeric factor over a sum (θ·(f + u) → θ·f_1 + θ·f_2 + …), longer code.
+    constants = {symbol: ca.SX(float(value)) for symbol, value in values.items()}
+
     def lower(expr):
-        return to_casadi(casadi_numeric(expr, values), signals)
+        return to_casadi(expr, {**signals, **constants})
 
     xdot = ca.vertcat(*[lower(e) for e in model.plant_rhs()])
     plant = ca.Function("wb_plant", [x, u_applied, q, qdot], [xdot],
@@ -94,8 +100,15 @@ def casadi_functions(controller: Controller, vehicle: Vehicle, gains: Controller
     k2 = plant(x + dt / 2 * k1, u_applied, road[2], road[3])
     k3 = plant(x + dt / 2 * k2, u_applied, road[2], road[3])
     k4 = plant(x + dt * k3, u_applied, road[4], road[5])
-    rk4 = ca.Function("wb_rk4", [x, u_applied, road], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
+    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    rk4 = ca.Function("wb_rk4", [x, u_applied, road], [x_next],
                       ["x", "u_applied", "road"], ["x_next"])
+    # The step and the sample's outputs in one Function: z̈_s is the first stage's ẋ2, so
+    # the loop does not evaluate the plant a fifth time.
+    tire = to_casadi(model.dynamic_tire_force(),
+                     {**signals, **constants, model.q: road[0], model.qdot: road[1]})
+    step = ca.Function("wb_step", [x, u_applied, road], [x_next, ca.vertcat(k1[1], tire)],
+                       ["x", "u_applied", "road"], ["x_next", "y"])
 
     # One control period of the controller with the delay line as a shift register.
     d = delay_steps(settings)
@@ -130,7 +143,7 @@ def casadi_functions(controller: Controller, vehicle: Vehicle, gains: Controller
     period = ca.Function("wb_period", [state, ref, roads],
                          [ca.vertcat(xk, th_next, flight_next, rg_next), ca.horzcat(*columns)],
                          ["state", "ref", "roads"], ["state_next", "samples"])
-    return {f.name(): f for f in (plant, outputs, control, adapt, rk4, controller_step,
+    return {f.name(): f for f in (plant, outputs, control, adapt, rk4, step, controller_step,
                                   period)}
 
 

@@ -36,6 +36,7 @@ __all__ = [
     "find_compiler",
     "generate_c",
     "template",
+    "verify_generated_c",
 ]
 
 #: Flags of the c backend: optimised for this machine. No -ffast-math: the contract
@@ -126,8 +127,8 @@ def build_library(controller: Controller, vehicle: Vehicle, gains: ControllerGai
     """The ``c`` backend's compiled library for one parameter set (``wb_simulate``)."""
     functions = casadi_functions(controller, vehicle, gains, settings, e2_theta)
     with tempfile.TemporaryDirectory() as tmp:
-        path = generate_c([functions[n] for n in ("wb_control", "wb_adapt", "wb_outputs",
-                                                  "wb_rk4")], "wb_loop", Path(tmp))
+        path = generate_c([functions[n] for n in ("wb_control", "wb_adapt", "wb_step")],
+                          "wb_loop", Path(tmp))
         # The header carries the work-size macros (…_SZ_ARG, …) the loop needs.
         generated = path.with_suffix(".h").read_text() + "\n" + path.read_text()
     source = generated + "\n" + template("simulate.c")
@@ -138,3 +139,76 @@ def build_library(controller: Controller, vehicle: Vehicle, gains: ControllerGai
                                     ctypes.c_double, double_p, double_p, double_p, double_p,
                                     double_p]
     return library
+
+
+def verify_generated_c(points: int = 1000, seed: int = 8, controller: str = "adaptive",
+                       vehicle: Vehicle | None = None, gains: ControllerGains | None = None,
+                       settings: SimulationSettings | None = None) -> dict[str, float]:
+    """Largest relative error of the compiled generated C against the sympy model.
+
+    ``wb_plant``, ``wb_outputs``, ``wb_control`` and ``wb_adapt`` are generated, compiled
+    and loaded back (``casadi.external``); the reference is the model's sympy expressions
+    evaluated by mpmath at 30 digits, at ``points`` random states, commands, integrals,
+    estimates (a third of them on the projection bounds) and references. The error of a
+    value is ``|c − ref| / max(|ref|, 1e-3)``.
+    """
+    import casadi as ca
+    import mpmath
+    import numpy as np
+    import sympy as sp
+
+    from workbench import model
+    from workbench.controllers import get_controller
+    from workbench.lowering import parameter_values
+
+    vehicle, settings = vehicle or Vehicle(), settings or SimulationSettings()
+    gains = gains or ControllerGains(r=1e-3)  # a visible adaptive rate
+    c = get_controller(controller)
+    functions = casadi_functions(c, vehicle, gains, settings)
+    names = ("wb_plant", "wb_outputs", "wb_control", "wb_adapt")
+    with tempfile.TemporaryDirectory() as tmp:
+        source = generate_c([functions[n] for n in names], "wb_check", Path(tmp)).read_text()
+    library = str(compile_shared(source, "wb_check", flags=("-O2", "-std=c99", "-fPIC",
+                                                            "-shared")))
+    compiled = {n: ca.external(n, library) for n in names}
+    values = {**parameter_values(vehicle, gains), model.T_c: settings.control_period}
+
+    def reference(exprs, args):
+        numeric = [sp.sympify(e).xreplace({s: sp.Float(v, 17) for s, v in values.items()})
+                   for e in exprs]
+        return sp.lambdify(args, numeric, modules="mpmath")
+
+    plant_args = (*model.STATES, model.u_delayed, model.q, model.qdot)
+    exprs = model.control_expressions(c.active, c.compensation)
+    refs = {
+        "wb_plant": reference(list(model.plant_rhs()), plant_args),
+        "wb_outputs": reference([model.plant_rhs()[1], model.dynamic_tire_force()],
+                                plant_args),
+        "wb_control": reference([exprs.u, exprs.theta_hat_rate, exprs.e1, exprs.e2],
+                                (*model.STATES, model.I, model.theta_hat, model.x1r,
+                                 model.x1r_dot, model.x1r_ddot)),
+        "wb_adapt": reference([model.discrete_adaptive_update()],
+                              (model.theta_hat, model.theta_hat_rate)),
+    }
+    rng = np.random.default_rng(seed)
+    worst = dict.fromkeys(names, 0.0)
+    with mpmath.workdps(30):
+        for _ in range(points):
+            x = rng.normal(0, [0.05, 0.5, 0.02, 1.0])
+            u_app, q, qd = rng.normal(0, [500, 0.05, 1.0])
+            th = rng.choice([gains.theta_min, gains.theta_max,
+                             rng.uniform(gains.theta_min, gains.theta_max)])
+            integral, rate = rng.normal(0, 5.0), rng.normal(0, 1.0)
+            ref = rng.normal(0, [0.01, 0.1, 1.0])
+            cases = {"wb_plant": ((x, u_app, q, qd), (*x, u_app, q, qd)),
+                     "wb_outputs": ((x, u_app, q, qd), (*x, u_app, q, qd)),
+                     "wb_control": ((x, integral, th, ref), (*x, integral, th, *ref)),
+                     "wb_adapt": ((th, rate), (th, rate))}
+            for name, (c_args, sym_args) in cases.items():
+                out = compiled[name](*c_args)
+                out = out if isinstance(out, tuple | list) else [out]
+                got = [v for g in out for v in np.asarray(g, dtype=float).ravel()]
+                for g, e in zip(got, refs[name](*sym_args), strict=True):
+                    e = float(e)
+                    worst[name] = max(worst[name], abs(g - e) / max(abs(e), 1e-3))
+    return worst

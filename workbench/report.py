@@ -23,7 +23,8 @@ __all__ = ["NOTEBOOKS", "SHORT_ENV", "execute_notebook", "notebook_path", "write
 
 #: Notebooks of the report, in order, with their titles.
 NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
-             "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19"}
+             "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19",
+             "04_codegen.ipynb": "C code generation: verification and speed"}
 #: Environment variable that puts notebooks in short mode (short horizons, for tests).
 SHORT_ENV = "WORKBENCH_SHORT"
 

@@ -121,7 +121,7 @@ class RoadSamples:
         """The six rows as one C-contiguous 6 × N array (no copy when built by from_road)."""
         base = self.q_start.base
         if (base is not None and base.shape == (6, self.q_start.size)
-                and base.flags.c_contiguous and np.shares_memory(base, self.q_end)):
+                and base.flags.c_contiguous and self.q_end.base is base):
             return base
         return np.vstack([self.q_start, self.qdot_start, self.q_mid, self.qdot_mid,
                           self.q_end, self.qdot_end])
@@ -227,7 +227,7 @@ def _prepare_python(controller: Controller, vehicle: Vehicle, gains: ControllerG
 
 def _run_python(rhs, outputs, control, adapt, theta_hat0: float,
                 settings: SimulationSettings,
-                road: RoadSamples, reference: tuple[np.ndarray, np.ndarray, np.ndarray],
+                road: RoadSamples, reference: np.ndarray,
                 ) -> dict:
     n = settings.steps
     per_control = settings.steps_per_control
@@ -347,7 +347,7 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
     samples = RoadSamples.from_road(road, settings)
     control_times = np.arange(-(-settings.steps // settings.steps_per_control)) \
         * settings.control_period
-    ref = reference.evaluate(control_times)
+    ref = np.vstack(reference.evaluate(control_times))  # 3 × periods, before the clock
     run = BACKENDS[backend](controller, vehicle, gains, settings, e2_theta)
     start = time.perf_counter()
     out = run(samples, ref)

@@ -1,0 +1,189 @@
+"""Speed benchmarks: ``workbench bench``.
+
+The problem: the 5 s bump run of Table 3 (50,000 RK4 steps of 0.1 ms, the adaptive
+controller with compensation every step, τ = 10 ms). Measured, each the median of
+``repeat`` runs with start-up (code generation, compilation, lambdify) excluded:
+
+* the three backends of :func:`workbench.simulation.simulate` (``wall_seconds``);
+* a hand-written C loop of the same simulation (``workbench/c/reference_loop.c``): the
+  yardstick for the generated code;
+* scipy's ``solve_ivp`` (RK45, rtol 1e-8) on the same problem: solve_ivp knows no delay or
+  sampled controller, so it integrates one control period at a time with the command held
+  (the delay line in Python) — measured on 0.5 s and scaled ×10 (stated in the output);
+* the embedded controller step (``wb_controller_step``) in ns per call, inside a C loop, in
+  double and float.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import statistics
+import string
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from workbench.codegen import compile_shared, find_compiler, template
+from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.simulation import RoadSamples, simulate
+
+__all__ = ["format_benchmark", "run_benchmark"]
+
+
+class _ReferenceParameters(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in (
+        "m_s", "m_u", "k_s", "delta_s", "k_u", "c_s", "c_u", "k1", "k2", "r", "theta_min",
+        "theta_max", "dt", "control_period")]
+
+
+def _handwritten(settings: SimulationSettings, repeat: int) -> tuple[float, float]:
+    """Median wall time of the hand-written C loop, and its RMS sprung acceleration."""
+    from workbench.roads import Bump
+    library = ctypes.CDLL(str(compile_shared(template("reference_loop.c"), "wb_reference",
+                                             flags=("-O3", "-march=native", "-std=c99",
+                                                    "-fPIC", "-shared"))))
+    function = library.wb_reference_simulate
+    function.restype = ctypes.c_int
+    v, g = Vehicle(), ControllerGains()
+    p = _ReferenceParameters(*(getattr(v, n) for n in ("m_s", "m_u", "k_s", "delta_s", "k_u",
+                                                       "c_s", "c_u")),
+                             *(getattr(g, n) for n in ("k1", "k2", "r", "theta_min",
+                                                       "theta_max")),
+                             settings.dt, settings.control_period)
+    roads = RoadSamples.from_road(Bump(), settings).matrix
+    n, d = settings.steps, delay_steps(settings)
+    double_p = ctypes.POINTER(ctypes.c_double)
+    walls, samples = [], None
+    for _ in range(repeat):
+        # Timed like the c backend's run: output arrays allocated inside.
+        start = time.perf_counter()
+        ring, samples, final = np.zeros(max(d, 1)), np.empty((11, n)), np.zeros(4)
+        function(ctypes.byref(p), n, settings.steps_per_control, d,
+                 ctypes.c_double(g.theta_hat0), roads.ctypes.data_as(double_p),
+                 ring.ctypes.data_as(double_p), samples.ctypes.data_as(double_p),
+                 final.ctypes.data_as(double_p))
+        walls.append(time.perf_counter() - start)
+    return statistics.median(walls), float(np.sqrt(np.mean(samples[9] ** 2)))
+
+
+def _solve_ivp(seconds: float = 0.5) -> tuple[float, float]:
+    """Wall time of solve_ivp on ``seconds`` of the same closed loop, one call per period."""
+    from scipy.integrate import solve_ivp
+
+    from workbench import lowering
+    from workbench.controllers import CONTROLLERS
+    from workbench.roads import Bump
+    v, g = Vehicle(), ControllerGains()
+    settings = SimulationSettings(duration=seconds)
+    rhs = lowering.plant_function(v)
+    control = lowering.control_function(CONTROLLERS["adaptive"], v, g)
+    adapt = lowering.adaptive_update_function(g, settings.control_period)
+    bump, period, d = Bump(), settings.control_period, delay_steps(settings)
+    ring, head, in_flight, theta_hat = [0.0] * d, 0, 0.0, g.theta_hat0
+    x = np.zeros(4)
+    start = time.perf_counter()
+    for k in range(settings.steps):
+        u, rate, _, _ = control(*x, period * in_flight, theta_hat, 0.0, 0.0, 0.0)
+        applied = ring[head]
+        ring[head] = u
+        head = (head + 1) % d
+        in_flight += u - applied
+
+        def f(t, y, applied=applied):
+            q, qdot = bump.evaluate(np.array([t]))
+            return rhs(*y, applied, q[0], qdot[0])
+        x = solve_ivp(f, (k * period, (k + 1) * period), x, method="RK45", rtol=1e-8,
+                      atol=1e-12).y[:, -1]
+        (theta_hat,) = adapt(theta_hat, rate)
+    return time.perf_counter() - start, seconds
+
+
+def _controller_step_ns(calls: int = 10_000_000) -> dict[str, float]:
+    """ns per ``wb_controller_step`` call inside a C loop, double and float."""
+    from workbench.package import write_package
+    out = {}
+    compiler = find_compiler()
+    with tempfile.TemporaryDirectory() as tmp:
+        package = write_package(Path(tmp) / "pkg")
+        bench = package / "bench.c"
+        bench.write_text(string.Template(template("bench_controller.c"))
+                         .substitute(CALLS=str(calls)))
+        for real in ("double", "float"):
+            exe = package / f"bench_{real}"
+            subprocess.run([compiler, "-O3", "-march=native", "-std=c99",
+                            f"-Dwb_ctrl_real={real}", "-o", str(exe), str(bench),
+                            str(package / "wb_controller.c"),
+                            str(package / "wb_control_gen.c"), "-lm"],
+                           check=True, capture_output=True)
+            text = subprocess.run([str(exe)], check=True, capture_output=True,
+                                  text=True).stdout
+            out[real] = float(text.split("ns_per_call=")[1].split()[0])
+    return out
+
+
+def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: float = 0.5,
+                  progress: bool = False) -> dict:
+    """Run every benchmark; returns the JSON document of ``workbench bench --json``."""
+    from tqdm import tqdm
+    settings = SimulationSettings()
+    stages = tqdm(total=6, desc="bench", disable=not progress, leave=False)
+    runs, rms = {}, {}
+    for backend, count in (("python", python_repeat), ("casadi", max(3, repeat // 4)),
+                           ("c", repeat)):
+        stages.set_postfix_str(backend)
+        results = [simulate("adaptive", "bump", settings=settings, backend=backend)
+                   for _ in range(count + 1)][1:]  # the first run may include warm-up
+        runs[backend] = statistics.median(r.wall_seconds for r in results)
+        rms[backend] = results[-1].metrics()["rms_sprung_acc"]
+        stages.update()
+    stages.set_postfix_str("hand-written C")
+    runs["handwritten_c"], rms["handwritten_c"] = _handwritten(settings, repeat)
+    stages.update()
+    stages.set_postfix_str("solve_ivp")
+    wall, seconds = _solve_ivp(solve_ivp_seconds)
+    runs["solve_ivp"] = wall * settings.duration / seconds
+    stages.update()
+    stages.set_postfix_str("controller step")
+    step_ns = _controller_step_ns()
+    stages.update(2)
+    stages.close()
+    return {
+        "problem": "adaptive controller with compensation, bump (Eq. 20), 5 s, dt 1e-4 s, "
+                   "tau 0.01 s: 50,000 RK4 steps",
+        "seconds_per_run": runs,
+        "rms_sprung_acc": rms,
+        "speedup_vs_python": {k: runs["python"] / v for k, v in runs.items()},
+        "c_over_handwritten": runs["c"] / runs["handwritten_c"],
+        "controller_step_ns": step_ns,
+        "notes": {
+            "solve_ivp": f"RK45 rtol 1e-8, one solve_ivp call per 0.1 ms control period "
+                         f"(it knows no delay); measured on {solve_ivp_seconds:g} s, "
+                         f"scaled to 5 s",
+            "repeat": f"median of {repeat} runs (python {python_repeat}), start-up excluded",
+        },
+    }
+
+
+def format_benchmark(doc: dict) -> str:
+    """The benchmark as a Markdown table."""
+    runs = doc["seconds_per_run"]
+    labels = {"python": "python backend (reference loop)",
+              "casadi": "casadi backend (virtual machine, one call)",
+              "c": "c backend (generated C, one call)",
+              "handwritten_c": "hand-written C loop (yardstick)",
+              "solve_ivp": "scipy solve_ivp (see note)"}
+    lines = [f"Problem: {doc['problem']}.", "",
+             "| implementation | ms per 5 s run | ns per step | speed-up vs python |",
+             "|---|---:|---:|---:|"]
+    for key, label in labels.items():
+        lines.append(f"| {label} | {1e3 * runs[key]:.3f} | {1e9 * runs[key] / 50_000:.0f} | "
+                     f"{doc['speedup_vs_python'][key]:.1f}× |")
+    step = doc["controller_step_ns"]
+    lines += ["", f"c backend / hand-written C: {doc['c_over_handwritten']:.2f}×. "
+              f"Controller step (wb_controller_step) in a C loop: {step['double']:.1f} ns "
+              f"(double), {step['float']:.1f} ns (float).", "",
+              f"Notes: {doc['notes']['solve_ivp']}; {doc['notes']['repeat']}."]
+    return "\n".join(lines) + "\n"
