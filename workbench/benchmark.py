@@ -10,6 +10,7 @@ controller with compensation every step, τ = 10 ms). Measured, each the median 
 * scipy's ``solve_ivp`` (RK45, rtol 1e-8) on the same problem: solve_ivp knows no delay or
   sampled controller, so it integrates one control period at a time with the command held
   (the delay line in Python) — measured on 0.5 s and scaled ×10 (stated in the output);
+* jitcdde, if installed (``pip install '.[bench]'``), on the same loop as a delay equation;
 * the embedded controller step (``wb_controller_step``) in ns per call, inside a C loop, in
   double and float.
 """
@@ -101,6 +102,78 @@ def _solve_ivp(seconds: float = 0.5) -> tuple[float, float]:
     return time.perf_counter() - start, seconds
 
 
+def _jitcdde(samples_every: int = 10) -> dict | None:
+    """jitcdde (if installed) on the same closed loop as a continuous-time delay equation.
+
+    States x, the compensation integral (İ = u(t) − u(t − τ)) and θ̂ (the projection never
+    acts on this run: θ̂ stays inside its bounds); the control law and the plant are the
+    model's sympy expressions, converted to symengine. The bump is given to jitcdde with
+    its ``conditional`` (its smooth switch): the one place a formula is restated here, for
+    a foreign tool. Adaptive Bogacki-Shampine, rtol 1e-8, output every
+    ``samples_every`` steps of 0.1 ms. Returns None if jitcdde is not installed.
+    """
+    try:
+        import symengine as se
+        from jitcdde import jitcdde, t, y
+        from jitcxde_common.symbolic import conditional
+    except ImportError:
+        return None
+    import sympy as sp
+
+    from workbench import model
+    from workbench.lowering import parameter_values
+    from workbench.roads import Bump
+
+    v, g, settings = Vehicle(), ControllerGains(), SimulationSettings()
+    tau = settings.tau
+    values = {k: sp.Float(val, 17) for k, val in parameter_values(v, g).items()}
+    exprs = model.control_expressions(True, True, "estimate")
+    placeholders = [sp.Symbol(f"Y{i}") for i in range(6)]
+    signals = {**dict(zip(model.STATES, placeholders[:4], strict=True)),
+               model.I: placeholders[4], model.theta_hat: placeholders[5],
+               model.x1r: 0, model.x1r_dot: 0, model.x1r_ddot: 0}
+
+    def lower(expr, delayed=False, extra=None):
+        e = sp.sympify(expr).xreplace(values).xreplace(signals)
+        converted = se.sympify(e)
+        mapping = {se.Symbol(f"Y{i}"): (y(i, t - tau) if delayed else y(i)) for i in range(6)}
+        mapping.update(extra or {})
+        return converted.subs(mapping)
+
+    bump = Bump()
+    omega = np.pi / bump.length
+
+    def inside(value):
+        return conditional(t, bump.start, 0, conditional(t, bump.start + bump.length, value, 0))
+    q = inside(bump.height * se.sin(omega * (t - bump.start)))
+    qdot = inside(bump.height * omega * se.cos(omega * (t - bump.start)))
+    arriving = conditional(t, tau, 0, lower(exprs.u, delayed=True))  # nothing before t = τ
+    road = {se.Symbol("Q"): q, se.Symbol("QD"): qdot, se.Symbol("UA"): arriving}
+    plant = [lower(sp.sympify(e).subs({model.q: sp.Symbol("Q"), model.qdot: sp.Symbol("QD"),
+                                       model.u_delayed: sp.Symbol("UA")}), extra=road)
+             for e in model.plant_rhs()]
+    rate = lower(model.adaptive_rate_raw(exprs.e2, exprs.u))
+    f = [*plant, lower(exprs.u) - arriving, rate]
+    start = time.perf_counter()
+    dde = jitcdde(f, max_delay=tau, verbose=False)
+    dde.constant_past([0, 0, 0, 0, 0, g.theta_hat0])
+    dde.compile_C(simplify=False, do_cse=True, verbose=False)
+    compile_seconds = time.perf_counter() - start
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dde.set_integration_parameters(rtol=1e-8, atol=1e-10, max_step=1e-3)
+        dde.adjust_diff()
+    times = np.arange(1, settings.steps + 1)[samples_every - 1::samples_every] * settings.dt
+    start = time.perf_counter()
+    z_s = np.array([dde.integrate(time_)[0] for time_ in times])
+    seconds = time.perf_counter() - start
+    reference = simulate("adaptive", "bump", settings=settings)
+    ours = np.append(reference.z_s, reference.final_state[0])[samples_every::samples_every]
+    return {"seconds": seconds, "compile_seconds": compile_seconds,
+            "z_s_gap": float(np.max(np.abs(z_s - ours)) / np.max(np.abs(ours)))}
+
+
 def _controller_step_ns(calls: int = 10_000_000) -> dict[str, float]:
     """ns per ``wb_controller_step`` call inside a C loop, double and float."""
     from workbench.package import write_package
@@ -146,9 +219,14 @@ def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: f
     wall, seconds = _solve_ivp(solve_ivp_seconds)
     runs["solve_ivp"] = wall * settings.duration / seconds
     stages.update()
+    stages.set_postfix_str("jitcdde")
+    jit = _jitcdde()
+    if jit is not None:
+        runs["jitcdde"] = jit["seconds"]
+    stages.update()
     stages.set_postfix_str("controller step")
     step_ns = _controller_step_ns()
-    stages.update(2)
+    stages.update()
     stages.close()
     return {
         "problem": "adaptive controller with compensation, bump (Eq. 20), 5 s, dt 1e-4 s, "
@@ -163,6 +241,11 @@ def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: f
                          f"(it knows no delay); measured on {solve_ivp_seconds:g} s, "
                          f"scaled to 5 s",
             "repeat": f"median of {repeat} runs (python {python_repeat}), start-up excluded",
+            "jitcdde": ("not installed (pip install '.[bench]')" if jit is None else
+                        f"continuous-time delay equation (no zero-order hold), adaptive "
+                        f"Bogacki-Shampine rtol 1e-8, one run (compiled in "
+                        f"{jit['compile_seconds']:.1f} s, excluded); its z_s differs from "
+                        f"the contract's by {100 * jit['z_s_gap']:.1f} % of max |z_s|"),
         },
     }
 
@@ -174,16 +257,20 @@ def format_benchmark(doc: dict) -> str:
               "casadi": "casadi backend (virtual machine, one call)",
               "c": "c backend (generated C, one call)",
               "handwritten_c": "hand-written C loop (yardstick)",
-              "solve_ivp": "scipy solve_ivp (see note)"}
+              "solve_ivp": "scipy solve_ivp (see note)",
+              "jitcdde": "jitcdde 1.8 (see note)"}
     lines = [f"Problem: {doc['problem']}.", "",
              "| implementation | ms per 5 s run | ns per step | speed-up vs python |",
              "|---|---:|---:|---:|"]
     for key, label in labels.items():
+        if key not in runs:
+            continue
         lines.append(f"| {label} | {1e3 * runs[key]:.3f} | {1e9 * runs[key] / 50_000:.0f} | "
                      f"{doc['speedup_vs_python'][key]:.1f}× |")
     step = doc["controller_step_ns"]
     lines += ["", f"c backend / hand-written C: {doc['c_over_handwritten']:.2f}×. "
               f"Controller step (wb_controller_step) in a C loop: {step['double']:.1f} ns "
               f"(double), {step['float']:.1f} ns (float).", "",
-              f"Notes: {doc['notes']['solve_ivp']}; {doc['notes']['repeat']}."]
+              f"Notes: solve_ivp: {doc['notes']['solve_ivp']}; jitcdde: "
+              f"{doc['notes']['jitcdde']}; {doc['notes']['repeat']}."]
     return "\n".join(lines) + "\n"
