@@ -29,7 +29,7 @@ def assert_agree(a, b, rtol=1e-9):
 @pytest.mark.parametrize("road", ["bump", "iso-c"])
 @pytest.mark.parametrize("controller", ["passive", "adaptive", "adaptive-nocomp"])
 def test_backends_agree_on_table3(road, controller):
-    road_obj, settings = table3_scenarios(iso_duration=5.0)[road]
+    road_obj, settings = table3_scenarios()[road]  # the durations of Table 3
     reference = simulate(controller, road_obj, settings=settings, backend="python")
     for backend in ("casadi", "c"):
         assert_agree(reference, simulate(controller, road_obj, settings=settings,
