@@ -211,6 +211,70 @@ def _cmd_codegen(args) -> int:
     return 0
 
 
+def _linear_parameters(args, vehicle, gains) -> dict:
+    return {**vehicle.as_dict(), **gains.as_dict(), "tau": args.tau, "e2_theta": "estimate",
+            "linearisation": "at rest, theta_hat frozen at theta_hat0, adaptation off, x1r = 0"}
+
+
+def _cmd_freq(args) -> int:
+    import numpy as np
+
+    from workbench.frequency_study import fig3_data, section31_findings
+    if args.points < 2:
+        raise ValueError(f"points must be an integer >= 2 (got {args.points})")
+    if not (0 < args.omega_min < args.omega_max):
+        raise ValueError(f"omega_min and omega_max must satisfy 0 < omega_min < omega_max "
+                         f"(got {args.omega_min}, {args.omega_max})")
+    if args.tau <= 0:
+        raise ValueError(f"tau must be > 0 s (got {args.tau})")
+    vehicle, gains = _parameters(args)
+    omega = np.geomspace(args.omega_min, args.omega_max, args.points)
+    data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)
+    findings = section31_findings(data)
+    if args.json:
+        def listed(block):
+            return {c: {o: v.tolist() for o, v in per.items()} for c, per in block.items()}
+        print(json.dumps({"omega": omega.tolist(), "pade_order": data["pade_order"],
+                          "parameters": _linear_parameters(args, vehicle, gains),
+                          "responses": listed(data["responses"]),
+                          "exact": listed(data["exact"]), "findings": findings,
+                          "seconds": data["seconds"]}))
+        return 0
+    print(f"Frequency responses per metre of road displacement, {args.points} points "
+          f"{args.omega_min:g}-{args.omega_max:g} rad/s, Padé order {data['pade_order']} "
+          f"and exact ({data['seconds']:.2f} s). Section 3.1 claims (exact responses):")
+    for f in findings:
+        print(f"  [{'true ' if f['holds'] else 'FALSE'}] {f['controller']}: {f['claim']} — "
+              f"{f['detail']}")
+    return 0
+
+
+def _cmd_margin(args) -> int:
+    from workbench.frequency import linearize
+    from workbench.margins import delay_margin
+    vehicle, gains = _parameters(args)
+    out = {}
+    for name in ("adaptive", "adaptive-nocomp"):
+        m = delay_margin(linearize(name, vehicle, gains))
+        out[name] = {"delay_margin": m["delay_margin"],
+                     "crossing_frequency": m["crossing_frequency"]}
+    method = ("exact: imaginary-axis crossings of the characteristic function "
+              "1 − e^{−sτ}G(s) − k_I(1 − e^{−sτ})/s of the loop linearised at rest "
+              "(θ̂ frozen, adaptation off); τ is both the actuator delay and the "
+              "compensation window")
+    if args.json:
+        print(json.dumps({"margins": out, "method": method}, indent=2))
+        return 0
+    print(f"Delay margins ({method}):")
+    for name, m in out.items():
+        if m["delay_margin"] is None:
+            print(f"  {name:16s} unstable already without delay")
+        else:
+            print(f"  {name:16s} {m['delay_margin']:.6g} s at {m['crossing_frequency']:.4g} "
+                  "rad/s")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from workbench.benchmark import format_benchmark, run_benchmark
     doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty())
@@ -274,6 +338,23 @@ def build_parser() -> argparse.ArgumentParser:
                    "and float) and compare with the python backend")
     _add_parameter_options(p)
     p.set_defaults(func=_cmd_codegen)
+
+    p = sub.add_parser("freq", help="frequency responses (Fig. 3), Padé and exact delay, "
+                       "and the claims of Section 3.1")
+    p.add_argument("--pade-order", type=_positive_int, default=None,
+                   help="Padé order (default: the lowest within 1 %% of exact, 1-1000 rad/s)")
+    p.add_argument("--points", type=int, default=1000, help="frequencies (default 1000)")
+    p.add_argument("--omega-min", type=float, default=1.0, help="rad/s (default 1)")
+    p.add_argument("--omega-max", type=float, default=1000.0, help="rad/s (default 1000)")
+    p.add_argument("--tau", type=float, default=0.01, help="delay [s] (default 0.01)")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    _add_parameter_options(p)
+    p.set_defaults(func=_cmd_freq)
+
+    p = sub.add_parser("margin", help="delay margin of each controller (exact delay)")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    _add_parameter_options(p)
+    p.set_defaults(func=_cmd_margin)
 
     p = sub.add_parser("bench", help="speed of the backends, a hand-written C loop, "
                        "solve_ivp and the embedded controller step")

@@ -7,10 +7,12 @@ display, so figures render headless; the backend is left to the user otherwise.
 from __future__ import annotations
 
 import matplotlib.pyplot as plt
+import numpy as np
 
 from workbench.controllers import CONTROLLERS
 
-__all__ = ["FIG4_PANELS", "fig4_panel", "plot_result"]
+__all__ = ["FIG4_PANELS", "fig3", "fig4_panel", "fig5", "pade_study_plot", "plot_result",
+           "roots_plot"]
 
 #: Fig. 4 of the paper: panel -> (road, quantity, title).
 FIG4_PANELS = {
@@ -70,4 +72,79 @@ def plot_result(result, axes=None):
     axes[0].set_title(f"{result.controller.label} on {result.road.name}")
     for ax in axes:
         ax.grid(alpha=0.3)
+    return fig
+
+
+def fig3(data: dict):
+    """Fig. 3 a-c: magnitudes per metre of road displacement, three cases (exact solid,
+    Padé dashed), with the paper's band edges at 20 and 80 rad/s."""
+    from workbench.frequency import OUTPUTS
+    fig, axes = plt.subplots(1, 3, figsize=(13.0, 3.8), layout="constrained")
+    for ax, (output, (unit, label)), letter in zip(axes, OUTPUTS.items(), "abc", strict=True):
+        for controller in ("passive", "adaptive-nocomp", "adaptive"):
+            style = _STYLE[controller]
+            ax.loglog(data["omega"], data["exact"][controller][output],
+                      label=CONTROLLERS[controller].label, **style)
+            ax.loglog(data["omega"], data["responses"][controller][output], ls="--",
+                      color=style["color"], lw=0.8)
+        for edge in (20, 80):
+            ax.axvline(edge, color="0.7", lw=0.8, ls=":")
+        ax.set(title=f"{letter}) {label}", xlabel="ω [rad/s]", ylabel=f"|H| [{unit}/m]")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Fig. 3 (solid: exact delay, dashed: Padé order {data['pade_order']})",
+                 fontsize=9)
+    return fig
+
+
+def pade_study_plot(study: dict, default_order: int):
+    """Worst relative magnitude error of Padé orders against the exact delay."""
+    fig, ax = plt.subplots(figsize=(7.0, 3.4), layout="constrained")
+    for controller, per_output in study["errors"].items():
+        for output, errors in per_output.items():
+            ax.semilogy(study["orders"], errors, marker="o", ms=3,
+                        label=f"{controller}: {output}",
+                        color=_STYLE[controller]["color"],
+                        ls={"sprung_acc": "-", "suspension_travel": "--",
+                            "tire_load": ":"}[output])
+    ax.axhline(0.01, color="k", lw=0.8, ls="--")
+    ax.axvline(default_order, color="0.6", lw=0.8)
+    ax.set(xlabel="Padé order n", ylabel="max |(|H_n| − |H|)/|H||, 1-1000 rad/s",
+           title=f"Padé accuracy (1 % line; default order {default_order})")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    return fig
+
+
+def roots_plot(taus, rightmost: dict, margins: dict):
+    """Largest real part of the closed-loop roots against τ, with the delay margins."""
+    fig, ax = plt.subplots(figsize=(7.0, 3.4), layout="constrained")
+    for controller, values in rightmost.items():
+        ax.plot(taus, values, label=CONTROLLERS[controller].label, **_STYLE[controller])
+        margin = margins[controller]["delay_margin"]
+        if margin is not None and np.isfinite(margin):
+            ax.axvline(margin, color=_STYLE[controller]["color"], ls=":", lw=0.8)
+    ax.axhline(0, color="k", lw=0.8)
+    ax.axvline(0.01, color="0.6", lw=0.8, ls="--", label="τ = 0.01 s (paper)")
+    ax.set(xlabel="τ [s]", ylabel="max Re(root) [1/s]",
+           title="Rightmost closed-loop root against the delay (dotted: exact margins)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return fig
+
+
+def fig5(data: dict):
+    """Fig. 5: PSD of z̈_s on the C road, simulation (solid) and linear prediction (dashed)."""
+    fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
+    for controller in ("passive", "adaptive-nocomp", "adaptive"):
+        style = _STYLE[controller]
+        ax.loglog(data["omega"], data["simulated"][controller],
+                  label=CONTROLLERS[controller].label, **style)
+        ax.loglog(data["omega"], data["linear"][controller], ls="--", color=style["color"],
+                  lw=0.8)
+    ax.set(xlabel="ω [rad/s]", ylabel="PSD of z̈_s [(m/s²)²/Hz]", xlim=(1, 1000),
+           title=f"Fig. 5: C road, {data['duration']:g} s ({data['backend']} backend); "
+                 "dashed: |H|²·G_q")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
     return fig
