@@ -16,7 +16,8 @@ def test_reproduce_short_writes_complete_report(tmp_path, capsys):
     names = {p.name for p in out.iterdir()}
     assert names == {"index.html", "table3.md", "table3.csv", "table3.json",
                      "fig4a.png", "fig4b.png", "fig4c.png", "fig4d.png",
-                     "01_time_domain.html", "02_derivations.html", "04_codegen.html",
+                     "01_time_domain.html", "02_derivations.html", "03_frequency.html",
+                     "04_codegen.html", "fig3.png", "fig5.png", "frequency.json",
                      "derive.json"}
     index = (out / "index.html").read_text()
     for name in names - {"index.html"}:

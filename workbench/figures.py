@@ -142,6 +142,9 @@ def fig5(data: dict):
                   label=CONTROLLERS[controller].label, **style)
         ax.loglog(data["omega"], data["linear"][controller], ls="--", color=style["color"],
                   lw=0.8)
+    # Above the road's band (n_max·v) the PSD is numerical noise: keep 7 decades.
+    top = max(np.max(v) for v in data["simulated"].values())
+    ax.set_ylim(top * 1e-7, top * 3)
     ax.set(xlabel="ω [rad/s]", ylabel="PSD of z̈_s [(m/s²)²/Hz]", xlim=(1, 1000),
            title=f"Fig. 5: C road, {data['duration']:g} s ({data['backend']} backend); "
                  "dashed: |H|²·G_q")

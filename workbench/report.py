@@ -24,6 +24,7 @@ __all__ = ["NOTEBOOKS", "SHORT_ENV", "execute_notebook", "notebook_path", "write
 #: Notebooks of the report, in order, with their titles.
 NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
              "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19",
+             "03_frequency.ipynb": "Frequency domain: Fig. 3, Padé, delay margins, Fig. 5",
              "04_codegen.ipynb": "C code generation: verification and speed"}
 #: Environment variable that puts notebooks in short mode (short horizons, for tests).
 SHORT_ENV = "WORKBENCH_SHORT"
@@ -99,6 +100,38 @@ J. Vibroengineering 21(3), 2019 — recomputed by the suspension workbench.</p>
 """
 
 
+def _frequency_outputs(tmp: Path, entries: list, short: bool) -> list[str]:
+    """Fig. 3 and Fig. 5 as PNG, the delay margins and the Section 3.1 findings as JSON."""
+    import matplotlib.pyplot as plt
+
+    from workbench.figures import fig3, fig5
+    from workbench.frequency import all_loops
+    from workbench.frequency_study import fig3_data, fig5_data, section31_findings
+    from workbench.margins import delay_margin
+
+    data = fig3_data()
+    findings = section31_findings(data)
+    margins = {name: {k: m[k] for k in ("delay_margin", "crossing_frequency")}
+               for name, loop in all_loops().items() if loop.controller.active
+               for m in [delay_margin(loop)]}
+    (tmp / "frequency.json").write_text(json.dumps(
+        {"pade_order": data["pade_order"], "findings": findings, "margins": margins},
+        indent=2))
+    for name, fig in (("fig3.png", fig3(data)),
+                      ("fig5.png", fig5(fig5_data(duration=20.0 if short else None)))):
+        fig.savefig(tmp / name, dpi=110)
+        plt.close(fig)
+    entries += [("fig3.png", "Fig. 3: frequency responses (exact and Padé)"),
+                ("fig5.png", "Fig. 5: PSD of sprung-mass acceleration, C road"),
+                ("frequency.json", "Frequency domain: Section 3.1 findings, delay margins "
+                                   "(JSON)")]
+    lines = [f"Section 3.1, {f['controller']}: {f['claim']}: "
+             f"{'true' if f['holds'] else 'FALSE'} ({f['detail']})" for f in findings]
+    lines += [f"Delay margin, {name}: {m['delay_margin']:.4g} s at "
+              f"{m['crossing_frequency']:.4g} rad/s" for name, m in margins.items()]
+    return lines
+
+
 def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
     """Run every study and write the report directory ``out``; return its ``index.html``.
 
@@ -125,7 +158,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
     umask = os.umask(0)
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp's 0700 would make the report private
-    stages = ["Table 3", "Fig. 4", "derivations", *NOTEBOOKS, "index"]
+    stages = ["Table 3", "Fig. 4", "derivations", "frequency", *NOTEBOOKS, "index"]
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
     try:
         bar.set_postfix_str("Table 3 (6 simulations)")
@@ -155,6 +188,10 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         entries.append(("derive.json", "Symbolic verification: verdicts (JSON)"))
         bar.update()
 
+        bar.set_postfix_str("frequency domain")
+        frequency_findings = _frequency_outputs(tmp, entries, short)
+        bar.update()
+
         for name, title in NOTEBOOKS.items():
             bar.set_postfix_str(f"notebook {name}")
             executed = execute_notebook(name, tmp, short=short)
@@ -168,7 +205,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         verdicts = [f"Eq. {', '.join(c['equations'])} ({c['id']}): {c['verdict']}"
                     + (f" if {c['condition']}" if c["condition"] else "")
                     for c in derived["checks"]]
-        index.write_text(_index_html(entries, table.findings() + verdicts,
+        index.write_text(_index_html(entries, table.findings() + verdicts + frequency_findings,
                                      time.perf_counter() - started))
         bar.update()
         # Swap in the complete report.
