@@ -206,3 +206,12 @@ def test_all_loops_and_replace():
     assert set(loops) == {"passive", "adaptive", "adaptive-nocomp"}
     assert replace(loops["adaptive"], tau=0.02).tau == 0.02
     assert DEFAULT_OMEGA.size == 1000
+
+
+def test_frd_objects_hold_the_exact_response():
+    loop = linearize("adaptive")
+    omega = np.array([2.0, 20.0, 200.0])
+    frds = loop.frd(omega)
+    exact = loop.response(omega)
+    for name, frd in frds.items():
+        np.testing.assert_allclose(frd(1j * omega[1]), exact[name][1], rtol=1e-12)

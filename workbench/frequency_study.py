@@ -128,14 +128,16 @@ def section31_findings(data: dict) -> list[dict]:
             low = _band(w, "low")
             add(f"low band (< 20 rad/s): {OUTPUTS[output][1].lower()} reduced", c,
                 (r[low] < 1).all(),
-                f"ratio to passive {r[low].min():.3g}-{r[low].max():.3g}")
+                f"ratio to passive {r[low].min():.3g}-{r[low].max():.3g}, below 1 on "
+                f"{100 * (r[low] < 1).mean():.0f} % of the band")
             mid = _band(w, "medium")
             mag = ex[c][output]
             interior = np.flatnonzero(mid)[1:-1]
             peak = any(mag[i] >= mag[i - 1] and mag[i] >= mag[i + 1] for i in interior)
             add(f"medium band (20-80 rad/s): {OUTPUTS[output][1].lower()} above passive "
                 "with a peak in the band", c, (r[mid] > 1).all() and peak,
-                f"ratio to passive {r[mid].min():.3g}-{r[mid].max():.3g}; "
+                f"ratio to passive {r[mid].min():.3g}-{r[mid].max():.3g}, above 1 on "
+                f"{100 * (r[mid] > 1).mean():.0f} % of the band; "
                 f"{'a' if peak else 'no'} local maximum of |H| inside the band")
             high = _band(w, "high")
             sim = similar(ex[c][output][high], passive[output][high])
