@@ -57,15 +57,29 @@ def _environment(**values: str):
 
 
 def execute_notebook(name: str, workdir: Path, short: bool = False, timeout: int = 600):
-    """Execute a notebook with nbclient (errors stop it) and return the executed node."""
+    """Execute a notebook with nbclient (errors stop it) and return the executed node.
+
+    The kernel is this interpreter (``sys.executable``), through a kernel spec made for the
+    run: a ``python3`` kernel spec elsewhere on the machine (another environment) must not
+    execute the report.
+    """
+    import sys
+
     import nbformat
     from nbclient import NotebookClient
 
     notebook = nbformat.read(notebook_path(name), as_version=4)
-    with _environment(**{SHORT_ENV: "1" if short else "0"}):
-        client = NotebookClient(notebook, timeout=timeout, kernel_name="python3",
-                                resources={"metadata": {"path": str(workdir)}})
-        client.execute()
+    with tempfile.TemporaryDirectory() as specs:
+        spec = Path(specs) / "kernels" / "workbench-python"
+        spec.mkdir(parents=True)
+        (spec / "kernel.json").write_text(json.dumps({
+            "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+            "display_name": "workbench", "language": "python"}))
+        path = os.pathsep.join([specs, os.environ.get("JUPYTER_PATH", "")]).rstrip(os.pathsep)
+        with _environment(**{SHORT_ENV: "1" if short else "0", "JUPYTER_PATH": path}):
+            client = NotebookClient(notebook, timeout=timeout, kernel_name="workbench-python",
+                                    resources={"metadata": {"path": str(workdir)}})
+            client.execute()
     return notebook
 
 
