@@ -45,6 +45,14 @@ def test_backends_agree_with_held_commands_reference_and_oracle(backend):
 
 
 @pytest.mark.parametrize("backend", ["casadi", "c"])
+def test_backends_agree_with_a_partial_last_period(backend):
+    # 1.0003 s is 10003 steps: the last control period (5 steps) is cut after 3.
+    settings = SimulationSettings(control_period=5e-4, duration=1.0003)
+    assert_agree(simulate("adaptive", "bump", settings=settings),
+                 simulate("adaptive", "bump", settings=settings, backend=backend))
+
+
+@pytest.mark.parametrize("backend", ["casadi", "c"])
 def test_backends_agree_on_divergence(backend):
     gains = ControllerGains(k1=60.0, k2=60.0)
     settings = SimulationSettings(tau=0.05, duration=5.0)

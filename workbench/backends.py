@@ -77,14 +77,11 @@ def prepare_casadi(controller: Controller, vehicle: Vehicle, gains: ControllerGa
             roads = np.hstack([roads, np.zeros((6, padded - settings.steps))])
         state0 = np.zeros(6 + max(d, 1))
         state0[4] = gains.theta_hat0
-        states, samples = simulator(state0, reference, roads)
-        samples = np.asarray(samples)[:, :settings.steps]
-        states = np.asarray(states)
-        if padded == settings.steps:
-            final = states[:4, -1]
-        else:
-            final = samples[:4, -1]  # recomputed below only if needed
-        return _result(samples, final, settings.steps, settings.dt)
+        states, full = simulator(state0, reference, roads)
+        full, states = np.asarray(full), np.asarray(states)
+        # After the last real step: the end of the horizon, or the first padded sample.
+        final = states[:4, -1] if padded == settings.steps else full[:4, settings.steps]
+        return _result(full[:, :settings.steps], final, settings.steps, settings.dt)
     return run
 
 

@@ -292,7 +292,9 @@ def _cmd_reproduce(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="workbench", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="workbench", description="Control-design workbench for an active "
+                     "quarter-car suspension with actuator delay (Yao et al., J. "
+                     "Vibroengineering 21(3), 2019): simulate, verify, generate C, analyse.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("simulate", help="one time-domain run")
