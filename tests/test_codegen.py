@@ -131,3 +131,11 @@ def test_codegen_command(tmp_path, capsys):
     header = (tmp_path / "pkg" / "wb_controller.h").read_text()
     assert "#define WB_DELAY_STEPS 50 " in header
     assert main(["codegen", "--out", str(tmp_path / "x"), "--controller", "passive"]) == 2
+
+
+def test_generated_controller_builds_without_defines(package, tmp_path):
+    done = subprocess.run([find_compiler(), "-std=c99", "-Wall", "-Wextra",
+                           "-Wno-unused-parameter", "-Werror", "-c",
+                           str(package / "wb_control_gen.c"), "-o", str(tmp_path / "c.o")],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -93,12 +93,30 @@ def generate_c(functions, name: str, directory: Path, real: str | None = None) -
     for function in functions:
         generator.add(function)
     generator.generate(str(directory) + os.sep)
+    if real is not None:
+        # casadi writes `#define casadi_real <real>`: give <real> its default (double) in the
+        # generated files themselves, so they build without -D (float: -D<real>=float).
+        default = f"#ifndef {real}\n#define {real} double\n#endif\n"
+        for suffix in (".c", ".h"):
+            path = Path(directory) / f"{name}{suffix}"
+            path.write_text(default + path.read_text())
     return Path(directory) / f"{name}.c"
 
 
 def _compiler_identity(compiler: str) -> str:
+    """Compiler version and the machine: -march=native code must not load on another CPU
+    from a shared cache."""
+    import platform
     done = subprocess.run([compiler, "--version"], capture_output=True, text=True)
-    return done.stdout.splitlines()[0] if done.stdout else compiler
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo") as handle:
+            cpu = next((line for line in handle if line.startswith(("model name", "flags"))),
+                       "")
+    except OSError:
+        pass
+    version = done.stdout.splitlines()[0] if done.stdout else compiler
+    return "|".join([version, platform.machine(), platform.processor(), cpu])
 
 
 def compile_shared(source: str, stem: str, flags=SPEED_FLAGS) -> Path:

@@ -13,7 +13,7 @@ and then τ = (−arg z(ω) + 2πm)/ω. The crossing frequencies are the roots o
 ``|1 − k_I/(jω)| − |k_I/(jω) − G(jω)|`` (a fine logarithmic scan, refined by brentq);
 the **delay margin** is the smallest such τ > 0, the loop being stable at τ → 0. No
 rational approximation enters; high-order Padé and time simulation cross-check it
-(``tests/test_margins.py``).
+(``tests/test_frequency.py``).
 """
 
 from __future__ import annotations

@@ -20,7 +20,6 @@ import os
 import shutil
 import string
 import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
@@ -29,6 +28,7 @@ from workbench.closed_loop import casadi_functions
 from workbench.codegen import find_compiler, generate_c, template
 from workbench.controllers import get_controller
 from workbench.lowering import to_casadi
+from workbench.output_directory import new_sibling, replace_directory
 from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 from workbench.roads import Bump
 
@@ -37,6 +37,8 @@ __all__ = ["PACKAGE_FILES", "build_demo", "run_demo", "write_package"]
 #: Every file of a package.
 PACKAGE_FILES = ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h",
                  "wb_controller.c", "wb_controller.h", "demo.c", "Makefile", "README.md")
+#: What a package directory may hold when it is regenerated: its files and build products.
+OWNED = (*PACKAGE_FILES, "demo", "demo_float", "*.o", "bench*")
 
 
 def _bump_function(bump: Bump) -> ca.Function:
@@ -63,11 +65,8 @@ def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | No
     vehicle, gains = vehicle or Vehicle(), gains or ControllerGains()
     settings = settings or SimulationSettings()
     out = Path(out).resolve()
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"out must be a directory (got the file {out})")
-    out.parent.mkdir(parents=True, exist_ok=True)
     functions = casadi_functions(controller_obj, vehicle, gains, settings, e2_theta)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    tmp = new_sibling(out, OWNED)
     try:
         generate_c([functions["wb_plant"], functions["wb_outputs"], functions["wb_rk4"],
                     _bump_function(Bump())], "wb_model", tmp)
@@ -92,16 +91,7 @@ def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | No
                              ("wb_controller.c", "wb_controller.c"), ("demo.c", "demo.c"),
                              ("Makefile.in", "Makefile"), ("package_README.md", "README.md")):
             (tmp / target).write_text(string.Template(template(name)).substitute(fields))
-        umask = os.umask(0)
-        os.umask(umask)
-        tmp.chmod(0o777 & ~umask)
-        if out.exists():
-            backup = out.with_name(f".{out.name}.old-{os.getpid()}")
-            out.rename(backup)
-            tmp.rename(out)
-            shutil.rmtree(backup, ignore_errors=True)
-        else:
-            tmp.rename(out)
+        replace_directory(tmp, out, OWNED)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -19,6 +19,8 @@ import time
 from importlib import resources
 from pathlib import Path
 
+from workbench.output_directory import new_sibling, replace_directory
+
 __all__ = ["NOTEBOOKS", "SHORT_ENV", "execute_notebook", "notebook_path", "write_report"]
 
 #: Notebooks of the report, in order, with their titles.
@@ -26,6 +28,8 @@ NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
              "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19",
              "03_frequency.ipynb": "Frequency domain: Fig. 3, Padé, delay margins, Fig. 5",
              "04_codegen.ipynb": "C code generation: verification and speed"}
+#: What a report directory holds (an existing directory with anything else is not replaced).
+REPORT_FILES = ("index.html", "table3.*", "fig*.png", "*.json", "0*_*.html")
 #: Environment variable that puts notebooks in short mode (short horizons, for tests).
 SHORT_ENV = "WORKBENCH_SHORT"
 
@@ -165,13 +169,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
 
     started = time.perf_counter()
     out = Path(out).resolve()
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"out must be a directory (got the file {out})")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)  # mkdtemp's 0700 would make the report private
+    tmp = new_sibling(out, REPORT_FILES)
     stages = ["Table 3", "Fig. 4", "derivations", "frequency", *NOTEBOOKS, "index"]
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
     try:
@@ -222,14 +220,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         index.write_text(_index_html(entries, table.findings() + verdicts + frequency_findings,
                                      time.perf_counter() - started))
         bar.update()
-        # Swap in the complete report.
-        backup = None
-        if out.exists():
-            backup = out.with_name(f".{out.name}.old-{os.getpid()}")
-            out.rename(backup)
-        tmp.rename(out)
-        if backup is not None:
-            shutil.rmtree(backup, ignore_errors=True)
+        replace_directory(tmp, out, REPORT_FILES)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
