@@ -31,11 +31,6 @@ from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay
 __all__ = ["prepare_c", "prepare_casadi"]
 
 
-def _road_matrix(road: simulation.RoadSamples) -> np.ndarray:
-    """6 × N: (q, q̇) at the start, midpoint and end of every RK4 step."""
-    return road.matrix
-
-
 def _bad(x: np.ndarray) -> np.ndarray:
     """Columns of a 4 × n state array outside the sane region of the contract."""
     bound = simulation.DIVERGENCE_BOUND
@@ -71,7 +66,7 @@ def prepare_casadi(controller: Controller, vehicle: Vehicle, gains: ControllerGa
     d = delay_steps(settings)
 
     def run(road, reference):
-        roads = _road_matrix(road)
+        roads = road.matrix  # 6 × N: q, q̇ at the start, midpoint and end of every step
         padded = periods * per
         if padded != settings.steps:  # a last, partial period: pad, then cut
             roads = np.hstack([roads, np.zeros((6, padded - settings.steps))])
@@ -104,7 +99,7 @@ def prepare_c(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
 
     def run(road, reference):
         n = settings.steps
-        roads = _road_matrix(road)  # 6 × N, contiguous rows: no copy
+        roads = road.matrix  # 6 × N, contiguous rows: no copy
         refs = np.ascontiguousarray(reference)  # 3 × periods (no copy: already so)
         samples = np.empty((len(OUTPUT_NAMES), n))  # a row per signal: views, no copies
         ring = np.zeros(max(d, 1))

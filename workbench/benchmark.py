@@ -121,12 +121,12 @@ def _jitcdde(samples_every: int = 10) -> dict | None:
     import sympy as sp
 
     from workbench import model
-    from workbench.lowering import parameter_values
+    from workbench.lowering import exact_values, parameter_values
     from workbench.roads import Bump
 
     v, g, settings = Vehicle(), ControllerGains(), SimulationSettings()
     tau = settings.tau
-    values = {k: sp.Float(val, 17) for k, val in parameter_values(v, g).items()}
+    values = exact_values(parameter_values(v, g))
     exprs = model.control_expressions(True, True, "estimate")
     placeholders = [sp.Symbol(f"Y{i}") for i in range(6)]
     signals = {**dict(zip(model.STATES, placeholders[:4], strict=True)),

@@ -177,7 +177,7 @@ def verify_generated_c(points: int = 1000, seed: int = 8, controller: str = "ada
 
     from workbench import model
     from workbench.controllers import get_controller
-    from workbench.lowering import parameter_values
+    from workbench.lowering import exact_values, parameter_values
 
     vehicle, settings = vehicle or Vehicle(), settings or SimulationSettings()
     gains = gains or ControllerGains(r=1e-3)  # a visible adaptive rate
@@ -192,8 +192,7 @@ def verify_generated_c(points: int = 1000, seed: int = 8, controller: str = "ada
     values = {**parameter_values(vehicle, gains), model.T_c: settings.control_period}
 
     def reference(exprs, args):
-        numeric = [sp.sympify(e).xreplace({s: sp.Float(v, 17) for s, v in values.items()})
-                   for e in exprs]
+        numeric = [sp.sympify(e).xreplace(exact_values(values)) for e in exprs]
         return sp.lambdify(args, numeric, modules="mpmath")
 
     plant_args = (*model.STATES, model.u_delayed, model.q, model.qdot)

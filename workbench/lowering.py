@@ -28,8 +28,8 @@ __all__ = [
     "CONTROL_ARGUMENTS",
     "PLANT_ARGUMENTS",
     "adaptive_update_function",
-    "casadi_numeric",
     "control_function",
+    "exact_values",
     "output_function",
     "parameter_values",
     "plant_function",
@@ -59,10 +59,17 @@ def parameter_values(vehicle: Vehicle, gains: ControllerGains | None = None,
     return values
 
 
+def exact_values(values: dict) -> dict:
+    """The parameter values as sympy Floats of 17 significant digits.
+
+    Printed code then carries constants that round-trip to the same doubles (the default
+    15 digits would move θ_min = 1/450 and break the projection's bound test).
+    """
+    return {symbol: sp.Float(value, 17) for symbol, value in values.items()}
+
+
 def _lambdify(arguments, expressions, values) -> Callable:
-    # 17 significant digits: the printed constants round-trip to the same doubles (the
-    # default 15 would move θ_min = 1/450 and break the projection's bound test).
-    exact = {symbol: sp.Float(value, 17) for symbol, value in values.items()}
+    exact = exact_values(values)
     numeric = [sp.sympify(e).xreplace(exact) for e in expressions]
     return sp.lambdify(arguments, numeric, modules="math", cse=True)
 
@@ -83,7 +90,7 @@ def output_function(vehicle: Vehicle) -> Callable[..., list[float]]:
 @lru_cache(maxsize=32)
 def suspension_force_function(vehicle: Vehicle) -> Callable[..., float]:
     """``(z_s, ż_s, z_u, ż_u) -> f(z, t)`` [N] (below Eq. 2), numpy-vectorised."""
-    values = {s: sp.Float(v, 17) for s, v in parameter_values(vehicle).items()}
+    values = exact_values(parameter_values(vehicle))
     return sp.lambdify(model.STATES, model.suspension_force_f().xreplace(values),
                        modules="numpy")
 
@@ -204,9 +211,3 @@ def _balanced(terms: list, combine):
             paired.append(terms[-1])
         terms = paired
     return terms[0]
-
-
-def casadi_numeric(expr: sp.Expr, values: dict) -> sp.Expr:
-    """``expr`` with parameter values substituted exactly (as for :func:`plant_function`)."""
-    exact = {symbol: sp.Float(value, 17) for symbol, value in values.items()}
-    return sp.sympify(expr).xreplace(exact)
