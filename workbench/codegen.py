@@ -24,7 +24,6 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
-from workbench.closed_loop import casadi_functions
 from workbench.controllers import Controller
 from workbench.params import ControllerGains, SimulationSettings, Vehicle
 
@@ -143,6 +142,7 @@ def compile_shared(source: str, stem: str, flags=SPEED_FLAGS) -> Path:
 def build_library(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
                   settings: SimulationSettings, e2_theta: str = "estimate") -> ctypes.CDLL:
     """The ``c`` backend's compiled library for one parameter set (``wb_simulate``)."""
+    from workbench.closed_loop import casadi_functions  # casadi and sympy: only when needed
     functions = casadi_functions(controller, vehicle, gains, settings, e2_theta)
     with tempfile.TemporaryDirectory() as tmp:
         path = generate_c([functions[n] for n in ("wb_control", "wb_adapt", "wb_step")],
@@ -176,6 +176,7 @@ def verify_generated_c(points: int = 1000, seed: int = 8, controller: str = "ada
     import sympy as sp
 
     from workbench import model
+    from workbench.closed_loop import casadi_functions
     from workbench.controllers import get_controller
     from workbench.lowering import exact_values, parameter_values
 

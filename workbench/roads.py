@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-import sympy as sp
 
 __all__ = [
     "DEFAULT_ISO_DURATION",
@@ -143,13 +142,14 @@ class Bump(Road):
     def onset(self) -> float:  # type: ignore[override]
         return self.start
 
-    def symbolic(self) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+    def symbolic(self):
         """Eq. 20 in sympy: ``(q, q̇ right limit, q̇ left limit)`` as functions of ``t``.
 
         The single definition of the bump: :meth:`evaluate` and the generated C of the
         embedded demo both come from it. Times within rounding of an end (a grid ``j·h``
-        never hits 1.25 exactly) count as the end.
+        never hits 1.25 exactly) count as the end. Returns three ``sympy.Expr``.
         """
+        import sympy as sp  # only when a bump is evaluated: keeps `workbench --help` fast
         t = sp.Symbol("t", real=True)
         start, length, height = (sp.Float(v, 17) for v in (self.start, self.length,
                                                           self.height))
@@ -312,6 +312,7 @@ class IsoRoad(Road):
 
 @lru_cache(maxsize=8)
 def _bump_functions(bump: Bump):
+    import sympy as sp
     t = sp.Symbol("t", real=True)
     return tuple(sp.lambdify(t, e, modules="numpy") for e in bump.symbolic())
 
