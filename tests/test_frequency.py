@@ -149,7 +149,10 @@ def test_simulation_either_side_of_the_margin(controller):
 
 
 def test_passive_has_no_margin_and_bad_tau():
-    assert delay_margin(linearize("passive"))["delay_margin"] == float("inf")
+    m = delay_margin(linearize("passive"))
+    assert m["delay_margin"] is None and m["crossing_frequency"] is None
+    assert m["reason"] == "passive" and m["crossings"] == []
+    json.dumps(m, allow_nan=False)  # standard JSON: no inf
     with pytest.raises(ValueError, match="tau must be > 0"):
         linearize("adaptive", tau=0.0)
 
@@ -192,7 +195,9 @@ def test_freq_and_margin_commands(capsys):
 @pytest.mark.parametrize("argv, words", [
     (["freq", "--points", "1"], "points must be an integer >= 2"),
     (["freq", "--omega-min", "0"], "omega_min and omega_max"),
-    (["freq", "--tau", "0"], "tau must be > 0"),
+    (["freq", "--tau", "0"], "tau must be in (0, 1000] s"),
+    (["freq", "--pade-order", "90"], "pade_order must be an integer in [1, 20]"),
+    (["freq", "--points", "100000000"], "points: a frequency response at 100000000"),
     (["freq", "--pade-order", "0"], "must be an integer >= 1"),
 ])
 def test_freq_bad_input(capsys, argv, words):

@@ -38,7 +38,13 @@ from workbench.controllers import CONTROLLERS, Controller, get_controller
 from workbench.lowering import parameter_values
 from workbench.params import ControllerGains, Vehicle
 
-__all__ = ["OUTPUTS", "LinearLoop", "linearize", "pade_delay", "pade_window_integral"]
+__all__ = ["MAX_PADE_ORDER", "OUTPUTS", "LinearLoop", "linearize", "pade_delay",
+           "pade_window_integral"]
+
+#: Highest Padé order accepted: at 15 the responses here are already exact to 1e-12, and
+#: beyond ~20 the coefficients span more decades than double precision resolves
+#: (``control.pade`` itself fails with a division by zero from order ~90).
+MAX_PADE_ORDER = 20
 
 #: Output names, units and labels.
 OUTPUTS = {"sprung_acc": ("m/s²", "Sprung-mass acceleration"),
@@ -49,8 +55,9 @@ OUTPUTS = {"sprung_acc": ("m/s²", "Sprung-mass acceleration"),
 def pade_delay(tau: float, order: int) -> tuple[np.ndarray, np.ndarray]:
     """``control.pade(τ, n)``: numerator and denominator of e^{−sτ} (highest power first)."""
     import control
-    if order < 1:
-        raise ValueError(f"pade_order must be an integer >= 1 (got {order!r})")
+    if not 1 <= order <= MAX_PADE_ORDER:
+        raise ValueError(f"pade_order must be an integer in [1, {MAX_PADE_ORDER}] "
+                         f"(got {order!r})")
     num, den = control.pade(tau, order)
     return np.asarray(num, dtype=float), np.asarray(den, dtype=float)
 
