@@ -6,12 +6,18 @@ Contents of ``DIR`` (complete or not created):
   bump of Eq. 20 (``wb_bump``, from :meth:`workbench.roads.Bump.symbolic`);
 * ``wb_control_gen.c/.h`` — generated, in ``wb_ctrl_real`` (double or float):
   ``wb_control`` (Eqs. 5-12) and ``wb_adapt`` (Eq. 11, Euler + projection + clip);
-* ``wb_controller.h/.c`` — the delay-line wrapper (templates in ``workbench/c``) with a
-  fixed-size ring buffer sized from τ and the control period, in a caller-owned struct;
-* ``demo.c``, ``Makefile`` (``make`` builds ``demo``; ``make demo_float``), ``README.md``.
+* ``wb_controller.h/.c`` — the delay-line wrapper (templates in ``workbench/c``): a ring
+  buffer of ``WB_RING_SIZE`` commands (τ / control period, at most
+  :data:`MAX_PACKAGE_DELAY_STEPS`) in storage the caller provides,
+  ``int wb_controller_init(wb_controller*, wb_ctrl_real* ring, size_t ring_length)``
+  (``WB_OK`` = 0, ``WB_ERR_STORAGE`` = -1 for NULL or short storage, ``WB_ERR_CONTROLLER``
+  = -2 for a NULL controller);
+* ``demo.c`` (declares the ring as a static array), ``Makefile`` (``make`` builds ``demo``;
+  ``make demo_float``), ``README.md``.
 
-Everything compiles with ``-std=c99 -Wall -Wextra -Wno-unused-parameter -Werror``, allocates
-nothing and keeps no writable static state (checked by ``tests/test_codegen.py``).
+Everything compiles with ``-std=c99 -Wall -Wextra -Wno-unused-parameter -Werror`` and
+allocates nothing; the controller keeps no writable static state (checked by
+``tests/test_codegen.py``; the demo's ring array is the application's).
 """
 
 from __future__ import annotations
@@ -32,13 +38,20 @@ from workbench.output_directory import new_sibling, replace_directory
 from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 from workbench.roads import Bump
 
-__all__ = ["PACKAGE_FILES", "build_demo", "run_demo", "write_package"]
+__all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "build_demo", "run_demo",
+           "write_package"]
+
+#: Longest delay line the C package accepts, in control periods (``WB_MAX_DELAY_STEPS``).
+#: 100 000 periods are 10 s of delay at the default 0.1 ms period, 1000 times the paper's
+#: τ = 10 ms, and a ring of 800 kB in double (400 kB in float): more than that is a
+#: mistake in τ or the period, not a controller for a microcontroller's RAM. Indices stay
+#: far from the limit of a 32-bit ``int`` (the C code indexes with ``size_t`` anyway), and
+#: the ring no longer sits in the struct, so the cap is about memory, not the stack.
+MAX_PACKAGE_DELAY_STEPS = 100_000
 
 #: Every file of a package.
 PACKAGE_FILES = ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h",
                  "wb_controller.c", "wb_controller.h", "demo.c", "Makefile", "README.md")
-#: What a package directory may hold when it is regenerated: its files and build products.
-OWNED = (*PACKAGE_FILES, "demo", "demo_float", "*.o", "bench*")
 
 
 def _bump_function(bump: Bump) -> ca.Function:
@@ -56,7 +69,15 @@ def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | No
                   e2_theta: str = "estimate") -> Path:
     """Write the embedded package to ``out`` (replaced as a whole); return ``out``.
 
-    The demo simulates the bump for ``settings.duration`` with ``controller``.
+    The demo simulates the bump for ``settings.duration`` with ``controller``; it declares
+    the controller's ring storage (``WB_RING_SIZE`` elements, passed to
+    ``wb_controller_init``) as a static array.
+
+    Raises
+    ------
+    ValueError
+        For a passive controller, or a delay line longer than
+        :data:`MAX_PACKAGE_DELAY_STEPS` control periods; nothing is written then.
     """
     controller_obj = get_controller(controller)
     if not controller_obj.active:
@@ -64,9 +85,15 @@ def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | No
                          "'adaptive-nocomp') to generate controller code")
     vehicle, gains = vehicle or Vehicle(), gains or ControllerGains()
     settings = settings or SimulationSettings()
+    delay = delay_steps(settings)
+    if delay > MAX_PACKAGE_DELAY_STEPS:
+        raise ValueError(
+            f"tau must be <= {MAX_PACKAGE_DELAY_STEPS * settings.control_period:.12g} s for "
+            f"the C package at control_period {settings.control_period:.12g} s (at most "
+            f"{MAX_PACKAGE_DELAY_STEPS} periods in the delay line; got {settings.tau:.12g})")
     out = Path(out).resolve()
     functions = casadi_functions(controller_obj, vehicle, gains, settings, e2_theta)
-    tmp = new_sibling(out, OWNED)
+    tmp = new_sibling(out, PACKAGE_FILES)
     try:
         generate_c([functions["wb_plant"], functions["wb_outputs"], functions["wb_rk4"],
                     _bump_function(Bump())], "wb_model", tmp)
@@ -78,7 +105,11 @@ def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | No
         fields = {
             "CONFIGURATION": configuration,
             "CONTROL_PERIOD": repr(settings.control_period),
-            "DELAY_STEPS": str(delay_steps(settings)),
+            "DELAY_STEPS": str(delay),
+            "MAX_DELAY_STEPS": str(MAX_PACKAGE_DELAY_STEPS),
+            "RING_BYTES_DOUBLE": str(8 * max(delay, 1)),
+            "RING_BYTES_FLOAT": str(4 * max(delay, 1)),
+            "MAX_BYTES_DOUBLE": str(8 * MAX_PACKAGE_DELAY_STEPS),
             "THETA_HAT0": repr(gains.theta_hat0),
             "DT": repr(settings.dt),
             "STEPS": str(settings.steps),
@@ -91,7 +122,7 @@ def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | No
                              ("wb_controller.c", "wb_controller.c"), ("demo.c", "demo.c"),
                              ("Makefile.in", "Makefile"), ("package_README.md", "README.md")):
             (tmp / target).write_text(string.Template(template(name)).substitute(fields))
-        replace_directory(tmp, out, OWNED)
+        replace_directory(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

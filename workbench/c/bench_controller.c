@@ -6,13 +6,16 @@
 
 #include "wb_controller.h"
 
+/* The delay line's storage belongs to the application (static: any allowed size fits). */
+static wb_ctrl_real ring[WB_RING_SIZE];
+
 int main(void) {
   const long calls = ${CALLS};
   wb_controller c;
   wb_ctrl_real x[4] = {0.001, 0.01, 0.0005, 0.02}, ref[3] = {0, 0, 0}, sink = 0;
   struct timespec t0, t1;
   long k;
-  wb_controller_init(&c);
+  if (wb_controller_init(&c, ring, WB_RING_SIZE) != WB_OK) return 1;
   clock_gettime(CLOCK_MONOTONIC, &t0);
   for (k = 0; k < calls; ++k) {
     x[0] = (wb_ctrl_real)(1e-3 * (double)(k & 1023) / 1024.0);

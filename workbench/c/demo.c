@@ -15,6 +15,15 @@
 #define WB_STEPS ${STEPS}
 #define WB_STEPS_PER_CONTROL ${STEPS_PER_CONTROL}
 
+/* The controller's delay line, WB_RING_BYTES bytes, owned by the application. In static
+ * storage (.bss, zeroed at load, placed by the linker) rather than on the stack: that
+ * works for every ring the generator allows (up to WB_MAX_DELAY_STEPS elements,
+ * ${MAX_BYTES_DOUBLE} bytes in double), while a stack is often 1 MB (Windows, threads)
+ * or a few kB (microcontrollers) and overflows without a message. The only writable
+ * static state of the package: the controller keeps none (a second controller needs
+ * only a second array). */
+static wb_ctrl_real demo_ring[WB_RING_SIZE];
+
 static void call_bump(double t, double* out) {
   const casadi_real* arg[wb_bump_SZ_ARG + 1];
   casadi_real* res[wb_bump_SZ_RES + 1];
@@ -32,7 +41,11 @@ int main(void) {
   wb_controller controller;
   long k;
   int i;
-  wb_controller_init(&controller);
+  if (wb_controller_init(&controller, demo_ring, sizeof demo_ring / sizeof demo_ring[0])
+      != WB_OK) {
+    fprintf(stderr, "wb_controller_init failed\n");
+    return 1;
+  }
   for (k = 0; k < WB_STEPS; ++k) {
     /* Road at the RK4 stage times, on the grid j*dt/2 as the workbench samples it. */
     call_bump((2 * k) * (WB_DT / 2), a);
