@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.codegen import compile_shared, find_compiler, template
+from workbench.codegen import find_compiler, load_shared, template
 from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 from workbench.simulation import RoadSamples, simulate
 
@@ -43,9 +43,8 @@ class _ReferenceParameters(ctypes.Structure):
 def _handwritten(settings: SimulationSettings, repeat: int) -> tuple[float, float]:
     """Median wall time of the hand-written C loop, and its RMS sprung acceleration."""
     from workbench.roads import Bump
-    library = ctypes.CDLL(str(compile_shared(template("reference_loop.c"), "wb_reference",
-                                             flags=("-O3", "-march=native", "-std=c99",
-                                                    "-fPIC", "-shared"))))
+    library = load_shared(template("reference_loop.c"), "wb_reference",
+                          flags=("-O3", "-march=native", "-std=c99", "-fPIC", "-shared"))
     function = library.wb_reference_simulate
     function.restype = ctypes.c_int
     v, g = Vehicle(), ControllerGains()
