@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass, field
 
 import matplotlib
@@ -38,6 +39,13 @@ class ZeroRoad(Road):
     def evaluate(self, t, side="right"):
         t = np.asarray(t, dtype=float)
         return np.zeros_like(t), np.zeros_like(t)
+
+
+@pytest.fixture
+def rng(request):
+    """A random generator of this test's own, seeded from its name: reproducible, and
+    independent of which other tests ran before it."""
+    return np.random.default_rng([20190321, zlib.crc32(request.node.nodeid.encode())])
 
 
 @pytest.fixture(autouse=True)

@@ -68,3 +68,19 @@ def test_no_delay_and_unknown_backend():
                  simulate("adaptive", "bump", settings=settings, backend="c"))
     with pytest.raises(ValueError, match="backend must be one of 'python', 'casadi', 'c'"):
         simulate("adaptive", "bump", backend="gpu")
+
+
+def test_casadi_runs_in_chunks_that_join_exactly(monkeypatch):
+    """Chunk boundaries (state carried between calls) do not change a sample, also with a
+    partial last control period and a divergence inside a later chunk."""
+    from workbench import backends
+    monkeypatch.setattr(backends, "CASADI_CHUNK_STEPS", 700)  # many chunks, odd size
+    settings = SimulationSettings(dt=1e-4, control_period=3e-4, tau=0.0099, duration=1.5001)
+    assert_agree(simulate("adaptive", "bump", settings=settings, backend="python"),
+                 simulate("adaptive", "bump", settings=settings, backend="casadi"))
+    gains = ControllerGains(k1=60.0, k2=60.0)
+    diverging = SimulationSettings(tau=0.05, duration=2.0)
+    a = simulate("adaptive", "bump", gains=gains, settings=diverging, backend="python")
+    b = simulate("adaptive", "bump", gains=gains, settings=diverging, backend="casadi")
+    assert a.diverged and b.diverged and a.diverged_at == b.diverged_at
+    assert_agree(a, b)

@@ -1,7 +1,12 @@
 import csv
 import json
+import os
+import subprocess
+import sys
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from workbench.cli import main
 
@@ -44,27 +49,27 @@ def test_simulate_repeat_and_options(capsys):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["simulate", "--tau", "-0.01"], "tau must be >= 0"),
+    (["simulate", "--tau", "-0.01"], "tau must be in [0, 1000] s"),
     (["simulate", "--tau", "0.01005"], "tau must be >= 0 and a whole multiple"),
     (["simulate", "--theta-min", "0.004", "--theta-max", "0.003"], "theta_min must be <"),
-    (["simulate", "--m-s", "0"], "m_s must be > 0"),
-    (["simulate", "--m-u", "-45"], "m_u must be > 0"),
-    (["simulate", "--k-s", "-1"], "k_s must be > 0"),
-    (["simulate", "--k-u", "0"], "k_u must be > 0"),
+    (["simulate", "--m-s", "0"], "m_s must be in [0.001, 1e+06] kg"),
+    (["simulate", "--m-u", "-45"], "m_u must be in [0.001, 1e+06] kg"),
+    (["simulate", "--k-s", "-1"], "k_s must be in (0, 1e+09] N/m"),
+    (["simulate", "--k-u", "0"], "k_u must be in (0, 1e+10] N/m"),
     (["simulate", "--controller", "lqr"], "invalid choice: 'lqr'"),
     (["simulate", "--road", "gravel"], "invalid choice: 'gravel'"),
-    (["simulate", "--dt", "0"], "dt must be > 0"),
-    (["simulate", "--dt=-1e-4"], "dt must be > 0"),
+    (["simulate", "--dt", "0"], "dt must be in [1e-09, 1] s"),
+    (["simulate", "--dt=-1e-4"], "dt must be in [1e-09, 1] s"),
     (["simulate", "--speed", "-5", "--road", "iso-c"], "speed must be > 0"),
     (["simulate", "--speed", "5"], "speed and seed apply only"),
     (["simulate", "--seed", "-2", "--road", "iso-c"], "must be an integer >= 0"),
     (["simulate", "--repeat", "0"], "must be an integer >= 1"),
-    (["simulate", "--duration", "0"], "duration must be > 0"),
+    (["simulate", "--duration", "0"], "duration must be in (0, 1e+06] s"),
     (["simulate", "--dt", "abc"], "invalid float value"),
-    (["simulate", "--reference", "x+"], "reference must be an expression in t"),
+    (["simulate", "--reference", "x+"], "reference: "),
     (["simulate", "--backend", "gpu"], "invalid choice: 'gpu'"),
     (["road", "--road", "iso-c", "--out", "/nonexistent/dir/q.csv"], "out: cannot write"),
-    (["road", "--road", "bump", "--out", "x.csv", "--step", "0"], "step must be > 0"),
+    (["road", "--road", "bump", "--out", "x.csv", "--step", "0"], "step must be in (0, 1] s"),
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_input_one_line_exit_2(capsys, argv, words):
@@ -96,3 +101,196 @@ def test_help_on_every_command(capsys):
             main([command, "--help"])
         assert exc.value.code == 0
         assert "usage" in capsys.readouterr().out
+
+
+# --- hostile input (issue: hardening) ----------------------------------------------------
+
+
+
+HOSTILE = ["nan", "NaN", "inf", "-inf", "+Infinity", "1e308", "-1e308", "1e-400", "", " ",
+           "0x10", "1_000", "١٢", "\x00", "$(touch pwned)", "1;2", "1e", "--", "9" * 400,
+           "0.01*2", "__import__('os')", "1e308*10"]
+
+
+def _one_error_line(code, err):
+    lines = err.strip().splitlines()
+    return code == 2 and len(lines) == 1 and lines[0].startswith("error: ") \
+        and "Traceback" not in err
+
+
+@pytest.fixture
+def instant_backend(monkeypatch):
+    """The python backend replaced by zeros: the CLI's parsing and validation are under
+    test, not the numbers (and no example may start a long run)."""
+    from workbench import simulation
+    monkeypatch.setitem(simulation.BACKENDS, "python", _zero_prepare)
+
+
+NUMERIC_FLAGS = ["--m-s", "--m-u", "--k-s", "--delta-s", "--k-u", "--c-s", "--c-u", "--g",
+                 "--z-max", "--k1", "--k2", "--r", "--theta-min", "--theta-max",
+                 "--theta-hat0", "--tau", "--control-period", "--speed"]
+
+
+@pytest.mark.parametrize("flag", ["--m-s", "--k1", "--tau", "--speed", "--dt", "--duration",
+                                  "--seed", "--repeat", "--reference"])
+@pytest.mark.parametrize("text", HOSTILE)
+def test_hostile_flag_values_exit_2_without_traceback(capsys, instant_backend, flag, text,
+                                                      tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = ["simulate", "--duration", "0.002", flag, text]
+    if flag == "--speed":
+        argv += ["--road", "iso-c"]
+    code, _, err = run(capsys, *argv)
+    assert code in (0, 2), err
+    assert "Traceback" not in err
+    if code == 2:
+        assert _one_error_line(code, err), err
+    assert not (tmp_path / "pwned").exists()
+
+
+@settings(max_examples=100, deadline=None)
+@given(flag=st.sampled_from([*NUMERIC_FLAGS, "--reference"]), text=st.text(max_size=40))
+def test_any_flag_string_runs_or_gives_one_error_line(flag, text):
+    import contextlib
+    import io
+
+    from workbench import simulation
+    patch = pytest.MonkeyPatch()
+    real = simulation.BACKENDS["python"]
+    try:
+        patch.setitem(simulation.BACKENDS, "python", _zero_prepare)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(["simulate", "--duration", "0.002", "--road", "iso-c", "--json",
+                         flag, text] if flag == "--speed" else
+                        ["simulate", "--duration", "0.002", "--json", flag, text])
+    finally:
+        patch.undo()
+    assert simulation.BACKENDS["python"] is real
+    assert code in (0, 2) and "Traceback" not in err.getvalue()
+    if code == 2:
+        assert _one_error_line(code, err.getvalue()), err.getvalue()
+
+
+def _zero_prepare(controller, vehicle, gains, settings, e2_theta):
+    import numpy as np
+
+    def run(road, reference):
+        n = settings.steps
+        out = {name: np.zeros(n) for name in ("z_s", "zdot_s", "z_u", "zdot_u", "u",
+                                               "u_applied", "theta_hat", "e1", "e2",
+                                               "sprung_acc", "tire_load")}
+        out.update(final_state=np.zeros(4), steps=n, diverged_at=None)
+        return out
+    return run
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--tau", "1e308"], "tau must be in [0, 1000] s"),
+    (["simulate", "--duration", "1e308"], "duration must be in (0, 1e+06] s"),
+    (["simulate", "--k-u", "1e308"], "k_u must be in (0, 1e+10] N/m"),
+    (["simulate", "--k1", "1e308"], "k1 must be in (0, 1e+06] 1/s"),
+    (["simulate", "--dt", "1e-12", "--duration", "1e-4", "--tau", "0"], "dt must be in"),
+    (["simulate", "--dt", "1e-9", "--duration", "0.1", "--tau", "0"],
+     "duration/dt: a run of 100000000 RK4 steps needs about"),
+    (["simulate", "--reference", "9**9**9**9"], "reference: exponent towers"),
+    (["simulate", "--reference", "exec('1')"], "reference: unexpected character"),
+    (["simulate", "--reference", "exec(1)"], "reference: unknown name 'exec'"),
+    (["simulate", "--reference", "log(t)"], "reference: x1r(t) is not a finite real"),
+    (["road", "--out", "x.csv", "--step", "1e-12"], "duration/step: a profile of"),
+    (["road", "--out", "x.csv", "--step", "2"], "step must be in (0, 1] s"),
+    (["road", "--out", "x.csv", "--step", "1e-9", "--duration", "100"],
+     "duration/step: a profile of"),
+    (["margin", "--k1", "nan"], "must be a finite number"),
+])
+def test_defects_of_the_hardening_issue_are_clear_errors(capsys, argv, words, tmp_path,
+                                                         monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("WORKBENCH_MEMORY_BUDGET", raising=False)
+    code, _, err = run(capsys, *argv)
+    assert _one_error_line(code, err), err
+    assert words in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_margin_at_a_huge_gain_is_finite_standard_json_and_text(capsys):
+    code, out, _ = run(capsys, "margin", "--k1", "1e6", "--json")
+    assert code == 0 and "Infinity" not in out and "NaN" not in out
+    margins = json.loads(out)["margins"]
+    assert 0 < margins["adaptive"]["delay_margin"] < 0.01  # simulate --k1 1e6 diverges
+    code, out, err = run(capsys, "margin", "--k1", "1e6")
+    assert code == 0 and "adaptive" in out and not err
+
+
+def test_warnings_in_json_and_on_stderr(capsys):
+    code, out, _ = run(capsys, "simulate", "--m-s", "600", "--duration", "0.01", "--json")
+    warnings = json.loads(out)["warnings"]
+    assert code == 0 and any("outside [theta_min, theta_max]" in w for w in warnings)
+    code, out, err = run(capsys, "simulate", "--m-s", "600", "--duration", "0.01")
+    assert code == 0 and err.startswith("warning: theta = 1/m_s")
+    code, out, _ = run(capsys, "simulate", "--duration", "0.01", "--json")
+    assert json.loads(out)["warnings"] == []
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "device"])
+def test_road_out_refuses_special_files(tmp_path, capsys, kind):
+    target = tmp_path / "target.csv"
+    target.write_text("mine")
+    path = tmp_path / "rd.csv"
+    if kind == "symlink":
+        path.symlink_to(target)
+    elif kind == "fifo":
+        os.mkfifo(path)
+    else:
+        path = "/dev/null"
+    code, _, err = run(capsys, "road", "--out", str(path))
+    assert _one_error_line(code, err) and "not a regular file" in err
+    assert target.read_text() == "mine"
+    if kind == "symlink":
+        assert path.is_symlink()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        {"target.csv", "rd.csv"} if kind != "device" else {"target.csv"})
+
+
+def test_road_out_keeps_a_users_partial_file_and_the_mode(tmp_path, capsys):
+    partial = tmp_path / "rd.csv.partial"
+    partial.write_text("the user's")
+    out = tmp_path / "rd.csv"
+    out.write_text("old")
+    out.chmod(0o640)
+    assert run(capsys, "road", "--out", str(out), "--duration", "0.1")[0] == 0
+    assert partial.read_text() == "the user's"
+    assert out.read_text().startswith("t,q,qdot") and (out.stat().st_mode & 0o777) == 0o640
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rd.csv", "rd.csv.partial"]
+
+
+def test_iso_road_longer_than_the_default_period_does_not_repeat(tmp_path, capsys):
+    import numpy as np
+    out = tmp_path / "rd.csv"
+    assert run(capsys, "road", "--road", "iso-c", "--duration", "150", "--step", "0.01",
+               "--out", str(out))[0] == 0
+    q = np.loadtxt(out, delimiter=",", skiprows=1)[:, 1]
+    # 100 s apart (the old period) the profile differs.
+    assert np.max(np.abs(q[:5001] - q[10000:15001])) > 1e-3
+
+
+def _workbench(*argv, **kwargs):
+    return subprocess.Popen([sys.executable, "-m", "workbench.cli", *argv],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **kwargs)
+
+
+def test_closed_stdout_is_not_a_traceback(tmp_path):
+    process = _workbench("simulate", "--controller", "passive", "--duration", "0.01",
+                         "--json", cwd=tmp_path)
+    process.stdout.close()  # `| head -1` gone before the first write
+    err = process.stderr.read()
+    process.stderr.close()
+    assert process.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipe" not in err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.startswith("workbench ")

@@ -1,5 +1,6 @@
 """ruff (configured in pyproject.toml) finds nothing in the repository."""
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -9,8 +10,13 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.skipif(shutil.which("ruff") is None, reason="ruff not installed")
 def test_ruff_clean():
+    if shutil.which("ruff") is None:
+        # Under CI the test extra installs ruff: its absence is a broken install, not a
+        # reason to skip the check. Elsewhere (a bare checkout) say why it did not run.
+        if os.environ.get("CI"):
+            pytest.fail("ruff is not installed (pip install '.[test]')")
+        pytest.skip("ruff not installed")
     done = subprocess.run(["ruff", "check", "--no-cache", str(ROOT)], capture_output=True,
                           text=True, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr

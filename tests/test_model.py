@@ -11,13 +11,11 @@ from workbench.controllers import CONTROLLERS
 from workbench.lowering import control_function, output_function, plant_function
 from workbench.params import ControllerGains, Vehicle
 
-RNG = np.random.default_rng(20190321)
 
-
-def random_vehicle():
-    return Vehicle(m_s=RNG.uniform(200, 500), m_u=RNG.uniform(20, 80),
-                   k_s=RNG.uniform(1e4, 5e4), delta_s=RNG.uniform(0, 1e6),
-                   k_u=RNG.uniform(1e5, 3e5), c_s=RNG.uniform(0, 5e3), c_u=RNG.uniform(0, 2e3))
+def random_vehicle(rng):
+    return Vehicle(m_s=rng.uniform(200, 500), m_u=rng.uniform(20, 80),
+                   k_s=rng.uniform(1e4, 5e4), delta_s=rng.uniform(0, 1e6),
+                   k_u=rng.uniform(1e5, 3e5), c_s=rng.uniform(0, 5e3), c_u=rng.uniform(0, 2e3))
 
 
 def hand_plant(v, x, u_tau, q, qd):
@@ -28,11 +26,11 @@ def hand_plant(v, x, u_tau, q, qd):
 
 
 @pytest.mark.parametrize("trial", range(10))
-def test_plant_matches_newton(trial):
-    v = random_vehicle()
+def test_plant_matches_newton(trial, rng):
+    v = random_vehicle(rng)
     for _ in range(100):
-        x = RNG.normal(0, [0.05, 0.5, 0.02, 1.0])
-        u_tau, q, qd = RNG.normal(0, [500, 0.05, 1.0])
+        x = rng.normal(0, [0.05, 0.5, 0.02, 1.0])
+        u_tau, q, qd = rng.normal(0, [500, 0.05, 1.0])
         expected, tire = hand_plant(v, x, u_tau, q, qd)
         np.testing.assert_allclose(plant_function(v)(*x, u_tau, q, qd), expected,
                                    rtol=1e-12, atol=1e-12)
@@ -57,17 +55,17 @@ def hand_control(v, g, x, integral, th, ref, compensation, theta_e2):
 
 @pytest.mark.parametrize("name", ["adaptive", "adaptive-nocomp"])
 @pytest.mark.parametrize("e2_theta", ["estimate", "true"])
-def test_control_law_matches_eqs_5_to_12(name, e2_theta):
+def test_control_law_matches_eqs_5_to_12(name, e2_theta, rng):
     c = CONTROLLERS[name]
     for trial in range(500):
         if trial % 50 == 0:
-            v = random_vehicle()
-            g = ControllerGains(k1=RNG.uniform(1, 50), k2=RNG.uniform(1, 50),
-                                r=RNG.uniform(0, 1e-3))
-        th = RNG.choice([g.theta_min, g.theta_max, RNG.uniform(g.theta_min, g.theta_max)])
-        x = RNG.normal(0, [0.05, 0.5, 0.02, 1.0])
-        integral = RNG.normal(0, 5.0)
-        ref = RNG.normal(0, [0.01, 0.1, 1.0])
+            v = random_vehicle(rng)
+            g = ControllerGains(k1=rng.uniform(1, 50), k2=rng.uniform(1, 50),
+                                r=rng.uniform(0, 1e-3))
+        th = rng.choice([g.theta_min, g.theta_max, rng.uniform(g.theta_min, g.theta_max)])
+        x = rng.normal(0, [0.05, 0.5, 0.02, 1.0])
+        integral = rng.normal(0, 5.0)
+        ref = rng.normal(0, [0.01, 0.1, 1.0])
         got = control_function(c, v, g, e2_theta)(*x, integral, th, *ref)
         theta_e2 = th if e2_theta == "estimate" else 1 / v.m_s
         expected = hand_control(v, g, x, integral, th, ref, c.compensation, theta_e2)
@@ -107,9 +105,9 @@ def test_e2_theta_validated():
         model.control_expressions(True, True, "guess")
 
 
-def test_lyapunov_candidate_nonnegative():
+def test_lyapunov_candidate_nonnegative(rng):
     v = model.lyapunov_candidate(model.e1, model.e2, model.I, model.theta_hat - model.theta)
     fn = sp.lambdify((model.e1, model.e2, model.I, model.theta_hat, model.theta, model.r), v)
     for _ in range(100):
-        assert fn(*RNG.normal(size=3), RNG.uniform(1e-3, 5e-3), 1 / 324, 1e-5) >= 0
+        assert fn(*rng.normal(size=3), rng.uniform(1e-3, 5e-3), 1 / 324, 1e-5) >= 0
     assert math.isclose(fn(0, 0, 0, 1 / 324, 1 / 324, 1e-5), 0.0)

@@ -1,56 +1,164 @@
-"""Outputs are written whole and never delete what they did not write."""
+"""Output directories: written whole, own files replaced on a rerun, every other file kept."""
 
-from pathlib import Path
+import json
+import os
 
 import pytest
 
-from workbench.output_directory import new_sibling, replace_directory
+from workbench import output_directory
+from workbench.output_directory import MANIFEST, new_sibling, read_manifest, replace_directory
 
 
-def test_replaces_own_output_and_refuses_foreign(tmp_path):
+def _write(out, files):
+    tmp = new_sibling(out)
+    for name, text in files.items():
+        (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp / name).write_text(text)
+    replace_directory(tmp, out)
+
+
+def _hidden_leftovers(parent):
+    return [p.name for p in parent.iterdir() if p.name.startswith(".")]
+
+
+def test_manifest_records_every_file_with_size_and_hash(tmp_path):
+    import hashlib
     out = tmp_path / "out"
-    first = new_sibling(out)
-    (first / "index.html").write_text("one")
-    replace_directory(first, out, ("index.html",))
-    second = new_sibling(out, ("index.html",))
-    (second / "index.html").write_text("two")
-    replace_directory(second, out, ("index.html",))
+    _write(out, {"index.html": "one", "sub/data.json": "{}"})
+    manifest = read_manifest(out)
+    assert set(manifest) == {"index.html", "sub/data.json"}
+    assert manifest["index.html"] == {"size": 3,
+                                      "sha256": hashlib.sha256(b"one").hexdigest()}
+    assert json.loads((out / MANIFEST).read_text())["tool"] == "suspension-workbench"
+
+
+def test_rerun_replaces_own_files_and_keeps_foreign_ones(tmp_path):
+    out = tmp_path / "out"
+    _write(out, {"index.html": "one", "old.png": "figure"})
+    (out / "my_settings.json").write_text("precious")
+    (out / "notes").mkdir()
+    (out / "notes" / "data.txt").write_text("precious too")
+    _write(out, {"index.html": "two"})
     assert (out / "index.html").read_text() == "two"
-    (out / "notes.txt").write_text("precious")
-    with pytest.raises(ValueError, match="holds files this command did not write"):
-        new_sibling(out, ("index.html",))
-    third = new_sibling(out, ("*",))  # the final check is the one under test
-    with pytest.raises(ValueError, match="holds files this command did not write"):
-        replace_directory(third, out, ("index.html",))
-    assert (out / "notes.txt").read_text() == "precious"
+    assert not (out / "old.png").exists()  # ours, no longer written: removed
+    assert (out / "my_settings.json").read_text() == "precious"
+    assert (out / "notes" / "data.txt").read_text() == "precious too"
+    assert set(read_manifest(out)) == {"index.html"}
+    assert _hidden_leftovers(tmp_path) == []
 
 
-def test_failed_swap_puts_the_old_output_back(tmp_path, monkeypatch):
+def test_a_foreign_file_with_an_output_name_is_refused_and_kept(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    (out / "index.html").write_text("old")
-    tmp = new_sibling(out, ("index.html",))
-    real_rename = Path.rename
+    (out / "index.html").write_text("the user's own page")
+    tmp = new_sibling(out)
+    (tmp / "index.html").write_text("report")
+    with pytest.raises(ValueError, match=r"holds index.html, which this command did not"):
+        replace_directory(tmp, out)
+    assert (out / "index.html").read_text() == "the user's own page"
+    assert sorted(p.name for p in out.iterdir()) == ["index.html"]
+    with pytest.raises(ValueError, match=r"holds index\.html"):
+        new_sibling(out, ("index.html",))  # the early check, before any work
 
-    def rename(self, target):
-        if self == tmp:
+
+def test_an_own_file_the_user_edited_is_no_longer_ours(tmp_path):
+    out = tmp_path / "out"
+    _write(out, {"index.html": "one", "fig.png": "figure"})
+    (out / "index.html").write_text("edited by hand")
+    tmp = new_sibling(out)
+    (tmp / "index.html").write_text("two")
+    with pytest.raises(ValueError, match=r"holds index\.html"):
+        replace_directory(tmp, out)
+    assert (out / "index.html").read_text() == "edited by hand"
+    # Not written again: the edited file stays, even though the old manifest lists it.
+    (out / "fig.png").write_text("edited too")
+    _write(out, {"other.txt": "x"})
+    assert (out / "fig.png").read_text() == "edited too"
+    assert (out / "index.html").read_text() == "edited by hand"
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "directory"])
+def test_special_entries_with_an_output_name_are_refused(tmp_path, kind):
+    out = tmp_path / "out"
+    out.mkdir()
+    target = tmp_path / "elsewhere.txt"
+    target.write_text("keep")
+    if kind == "symlink":
+        (out / "index.html").symlink_to(target)
+    elif kind == "fifo":
+        os.mkfifo(out / "index.html")
+    else:
+        (out / "index.html").mkdir()
+    tmp = new_sibling(out)
+    (tmp / "index.html").write_text("report")
+    with pytest.raises(ValueError, match=r"holds index\.html"):
+        replace_directory(tmp, out)
+    assert target.read_text() == "keep"
+    assert os.path.lexists(out / "index.html")
+
+
+def test_a_manifest_cannot_claim_a_users_file(tmp_path):
+    # A forged or stale manifest entry whose hash does not match is not ownership.
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "thesis.png").write_text("years of work")
+    (out / MANIFEST).write_text(json.dumps({"files": {"thesis.png": {"size": 1,
+                                                                      "sha256": "0" * 64}}}))
+    _write(out, {"index.html": "x"})
+    assert (out / "thesis.png").read_text() == "years of work"
+
+
+def test_failed_move_puts_the_old_output_back(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    _write(out, {"index.html": "old", "a.txt": "old a"})
+    tmp = new_sibling(out)
+    (tmp / "index.html").write_text("new")
+    (tmp / "a.txt").write_text("new a")
+    real_replace = os.replace
+    calls = []
+
+    def replace(source, target):
+        calls.append(source)
+        if len(calls) == 5:  # in the middle of moving the new files in
             raise OSError("disk full")
-        return real_rename(self, target)
+        return real_replace(source, target)
 
-    monkeypatch.setattr(Path, "rename", rename)
+    monkeypatch.setattr(output_directory.os, "replace", replace)
     with pytest.raises(OSError, match="disk full"):
-        replace_directory(tmp, out, ("index.html",))
+        replace_directory(tmp, out)
+    monkeypatch.undo()
     assert (out / "index.html").read_text() == "old"
+    assert (out / "a.txt").read_text() == "old a"
+    assert set(read_manifest(out)) == {"index.html", "a.txt"}
+    assert not [p for p in tmp_path.iterdir() if ".old." in p.name]
 
 
-def test_codegen_and_reproduce_keep_foreign_files(tmp_path, capsys):
+def test_out_must_be_a_directory(tmp_path):
+    target = tmp_path / "file"
+    target.write_text("x")
+    with pytest.raises(ValueError, match="out must be a directory"):
+        new_sibling(target)
+
+
+def test_codegen_keeps_the_files_of_the_defect_report(tmp_path, capsys):
+    """Issue: bench_results_2024.csv, mylib.o and benchmarks/data.txt were deleted."""
     from workbench.cli import main
-    project = tmp_path / "project"
-    project.mkdir()
-    (project / "notes.txt").write_text("precious")
-    assert main(["codegen", "--out", str(project)]) == 2
-    assert main(["reproduce", "--out", str(project), "--short"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("holds files this command did not write") == 2
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["project"]
-    assert [p.name for p in project.iterdir()] == ["notes.txt"]
+    out = tmp_path / "project"
+    (out / "benchmarks").mkdir(parents=True)
+    user = {"bench_results_2024.csv": "a,b", "mylib.o": "\x7fELF",
+            "benchmarks/data.txt": "data"}
+    for name, text in user.items():
+        (out / name).write_text(text)
+    assert main(["codegen", "--out", str(out)]) == 0
+    assert main(["codegen", "--out", str(out), "--k1", "12"]) == 0  # a rerun
+    for name, text in user.items():
+        assert (out / name).read_text() == text
+    assert (out / "wb_controller.h").exists() and (out / MANIFEST).exists()
+    # A file the user put under an output's name stops the command before any work.
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "Makefile").write_text("all:\n\techo mine\n")
+    assert main(["codegen", "--out", str(other)]) == 2
+    assert "holds Makefile" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["Makefile"]
+    assert _hidden_leftovers(tmp_path) == []

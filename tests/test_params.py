@@ -1,6 +1,20 @@
-import pytest
+import math
+from dataclasses import fields
 
-from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from workbench.params import (
+    GAIN_RANGES,
+    SETTINGS_RANGES,
+    VEHICLE_RANGES,
+    ControllerGains,
+    SimulationSettings,
+    Vehicle,
+    delay_steps,
+)
 
 
 def test_defaults_are_table1():
@@ -10,15 +24,15 @@ def test_defaults_are_table1():
 
 
 @pytest.mark.parametrize("field", ["m_s", "m_u", "k_s", "k_u", "g", "z_max"])
-@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf")])
-def test_vehicle_rejects_nonpositive(field, value):
-    with pytest.raises(ValueError, match=rf"^{field} must be > 0"):
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), 1e308])
+def test_vehicle_rejects_nonpositive_and_huge(field, value):
+    with pytest.raises(ValueError, match=rf"^{field} must be in [\[(]"):
         Vehicle(**{field: value})
 
 
 @pytest.mark.parametrize("field", ["delta_s", "c_s", "c_u"])
 def test_vehicle_rejects_negative_damping(field):
-    with pytest.raises(ValueError, match=rf"^{field} must be >= 0"):
+    with pytest.raises(ValueError, match=rf"^{field} must be in \[0, "):
         Vehicle(**{field: -1.0})
 
 
@@ -27,9 +41,9 @@ def test_gains_theta_bounds_order():
         ControllerGains(theta_min=0.004, theta_max=0.004)
     with pytest.raises(ValueError, match="theta_hat0 must lie in"):
         ControllerGains(theta_hat0=0.01)
-    with pytest.raises(ValueError, match=r"^k1 must be > 0"):
+    with pytest.raises(ValueError, match=r"^k1 must be in \(0, 1e\+06\] 1/s"):
         ControllerGains(k1=0)
-    with pytest.raises(ValueError, match=r"^r must be >= 0"):
+    with pytest.raises(ValueError, match=r"^r must be in \[0, 1000\]"):
         ControllerGains(r=-1e-6)
 
 
@@ -49,12 +63,14 @@ def test_settings_delay_and_steps():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"tau": -0.01}, "tau must be >= 0"),
+    ({"tau": -0.01}, "tau must be in \\[0, 1000\\] s"),
+    ({"tau": 1e308}, "tau must be in"),
+    ({"duration": 1e308}, "duration must be in"),
     ({"tau": 0.01005}, "tau must be >= 0 and a whole multiple of control_period"),
-    ({"dt": 0.0}, "dt must be > 0"),
-    ({"dt": -1e-4}, "dt must be > 0"),
+    ({"dt": 0.0}, "dt must be in"),
+    ({"dt": -1e-4}, "dt must be in"),
     ({"control_period": 1.5e-4}, "control_period must be a whole multiple"),
-    ({"duration": 0.0}, "duration must be > 0"),
+    ({"duration": 0.0}, "duration must be in"),
     ({"duration": 1.00005}, "duration must be a whole multiple"),
 ])
 def test_settings_reject(kwargs, message):
@@ -68,7 +84,6 @@ def test_frozen():
 
 
 def test_numpy_numbers_accepted_and_strings_rejected():
-    import numpy as np
     assert Vehicle(m_s=np.int64(324)).m_s == 324.0
     assert isinstance(Vehicle(m_s=np.float32(300)).m_s, float)
     with pytest.raises(ValueError, match="theta_hat0 must be a real number"):
@@ -84,6 +99,85 @@ def test_long_fine_runs_are_whole_multiples():
 
 def test_size_caps():
     with pytest.raises(ValueError, match="tau/control_period must be <="):
-        SimulationSettings(tau=1e6)
+        SimulationSettings(tau=1000.0, dt=1e-5)
     with pytest.raises(ValueError, match="duration/dt must be <="):
-        SimulationSettings(duration=1e12)
+        SimulationSettings(duration=1e6, dt=1e-3)
+
+
+# --- properties over the whole parameter space -------------------------------------------
+
+
+
+
+#: Any float a user could type, the hostile ones included.
+ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                      st.sampled_from([0.0, -0.0, 1e-300, 5e-324, 1e308, -1e308]))
+
+
+def _inside(interval, value):
+    return (value > interval.low if interval.open_low else value >= interval.low) \
+        and value <= interval.high
+
+
+@pytest.mark.parametrize("cls, ranges", [(Vehicle, VEHICLE_RANGES),
+                                         (ControllerGains, GAIN_RANGES)])
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_any_value_is_accepted_inside_its_range_or_refused_naming_the_field(cls, ranges,
+                                                                              data):
+    name = data.draw(st.sampled_from([f.name for f in fields(cls)]))
+    value = data.draw(ANY_FLOAT)
+    try:
+        obj = cls(**{name: value})
+    except ValueError as exc:
+        assert str(exc).startswith(name) or "theta" in str(exc), exc
+        assert "\n" not in str(exc)
+        return
+    assert _inside(ranges[name], getattr(obj, name))
+
+
+@settings(max_examples=60, deadline=None)
+@given(dt=ANY_FLOAT, tau=ANY_FLOAT, duration=ANY_FLOAT)
+def test_settings_accept_or_refuse_naming_a_field(dt, tau, duration):
+    try:
+        s = SimulationSettings(dt=dt, tau=tau, duration=duration)
+    except ValueError as exc:
+        assert str(exc).split()[0].split("/")[0] in SETTINGS_RANGES, exc
+        return
+    assert s.steps >= 1 and delay_steps(s) >= 0
+
+
+def _log_uniform(interval):
+    low = interval.low if interval.low > 0 else interval.high * 1e-12
+    return st.floats(min_value=math.log10(low), max_value=math.log10(interval.high)) \
+        .map(lambda e: 10.0 ** e)
+
+
+
+
+@pytest.mark.slow
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_valid_parameters_run_or_report_divergence(data):
+    """Anywhere in the allowed space a run ends normally: finite samples, or divergence
+    with its time — never an exception, never a silent non-finite number."""
+    from workbench.simulation import simulate
+    vehicle = Vehicle(**{n: data.draw(_log_uniform(r)) for n, r in VEHICLE_RANGES.items()
+                         if n in ("m_s", "m_u", "k_s", "k_u", "c_s", "delta_s")})
+    low = data.draw(_log_uniform(GAIN_RANGES["theta_min"]))
+    high = low * data.draw(st.floats(1.01, 100.0))
+    if high > GAIN_RANGES["theta_max"].high:
+        low, high = GAIN_RANGES["theta_max"].high / 10, GAIN_RANGES["theta_max"].high
+    gains = ControllerGains(k1=data.draw(_log_uniform(GAIN_RANGES["k1"])),
+                            k2=data.draw(_log_uniform(GAIN_RANGES["k2"])),
+                            r=data.draw(_log_uniform(GAIN_RANGES["r"])),
+                            theta_min=low, theta_max=high, theta_hat0=low)
+    run = SimulationSettings(dt=1e-3, tau=data.draw(st.sampled_from([0.0, 0.002, 0.01])),
+                             duration=1.3)
+    result = simulate(data.draw(st.sampled_from(["passive", "adaptive", "adaptive-nocomp"])),
+                      "bump", vehicle, gains, run)
+    if result.diverged:
+        assert 0 < result.diverged_at <= run.duration
+        assert result.metrics()["rms_sprung_acc"] is None or not result.diverged
+    else:
+        assert np.all(np.isfinite(result.sprung_acc)) and result.t.size == run.steps

@@ -12,8 +12,15 @@ from workbench.comparison import compute_table3 as _compute_table3
 @pytest.mark.slow
 def test_reproduce_short_writes_complete_report(tmp_path, capsys):
     out = tmp_path / "report"
+    out.mkdir()
+    # Issue: reproduce --out DIR deleted these; a user's files stay.
+    user = {"my_settings.json": "{}", "figure_final_thesis.png": "png"}
+    for name, text in user.items():
+        (out / name).write_text(text)
     assert main(["reproduce", "--out", str(out), "--short"]) == 0
-    names = {p.name for p in out.iterdir()}
+    for name, text in user.items():
+        assert (out / name).read_text() == text
+    names = {p.name for p in out.iterdir()} - set(user) - {".workbench-manifest.json"}
     assert names == {"index.html", "table3.md", "table3.csv", "table3.json",
                      "fig4a.png", "fig4b.png", "fig4c.png", "fig4d.png",
                      "01_time_domain.html", "02_derivations.html", "03_frequency.html",
@@ -31,9 +38,11 @@ def test_reproduce_short_writes_complete_report(tmp_path, capsys):
 
 
 def test_failed_reproduce_leaves_previous_report(tmp_path, monkeypatch, capsys):
+    from workbench.output_directory import new_sibling, replace_directory
     out = tmp_path / "report"
-    out.mkdir()
-    (out / "index.html").write_text("old")
+    previous = new_sibling(out)  # a previous report: written by the command, with manifest
+    (previous / "index.html").write_text("old")
+    replace_directory(previous, out)
 
     def boom(*args, **kwargs):
         raise RuntimeError("notebook failed")

@@ -128,3 +128,24 @@ def test_make_road():
     with pytest.raises(ValueError, match="height must be a finite real"):
         Bump(height=True)
     assert math.isclose(Bump().onset, 1.0)
+
+
+def test_iso_period_covers_the_run_and_keeps_short_runs_unchanged():
+    from workbench.roads import DEFAULT_ISO_PERIOD, iso_period
+    assert iso_period(None) == iso_period(20.0) == DEFAULT_ISO_PERIOD == 100.0
+    assert iso_period(100.0) == 100.0 and iso_period(150.5) == 151.0
+    assert make_road("iso-c", duration=20.0) == make_road("iso-c")  # Table 3 unchanged
+    road = make_road("iso-c", duration=250.0)
+    assert road.period == 250.0
+    q, _ = road.sample(0.01, 25_001)
+    assert np.max(np.abs(q[:10_001] - q[10_000:20_001])) > 1e-3  # no 100 s repetition
+
+
+def test_fft_and_direct_evaluation_agree_when_the_period_grid_is_too_big(monkeypatch):
+    from workbench import memory
+    road = IsoRoad("C", seed=2)
+    fft = road.sample(1e-3, 2000)
+    monkeypatch.setenv(memory.BUDGET_ENV, "1M")  # the 100 s grid no longer fits: direct sum
+    direct = road.sample(1e-3, 2000)
+    np.testing.assert_allclose(direct[0], fft[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(direct[1], fft[1], rtol=1e-9, atol=1e-10)

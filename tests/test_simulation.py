@@ -157,8 +157,11 @@ def test_bad_arguments():
         simulate("passive", "bump", backend="fortran")
     with pytest.raises(ValueError, match="e2_theta must be"):
         simulate("adaptive", "bump", e2_theta="maybe")
-    with pytest.raises(ValueError, match="reference may depend on t only"):
+    with pytest.raises(ValueError, match="reference: unknown name 'x'"):
         Reference("x + t")
+    import sympy as sp
+    with pytest.raises(ValueError, match="reference may depend on t only"):
+        Reference(sp.Symbol("x") + 1)  # a sympy expression from trusted code
     with pytest.raises(ValueError, match="controller must be one of"):
         simulate("lqr", "bump")
     with pytest.raises(ValueError, match="road must be one of"):
@@ -169,3 +172,61 @@ def test_result_plot():
     result = simulate("adaptive", "bump", settings=SimulationSettings(duration=1.5))
     fig = result.plot()
     assert len(fig.axes) == 4
+
+
+def test_python_overflow_is_divergence_like_the_compiled_backends():
+    # Python's float ** raises OverflowError where C gives inf: the same divergence.
+
+    vehicle = Vehicle(k_u=1e10, m_u=1e-3, m_s=1e-3)
+    gains = ControllerGains(k1=1e6, k2=1e6, theta_min=1, theta_max=1e3, theta_hat0=1)
+    settings = SimulationSettings(duration=1.5, dt=1e-2, tau=0.0)
+    results = [simulate("adaptive", "bump", vehicle, gains, settings, backend=b)
+               for b in ("python", "casadi", "c")]
+    assert all(r.diverged for r in results)
+    assert len({r.diverged_at for r in results}) == 1 and len({r.t.size for r in results}) == 1
+
+
+def test_warnings_name_what_makes_a_run_doubtful():
+
+    short = SimulationSettings(duration=0.01)
+    assert simulate("adaptive", "bump", settings=short).warnings() == []
+    warned = simulate("adaptive", "bump", Vehicle(m_s=600), settings=short).warnings()
+    assert len(warned) == 1 and "outside [theta_min, theta_max]" in warned[0]
+    assert simulate("passive", "bump", Vehicle(m_s=600), settings=short).warnings() == []
+    late = simulate("adaptive-nocomp", "bump", settings=SimulationSettings(tau=0.06,
+                                                                           duration=0.1))
+    assert any("beyond the delay margin 0.0522" in w for w in late.warnings())
+    # A hard bump on a soft tyre lifts the wheel off the road.
+
+    lifted = simulate("passive", Bump(height=0.3), Vehicle(k_u=3e5),
+                      settings=SimulationSettings(duration=1.5))
+    assert any(w.startswith("tyre lift-off from t = 1.") for w in lifted.warnings())
+
+
+def test_road_shorter_than_the_run_is_reported():
+    from workbench.roads import IsoRoad
+    result = simulate("passive", IsoRoad("C", period=1.0),
+                      settings=SimulationSettings(duration=2.0, dt=1e-3))
+    assert any("repeats itself every 1 s" in w for w in result.warnings())
+
+
+@pytest.mark.parametrize("text", ["min(t, 0.5)*0.01", "0.01*abs(t - 1)",
+                                  "0.001*max(t, 0.2, 0.3)"])
+def test_kinked_references_evaluate_elementwise(text):
+
+    t = np.linspace(0, 2, 9)
+    x, xd, xdd = Reference(text).evaluate(t)
+    f = {"min(t, 0.5)*0.01": lambda t: 0.01 * np.minimum(t, 0.5),
+         "0.01*abs(t - 1)": lambda t: 0.01 * np.abs(t - 1),
+         "0.001*max(t, 0.2, 0.3)": lambda t: 0.001 * np.maximum(t, 0.3)}[text]
+    np.testing.assert_allclose(x, f(t), rtol=1e-12, atol=1e-15)
+    assert np.all(xdd == 0) and np.all(np.isfinite(xd))
+
+
+def test_non_finite_references_are_refused():
+
+    with pytest.raises(ValueError, match=r"^reference: x1r\(t\) is not a finite real number"
+                                         r" at t = 0 s"):
+        Reference("log(t)").evaluate(np.linspace(0, 1, 3))
+    with pytest.raises(ValueError, match="its first derivative"):
+        Reference("sqrt(t)").evaluate(np.linspace(0, 1, 3))

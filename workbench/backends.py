@@ -57,31 +57,57 @@ def _result(samples: np.ndarray, final_state: np.ndarray, steps: int, dt: float)
     return out
 
 
+#: RK4 steps per casadi call (whole control periods). The virtual machine's working memory
+#: grows with the horizon of one ``mapaccum`` (~25 kB per step: a 100 s run in one call
+#: peaked at ~24 GB), so a run is a sequence of calls of about this many steps, the state
+#: carried from one to the next (~50 MB each; smaller chunks cost call overhead).
+CASADI_CHUNK_STEPS = 5000
+
+
 def prepare_casadi(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
                    settings: SimulationSettings, e2_theta: str):
-    """Backend ``casadi``: the whole horizon as one casadi Function (virtual machine)."""
-    periods = -(-settings.steps // settings.steps_per_control)
-    simulator = _simulator(controller, vehicle, gains, settings, e2_theta, periods)
+    """Backend ``casadi``: the horizon in chunks of one casadi Function call each."""
     per = settings.steps_per_control
+    periods = -(-settings.steps // per)
+    chunk = max(1, min(periods, CASADI_CHUNK_STEPS // per))
     d = delay_steps(settings)
+    key = (controller, vehicle, gains, settings.replace(duration=settings.dt), e2_theta)
+    # Built before the clock starts: the whole chunks and the last one.
+    simulators = {count: _simulator(*key, count) for count in {chunk, periods % chunk or chunk}}
 
     def run(road, reference):
-        roads = road.matrix  # 6 × N: q, q̇ at the start, midpoint and end of every step
         padded = periods * per
-        if padded != settings.steps:  # a last, partial period: pad, then cut
-            roads = np.hstack([roads, np.zeros((6, padded - settings.steps))])
-        state0 = np.zeros(6 + max(d, 1))
-        state0[4] = gains.theta_hat0
-        states, full = simulator(state0, reference, roads)
-        full, states = np.asarray(full), np.asarray(states)
-        # After the last real step: the end of the horizon, or the first padded sample.
-        final = states[:4, -1] if padded == settings.steps else full[:4, settings.steps]
-        return _result(full[:, :settings.steps], final, settings.steps, settings.dt)
+        roads = road.matrix  # 6 × N: q, q̇ at the start, midpoint and end of every step
+        samples = np.empty((len(OUTPUT_NAMES), padded))
+        state = np.zeros(6 + max(d, 1))
+        state[4] = gains.theta_hat0
+        done = 0  # periods simulated
+        while done < periods:
+            count = min(chunk, periods - done)
+            first, last = done * per, (done + count) * per
+            block = roads[:, first:min(last, settings.steps)]
+            if block.shape[1] < last - first:  # a last, partial period: pad, then cut
+                block = np.hstack([block, np.zeros((6, last - first - block.shape[1]))])
+            states, full = simulators[count](state, reference[:, done:done + count],
+                                                   block)
+            samples[:, first:last] = np.asarray(full)
+            state = np.asarray(states)[:, -1]
+            done += count
+            if _bad(samples[:4, first:last]).any() or _bad(state[:4, None])[0]:
+                break  # diverged: the rest would be non-finite work
+        filled = min(done * per, settings.steps)
+        if filled < settings.steps or padded == settings.steps:
+            final = state[:4]  # the state after the last simulated step
+        else:  # the first padded sample holds the state after the last real step
+            final = samples[:4, settings.steps]
+        return _result(samples[:, :filled], final, filled, settings.dt)
     return run
 
 
 @lru_cache(maxsize=16)
 def _simulator(controller, vehicle, gains, settings, e2_theta, periods):
+    # ``settings`` with a one-step duration: the Functions depend on dt, the control period
+    # and the delay only, so runs of any length share them.
     functions = casadi_functions(controller, vehicle, gains, settings, e2_theta)
     return casadi_simulator(functions, periods)
 

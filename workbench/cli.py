@@ -7,15 +7,22 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
+import os
 import statistics
 import sys
 from dataclasses import fields
 from pathlib import Path
 
-from workbench.codegen import CompilerNotFoundError
 from workbench.controllers import CONTROLLERS
-from workbench.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.interruption import Interrupted, exit_status, received, signal_handlers
+from workbench.json_output import dumps
+from workbench.params import (
+    GAIN_RANGES,
+    VEHICLE_RANGES,
+    ControllerGains,
+    SimulationSettings,
+    Vehicle,
+)
 from workbench.roads import DEFAULT_ISO_DURATION, ROAD_NAMES, make_road
 
 __all__ = ["main"]
@@ -34,10 +41,12 @@ def _add_parameter_options(parser: argparse.ArgumentParser) -> None:
     """``--m-s``, ``--k1``, ``--theta-min`` … : every vehicle and gain field, by name."""
     group = parser.add_argument_group("vehicle and controller parameters (defaults: "
                                       "workbench.params)")
-    for cls in (Vehicle, ControllerGains):
+    for cls, ranges in ((Vehicle, VEHICLE_RANGES), (ControllerGains, GAIN_RANGES)):
         for f in fields(cls):
-            group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=float,
-                               metavar="X", help=f"{cls.__name__}.{f.name} (default {f.default:g})")
+            unit = ranges[f.name].unit
+            group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=_real,
+                               metavar="X", help=f"{cls.__name__}.{f.name} [{unit}] "
+                               f"(default {f.default:g})".replace("%", "%%"))
 
 
 def _parameters(args) -> tuple[Vehicle, ControllerGains]:
@@ -56,6 +65,23 @@ def _settings(args, road_name: str) -> SimulationSettings:
                               duration=duration)
 
 
+def _real(text: str) -> float:
+    """A finite real number (``nan``, ``inf`` and hex floats refused; Python's ``float``
+    accepts all three)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
+    if text.strip().lower().lstrip("+-").startswith(("nan", "inf")) or \
+            value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})")
+    return value
+
+
+#: Most repetitions of a run (``--repeat``): enough for a stable median.
+MAX_REPEAT = 1000
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -63,6 +89,14 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {text!r})") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {text!r})")
+    return value
+
+
+def _repeat(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_REPEAT:
+        raise argparse.ArgumentTypeError(f"must be an integer in [1, {MAX_REPEAT}] "
+                                         f"(got {text!r})")
     return value
 
 
@@ -80,15 +114,15 @@ def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) 
     if with_road:
         parser.add_argument("--road", default="bump", choices=ROAD_NAMES,
                             help="road profile (default bump, Eq. 20)")
-        parser.add_argument("--speed", type=float, help="vehicle speed on iso-* roads [m/s] "
+        parser.add_argument("--speed", type=_real, help="vehicle speed on iso-* roads [m/s] "
                             "(default 19, see workbench.roads.DEFAULT_ISO_SPEED)")
         parser.add_argument("--seed", type=_seed, help="seed of an iso-* road (default 1)")
-    parser.add_argument("--tau", type=float, default=0.01, help="actuator delay [s] "
+    parser.add_argument("--tau", type=_real, default=0.01, help="actuator delay [s] "
                         "(default 0.01)")
-    parser.add_argument("--dt", type=float, default=1e-4, help="RK4 step [s] (default 1e-4)")
-    parser.add_argument("--control-period", type=float, help="controller period [s] "
+    parser.add_argument("--dt", type=_real, default=1e-4, help="RK4 step [s] (default 1e-4)")
+    parser.add_argument("--control-period", type=_real, help="controller period [s] "
                         "(default dt)")
-    parser.add_argument("--duration", type=float, help="horizon [s] (default 5 for the bump, "
+    parser.add_argument("--duration", type=_real, help="horizon [s] (default 5 for the bump, "
                         f"{DEFAULT_ISO_DURATION:g} for iso-* roads)")
     if not with_backend:
         return
@@ -101,8 +135,8 @@ def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) 
 def _cmd_simulate(args) -> int:
     from workbench.simulation import simulate
     vehicle, gains = _parameters(args)
-    road = make_road(args.road, args.speed, args.seed)
     settings = _settings(args, args.road)
+    road = make_road(args.road, args.speed, args.seed, duration=settings.duration)
     walls = []
     result = None
     for _ in range(args.repeat):
@@ -110,11 +144,13 @@ def _cmd_simulate(args) -> int:
                           backend=args.backend, e2_theta=args.e2_theta,
                           reference=args.reference)
         walls.append(result.wall_seconds)
+    warnings = result.warnings()
     out = {
         "controller": args.controller, "road": args.road, "backend": args.backend,
         "parameters": result.parameters(),
         "metrics": result.metrics(),
         "constraints": result.constraints(),
+        "warnings": warnings,
         "diverged": result.diverged, "diverged_at": result.diverged_at,
         "wall_seconds_per_run": statistics.median(walls),
         "repeat": args.repeat,
@@ -123,8 +159,10 @@ def _cmd_simulate(args) -> int:
         "steps": int(result.t.size),
     }
     if args.json:
-        print(json.dumps(out, indent=2))
+        print(dumps(out, indent=2))
         return 0
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     print(f"{result.controller.label} on {args.road} "
           f"({settings.duration:g} s, dt {settings.dt:g} s, tau {settings.tau:g} s, "
           f"backend {args.backend})")
@@ -144,33 +182,33 @@ def _cmd_table3(args) -> int:
     vehicle, gains = _parameters(args)
     table = compute_table3(vehicle, gains, backend=args.backend,
                            progress=not args.json and sys.stderr.isatty())
-    print(table.to_json() if args.json else table.to_markdown(), end="" if not args.json
-          else "\n")
+    print(dumps(table.as_dict(), indent=2) if args.json else table.to_markdown(),
+          end="" if not args.json else "\n")
     return 0
 
 
 def _cmd_road(args) -> int:
-    if args.step <= 0:
-        raise ValueError(f"step must be > 0 s (got {args.step!r})")
-    if args.duration is not None and args.duration <= 0:
-        raise ValueError(f"duration must be > 0 s (got {args.duration!r})")
-    road = make_road(args.road, args.speed, args.seed)
+    from workbench.memory import BYTES_PER_ROAD_SAMPLE, require_fits
+    from workbench.output_file import check_writable_target, write_file
+    if not 0 < args.step <= 1:
+        raise ValueError(f"step must be in (0, 1] s (got {args.step!r})")
+    if args.duration is not None and not 0 < args.duration <= 1e6:
+        raise ValueError(f"duration must be in (0, 1e+06] s (got {args.duration!r})")
     duration = args.duration or (5.0 if args.road == "bump" else DEFAULT_ISO_DURATION)
     count = round(duration / args.step) + 1
+    require_fits(BYTES_PER_ROAD_SAMPLE * count, "duration/step",
+                 f"a profile of {count} samples")
+    check_writable_target(Path(args.out))  # before the work, not after
+    road = make_road(args.road, args.speed, args.seed, duration=duration)
     q, qdot = road.sample(args.step, count)
-    out = Path(args.out)
-    tmp = out.with_name(out.name + ".partial")
-    try:
-        with tmp.open("w", newline="") as handle:
-            writer = csv.writer(handle, lineterminator="\n")
-            writer.writerow(["t", "q", "qdot"])
-            for i in range(count):
-                writer.writerow([f"{i * args.step:.10g}", f"{q[i]:.10g}", f"{qdot[i]:.10g}"])
-        tmp.replace(out)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise ValueError(f"out: cannot write {out} ({exc.strerror})") from None
-    print(f"wrote {count} samples of {args.road} to {out}", file=sys.stderr)
+
+    def write(handle) -> None:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(["t", "q", "qdot"])
+        for i in range(count):
+            writer.writerow([f"{i * args.step:.10g}", f"{q[i]:.10g}", f"{qdot[i]:.10g}"])
+    write_file(args.out, write)
+    print(f"wrote {count} samples of {args.road} to {args.out}", file=sys.stderr)
     return 0
 
 
@@ -179,7 +217,7 @@ def _cmd_derive(args) -> int:
     from derivations.checks import Check, format_table
     document = derivations.run()
     if args.json:
-        print(json.dumps(document, indent=2))
+        print(dumps(document, indent=2))
         return 0
     checks = [Check(**c) for c in document["checks"]]
     print(format_table(checks))
@@ -219,14 +257,22 @@ def _linear_parameters(args, vehicle, gains) -> dict:
 def _cmd_freq(args) -> int:
     import numpy as np
 
+    from workbench.frequency import MAX_PADE_ORDER
     from workbench.frequency_study import fig3_data, section31_findings
+    from workbench.memory import BYTES_PER_FREQUENCY, require_fits
     if args.points < 2:
         raise ValueError(f"points must be an integer >= 2 (got {args.points})")
-    if not (0 < args.omega_min < args.omega_max):
+    require_fits(BYTES_PER_FREQUENCY * args.points, "points",
+                 f"a frequency response at {args.points} frequencies")
+    if args.pade_order is not None and args.pade_order > MAX_PADE_ORDER:
+        raise ValueError(f"pade_order must be an integer in [1, {MAX_PADE_ORDER}] "
+                         f"(got {args.pade_order})")
+    if not (0 < args.omega_min < args.omega_max <= 1e9):
         raise ValueError(f"omega_min and omega_max must satisfy 0 < omega_min < omega_max "
+                         f"<= 1e9 rad/s "
                          f"(got {args.omega_min}, {args.omega_max})")
-    if args.tau <= 0:
-        raise ValueError(f"tau must be > 0 s (got {args.tau})")
+    if not 0 < args.tau <= 1e3:
+        raise ValueError(f"tau must be in (0, 1000] s (got {args.tau})")
     vehicle, gains = _parameters(args)
     omega = np.geomspace(args.omega_min, args.omega_max, args.points)
     data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)
@@ -234,7 +280,7 @@ def _cmd_freq(args) -> int:
     if args.json:
         def listed(block):
             return {c: {o: v.tolist() for o, v in per.items()} for c, per in block.items()}
-        print(json.dumps({"omega": omega.tolist(), "pade_order": data["pade_order"],
+        print(dumps({"omega": omega.tolist(), "pade_order": data["pade_order"],
                           "parameters": _linear_parameters(args, vehicle, gains),
                           "responses": listed(data["responses"]),
                           "exact": listed(data["exact"]), "findings": findings,
@@ -257,18 +303,20 @@ def _cmd_margin(args) -> int:
     for name in ("adaptive", "adaptive-nocomp"):
         m = delay_margin(linearize(name, vehicle, gains))
         out[name] = {"delay_margin": m["delay_margin"],
-                     "crossing_frequency": m["crossing_frequency"]}
+                     "crossing_frequency": m["crossing_frequency"],
+                     "stable_without_delay": m["stable_without_delay"],
+                     "reason": m.get("reason")}
     method = ("exact: imaginary-axis crossings of the characteristic function "
               "1 − e^{−sτ}G(s) − k_I(1 − e^{−sτ})/s of the loop linearised at rest "
               "(θ̂ frozen, adaptation off); τ is both the actuator delay and the "
               "compensation window")
     if args.json:
-        print(json.dumps({"margins": out, "method": method}, indent=2))
+        print(dumps({"margins": out, "method": method}, indent=2))
         return 0
     print(f"Delay margins ({method}):")
     for name, m in out.items():
         if m["delay_margin"] is None:
-            print(f"  {name:16s} unstable already without delay")
+            print(f"  {name:16s} none: {m['reason']}")
         else:
             print(f"  {name:16s} {m['delay_margin']:.6g} s at {m['crossing_frequency']:.4g} "
                   "rad/s")
@@ -278,7 +326,7 @@ def _cmd_margin(args) -> int:
 def _cmd_bench(args) -> int:
     from workbench.benchmark import format_benchmark, run_benchmark
     doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty())
-    print(json.dumps(doc, indent=2) if args.json else format_benchmark(doc), end="")
+    print(dumps(doc, indent=2) if args.json else format_benchmark(doc), end="")
     if args.json:
         print()
     return 0
@@ -291,10 +339,19 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("suspension-workbench")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="workbench", description="Control-design workbench for an active "
                      "quarter-car suspension with actuator delay (Yao et al., J. "
                      "Vibroengineering 21(3), 2019): simulate, verify, generate C, analyse.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("simulate", help="one time-domain run")
@@ -303,8 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--e2-theta", default="estimate", choices=["estimate", "true"],
                    help="theta in the compensation term of Eq. 6: the estimate "
                    "(implementable, default) or the true value (oracle)")
-    p.add_argument("--reference", help="x1r(t), a sympy expression in t (default 0)")
-    p.add_argument("--repeat", type=_positive_int, default=1,
+    p.add_argument("--reference", help="x1r(t) [m], an expression in t: numbers, t, pi, "
+                   "+ - * / ^, sin cos tan exp log sqrt tanh abs min max (default 0)")
+    p.add_argument("--repeat", type=_repeat, default=1,
                    help="run N times; report the median wall time per run")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p)
@@ -318,11 +376,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("road", help="write a road profile (t, q, qdot) as CSV")
     p.add_argument("--road", default="bump", choices=ROAD_NAMES)
-    p.add_argument("--speed", type=float, help="vehicle speed on iso-* roads [m/s]")
+    p.add_argument("--speed", type=_real, help="vehicle speed on iso-* roads [m/s]")
     p.add_argument("--seed", type=_seed, help="seed of an iso-* road (default 1)")
-    p.add_argument("--duration", type=float, help="length [s] (default 5 bump, "
+    p.add_argument("--duration", type=_real, help="length [s] (default 5 bump, "
                    f"{DEFAULT_ISO_DURATION:g} iso)")
-    p.add_argument("--step", type=float, default=1e-3, help="sample step [s] (default 1e-3)")
+    p.add_argument("--step", type=_real, default=1e-3, help="sample step [s] (default 1e-3)")
     p.add_argument("--out", required=True, help="CSV file to write")
     p.set_defaults(func=_cmd_road)
 
@@ -332,7 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("codegen", help="C package of the plant and the controller, with a "
                        "Makefile and a demo")
-    p.add_argument("--out", required=True, help="directory to write (replaced as a whole)")
+    p.add_argument("--out", required=True, help="directory to write (its own files "
+                   "replaced on a rerun; other files kept)")
     p.add_argument("--controller", default="adaptive", choices=["adaptive", "adaptive-nocomp"])
     _add_run_options(p, with_road=False, with_backend=False)
     p.add_argument("--e2-theta", default="estimate", choices=["estimate", "true"])
@@ -346,9 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pade-order", type=_positive_int, default=None,
                    help="Padé order (default: the lowest within 1 %% of exact, 1-1000 rad/s)")
     p.add_argument("--points", type=int, default=1000, help="frequencies (default 1000)")
-    p.add_argument("--omega-min", type=float, default=1.0, help="rad/s (default 1)")
-    p.add_argument("--omega-max", type=float, default=1000.0, help="rad/s (default 1000)")
-    p.add_argument("--tau", type=float, default=0.01, help="delay [s] (default 0.01)")
+    p.add_argument("--omega-min", type=_real, default=1.0, help="rad/s (default 1)")
+    p.add_argument("--omega-max", type=_real, default=1000.0, help="rad/s (default 1000)")
+    p.add_argument("--tau", type=_real, default=0.01, help="delay [s] (default 0.01)")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p)
     p.set_defaults(func=_cmd_freq)
@@ -360,7 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="speed of the backends, a hand-written C loop, "
                        "solve_ivp and the embedded controller step")
-    p.add_argument("--repeat", type=_positive_int, default=20,
+    p.add_argument("--repeat", type=_repeat, default=20,
                    help="runs per compiled backend (median; python: 5)")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=_cmd_bench)
@@ -374,18 +433,50 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``workbench`` console script."""
+    """Entry point of the ``workbench`` console script.
+
+    Exit status: 0 done; 2 bad input or an unusable tool (one ``error: …`` line); 130/143
+    interrupted by SIGINT/SIGTERM (one line; outputs are left as they were before the
+    command); 141 when the reader of stdout went away (``| head``).
+    """
+    from workbench.codegen import CompilerError
     parser = build_parser()
+    with signal_handlers():
+        try:
+            args = parser.parse_args(argv)
+            return args.func(args)
+        except Interrupted as exc:
+            return _interrupted(exc.signum)
+        except KeyboardInterrupt:
+            return _interrupted(received() or 2)
+        except BrokenPipeError:
+            return _stdout_gone()
+        except (UsageError, ValueError, CompilerError) as exc:
+            if received():  # a library turned the interrupt into another error
+                return _interrupted(received())
+            message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+            print(f"error: {message}", file=sys.stderr)
+            return 2
+        except Exception:
+            if received():  # e.g. nbclient's clean-up failing after the interrupt
+                return _interrupted(received())
+            raise
+
+
+def _interrupted(signum: int) -> int:
+    import signal
+    print(f"error: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+    return exit_status(signum)
+
+
+def _stdout_gone() -> int:
+    # Python would report the broken pipe again when it flushes stdout at exit.
     try:
-        args = parser.parse_args(argv)
-        return args.func(args)
-    except (UsageError, ValueError, CompilerNotFoundError) as exc:
-        message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
-        print(f"error: {message}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return 141
 
 
 if __name__ == "__main__":

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from dataclasses import dataclass, field
 
 from workbench.controllers import CONTROLLERS
+from workbench.json_output import dumps
 from workbench.paper import TABLE3, TABLE3_REDUCTIONS_PERCENT
 from workbench.params import ControllerGains, SimulationSettings, Vehicle
 from workbench.roads import DEFAULT_ISO_DURATION, Bump, IsoRoad, Road
@@ -114,7 +114,7 @@ class Table3:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.as_dict(), indent=2)
+        return dumps(self.as_dict(), indent=2)
 
     def to_csv(self) -> str:
         buffer = io.StringIO()

@@ -1,46 +1,123 @@
-"""Writing an output directory whole: built aside, swapped in, never half-written.
+"""Writing an output directory: built aside, moved in whole, never destroying a user's file.
 
-Both ``workbench reproduce`` (a report) and ``workbench codegen`` (a C package) build
-their output in a temporary sibling directory and call :func:`replace_directory`, which
+``workbench reproduce`` (a report) and ``workbench codegen`` (a C package) build their
+output in a temporary sibling directory (:func:`new_sibling`) and then call
+:func:`replace_directory`, which moves it into the target directory ``out``:
 
-* refuses to replace an existing directory holding anything it did not write itself
-  (``--out .`` must not wipe a project), and
-* swaps the new directory in with two renames, putting the old one back if the second
-  fails, so that ``out`` is always either the old complete output or the new one.
+* Every output directory carries a manifest, :data:`MANIFEST`, listing each file the
+  command wrote with its size and SHA-256. A file is the command's own only if the
+  previous manifest lists it **and** it is unchanged since; nothing is decided by names.
+* On a rerun exactly the own files are replaced (or removed when the new output no longer
+  has them). Any other file in ``out`` is kept where it is. If the new output would
+  overwrite a file that is not the command's own (a user's file of the same name, one the
+  user edited, a symlink), the command refuses, naming the file, and changes nothing.
+* The move is a transaction of renames on one file system, with SIGINT and SIGTERM held
+  back: the previous own files are set aside, the new ones moved in, the manifest written
+  last; if any rename fails, everything is moved back. ``out`` holds the old complete
+  output or the new complete output, never a mixture.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> out = pathlib.Path(tempfile.mkdtemp()) / "out"
+>>> tmp = new_sibling(out)
+>>> _ = (tmp / "index.html").write_text("report")
+>>> replace_directory(tmp, out)
+>>> sorted(p.name for p in out.iterdir())
+['.workbench-manifest.json', 'index.html']
 """
 
 from __future__ import annotations
 
-import fnmatch
+import hashlib
+import json
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["new_sibling", "replace_directory"]
+from workbench.interruption import deferred_signals
+
+__all__ = ["MANIFEST", "new_sibling", "read_manifest", "replace_directory"]
+
+#: Name of the manifest file in every output directory.
+MANIFEST = ".workbench-manifest.json"
 
 
-def _check_replaceable(out: Path, owned: tuple[str, ...]) -> None:
-    if out.exists() and not out.is_dir():
+def _digest(path: Path) -> str:
+    sha = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            sha.update(block)
+    return sha.hexdigest()
+
+
+def _record(path: Path) -> dict:
+    return {"size": path.stat().st_size, "sha256": _digest(path)}
+
+
+def read_manifest(out: Path) -> dict[str, dict]:
+    """``{relative path: {"size", "sha256"}}`` of the files a previous run wrote to ``out``
+    (empty if there is no valid manifest: then nothing in ``out`` is the command's own)."""
+    path = Path(out) / MANIFEST
+    try:
+        info = os.lstat(path)
+        if not stat.S_ISREG(info.st_mode):
+            return {}
+        document = json.loads(path.read_text())
+        files = document["files"]
+        if not isinstance(files, dict):
+            return {}
+        return {str(k): v for k, v in files.items()
+                if isinstance(v, dict) and {"size", "sha256"} <= v.keys()}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def _own_unchanged(out: Path, relative: str, record: dict) -> bool:
+    """Whether ``out/relative`` is a regular file exactly as the manifest recorded it."""
+    path = out / relative
+    try:
+        info = os.lstat(path)
+    except OSError:
+        return False
+    return (stat.S_ISREG(info.st_mode) and info.st_size == record["size"]
+            and _digest(path) == record["sha256"])
+
+
+def _check_target(out: Path) -> None:
+    if os.path.lexists(out) and not out.is_dir():
         raise ValueError(f"out must be a directory (got the file {out})")
-    if out.exists():
-        foreign = sorted(p.name for p in out.iterdir()
-                         if not any(fnmatch.fnmatch(p.name, pattern) for pattern in owned))
-        if foreign:
-            raise ValueError(f"out: {out} holds files this command did not write "
-                             f"({', '.join(foreign[:3])}{' …' if len(foreign) > 3 else ''}); "
-                             "choose a new or empty directory")
 
 
-def new_sibling(out: Path, owned: tuple[str, ...] = ()) -> Path:
+def _conflicts(out: Path, names, manifest: dict) -> list[str]:
+    """Names the new output would overwrite that are not the command's own."""
+    return sorted(name for name in names
+                  if os.path.lexists(out / name)
+                  and not (name in manifest and _own_unchanged(out, name, manifest[name])))
+
+
+def _refuse(out: Path, conflicts: list[str]) -> None:
+    shown = ", ".join(conflicts[:3]) + (" …" if len(conflicts) > 3 else "")
+    raise ValueError(f"out: {out} holds {shown}, which this command did not write (or which "
+                     "changed since it did); move it away or choose another directory")
+
+
+def new_sibling(out: Path, expected: tuple[str, ...] = ()) -> Path:
     """A new, empty temporary directory next to ``out`` (same file system: renames work),
     with the permissions of a normal directory (mkdtemp's 0700 would make it private).
 
-    Checks first that ``out`` could be replaced (:func:`replace_directory`), so that a long
-    job fails before it starts rather than at the end.
+    ``expected`` are names the output will certainly contain: they are checked against
+    ``out`` now (see :func:`replace_directory`), so that a long job fails before it starts
+    rather than at the end.
     """
     out = Path(out).resolve()
-    _check_replaceable(out, owned)
+    _check_target(out)
+    if out.is_dir():
+        conflicts = _conflicts(out, expected, read_manifest(out))
+        if conflicts:
+            _refuse(out, conflicts)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     umask = os.umask(0)
@@ -49,22 +126,55 @@ def new_sibling(out: Path, owned: tuple[str, ...] = ()) -> Path:
     return tmp
 
 
-def replace_directory(tmp: Path, out: Path, owned: tuple[str, ...]) -> None:
-    """Move the complete ``tmp`` to ``out``, replacing a previous output there.
+def replace_directory(tmp: Path, out: Path) -> None:
+    """Move the complete output ``tmp`` into ``out`` (see the module docstring).
 
-    ``owned`` are the glob patterns of the names this kind of output writes; an existing
-    ``out`` with any other entry is refused (``ValueError``) and left untouched.
+    ``tmp`` is consumed (moved or removed). Raises ``ValueError`` naming the first files
+    that are not the command's own and would be overwritten; ``out`` is then unchanged.
     """
-    out = Path(out).resolve()
-    _check_replaceable(out, owned)  # again: something may have appeared meanwhile
-    if out.exists():
-        backup = out.with_name(f".{out.name}.old-{os.getpid()}")
-        out.rename(backup)
-        try:
+    tmp, out = Path(tmp), Path(out).resolve()
+    _check_target(out)
+    names = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*")
+                   if p.is_file() and not p.is_symlink() and p.name != MANIFEST)
+    document = {"tool": "suspension-workbench",
+                "files": {name: _record(tmp / name) for name in names}}
+    (tmp / MANIFEST).write_text(json.dumps(document, indent=1, sort_keys=True) + "\n")
+    if not os.path.lexists(out):
+        with deferred_signals():
             tmp.rename(out)
+        return
+    old = read_manifest(out)
+    conflicts = _conflicts(out, names, old)
+    if conflicts:
+        _refuse(out, conflicts)
+    # Own files of the previous run: replaced, or removed when no longer written. A file
+    # the user changed since is no longer ours: it stays (and does not collide, see above).
+    stale = [name for name, record in old.items()
+             if name not in document["files"] and _own_unchanged(out, name, record)]
+    replaced = [name for name in names if os.path.lexists(out / name)]
+    moving = [*names, MANIFEST]
+    backup = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+    set_aside: list[tuple[Path, Path]] = []
+    moved_in: list[tuple[Path, Path]] = []
+    with deferred_signals():
+        try:
+            for i, name in enumerate([*replaced, *stale,
+                                      *([MANIFEST] if os.path.lexists(out / MANIFEST)
+                                        else [])]):
+                source, aside = out / name, backup / str(i)
+                os.replace(source, aside)
+                set_aside.append((aside, source))
+            for name in moving:
+                source, target = tmp / name, out / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(source, target)
+                moved_in.append((target, source))
         except BaseException:
-            backup.rename(out)  # the old output back in place
+            for target, source in reversed(moved_in):
+                os.replace(target, source)
+            for aside, source in reversed(set_aside):
+                os.replace(aside, source)
+            backup.rmdir()  # empty again: everything is back in place
             raise
         shutil.rmtree(backup, ignore_errors=True)
-    else:
-        tmp.rename(out)
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,7 +1,9 @@
 """Parameters of the quarter car, the controller and a simulation.
 
 Three frozen dataclasses, validated when built: an invalid value raises ``ValueError``
-naming the field and the allowed range.
+naming the field and the allowed range (:data:`VEHICLE_RANGES`, :data:`GAIN_RANGES`,
+:data:`SETTINGS_RANGES`: every value of a real vehicle and far beyond, but bounded, so that
+no backend meets an overflow before the divergence check can see it).
 
 * :class:`Vehicle` — Table 1 of Yao et al. (2019), with the two damping values the
   transcription damaged decided from the evidence (see the class docstring).
@@ -16,7 +18,7 @@ Examples
 >>> Vehicle(m_s=-1.0)
 Traceback (most recent call last):
 ...
-ValueError: m_s must be > 0 (got -1.0)
+ValueError: m_s must be in [0.001, 1e+06] kg (got -1.0)
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, fields, replace
 
-__all__ = ["MAX_DELAY_STEPS", "MAX_STEPS", "ControllerGains", "SimulationSettings",
-           "Vehicle", "delay_steps"]
+__all__ = ["GAIN_RANGES", "MAX_DELAY_STEPS", "MAX_STEPS", "SETTINGS_RANGES", "VEHICLE_RANGES",
+           "ControllerGains", "SimulationSettings", "Vehicle", "delay_steps"]
 
 #: Tolerance on ``value/step`` (relative to the count) for "is a whole number of steps".
 _INTEGER_TOLERANCE = 1e-9
@@ -36,18 +38,53 @@ MAX_STEPS = 100_000_000
 MAX_DELAY_STEPS = 10_000_000
 
 
-def _require_positive(obj, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be > 0 (got {value!r})")
+@dataclass(frozen=True)
+class _Interval:
+    """Allowed values of one field: ``[low, high]``, or ``(low, high]`` if ``open_low``."""
+
+    low: float
+    high: float
+    unit: str
+    open_low: bool = False
+
+    def check(self, name: str, value: float) -> None:
+        inside = math.isfinite(value) and value <= self.high and (
+            value > self.low if self.open_low else value >= self.low)
+        if not inside:
+            interval = f"{'(' if self.open_low else '['}{self.low:g}, {self.high:g}]"
+            unit = f" {self.unit}" if self.unit else ""
+            raise ValueError(f"{name} must be in {interval}{unit} (got {value!r})")
 
 
-def _require_nonnegative(obj, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (math.isfinite(value) and value >= 0):
-            raise ValueError(f"{name} must be >= 0 (got {value!r})")
+def _require_ranges(obj, ranges: dict[str, _Interval]) -> None:
+    for name, interval in ranges.items():
+        interval.check(name, getattr(obj, name))
+
+
+#: Allowed values of the vehicle's fields. Wide enough for any road vehicle (and far
+#: beyond), narrow enough that products of parameters and states stay finite in double
+#: precision on every backend: a value outside is an input error, not a simulation.
+VEHICLE_RANGES = {
+    "m_s": _Interval(1e-3, 1e6, "kg"), "m_u": _Interval(1e-3, 1e6, "kg"),
+    "k_s": _Interval(0.0, 1e9, "N/m", open_low=True), "delta_s": _Interval(0.0, 1e12, "N/m³"),
+    "k_u": _Interval(0.0, 1e10, "N/m", open_low=True),
+    "c_s": _Interval(0.0, 1e7, "N·s/m"), "c_u": _Interval(0.0, 1e7, "N·s/m"),
+    "g": _Interval(0.0, 100.0, "m/s²", open_low=True),
+    "z_max": _Interval(0.0, 10.0, "m", open_low=True),
+}
+#: Allowed values of the controller gains (θ bounds: the masses of :data:`VEHICLE_RANGES`).
+GAIN_RANGES = {
+    "k1": _Interval(0.0, 1e6, "1/s", open_low=True), "k2": _Interval(0.0, 1e6, "1/s",
+                                                                    open_low=True),
+    "r": _Interval(0.0, 1e3, "1/(kg·J)"),
+    "theta_min": _Interval(1e-6, 1e3, "1/kg"), "theta_max": _Interval(1e-6, 1e3, "1/kg"),
+    "theta_hat0": _Interval(1e-6, 1e3, "1/kg"),
+}
+#: Allowed values of the simulation settings (the step counts are capped separately).
+SETTINGS_RANGES = {
+    "dt": _Interval(1e-9, 1.0, "s"), "control_period": _Interval(1e-9, 10.0, "s"),
+    "tau": _Interval(0.0, 1e3, "s"), "duration": _Interval(0.0, 1e6, "s", open_low=True),
+}
 
 
 def _as_floats(obj) -> None:
@@ -126,8 +163,7 @@ class Vehicle(_Parameters):
 
     def __post_init__(self) -> None:
         _as_floats(self)
-        _require_positive(self, "m_s", "m_u", "k_s", "k_u", "g", "z_max")
-        _require_nonnegative(self, "delta_s", "c_s", "c_u")
+        _require_ranges(self, VEHICLE_RANGES)
 
     @property
     def theta(self) -> float:
@@ -180,8 +216,7 @@ class ControllerGains(_Parameters):
 
     def __post_init__(self) -> None:
         _as_floats(self)
-        _require_positive(self, "k1", "k2", "theta_min", "theta_max")
-        _require_nonnegative(self, "r")
+        _require_ranges(self, GAIN_RANGES)
         if not self.theta_min < self.theta_max:
             raise ValueError(
                 f"theta_min must be < theta_max (got theta_min={self.theta_min!r}, "
@@ -196,6 +231,8 @@ class ControllerGains(_Parameters):
 
 def _whole_multiple(value: float, step: float) -> int | None:
     ratio = value / step
+    if not math.isfinite(ratio) or ratio > 1e15:  # beyond exact integers in a double
+        return None
     n = round(ratio)
     if abs(ratio - n) <= _INTEGER_TOLERANCE * max(1, n):
         return n
@@ -229,8 +266,7 @@ class SimulationSettings(_Parameters):
         if self.control_period is None:
             object.__setattr__(self, "control_period", self.dt)
         _as_floats(self)
-        _require_positive(self, "dt", "control_period", "duration")
-        _require_nonnegative(self, "tau")
+        _require_ranges(self, SETTINGS_RANGES)
         if _whole_multiple(self.control_period, self.dt) in (None, 0):
             raise ValueError(
                 f"control_period must be a whole multiple (>= 1) of dt={self.dt!r} "

@@ -3,22 +3,28 @@
 A report directory holds Table 3 (Markdown, CSV, JSON), Fig. 4 a-d (PNG), the verdicts of
 the symbolic verification (``derive.json``), every notebook of ``notebooks/`` executed to
 HTML, and an ``index.html`` linking all of it. It is built in
-a temporary sibling directory and moved into place only when complete: a failed run
-leaves the previous report (or nothing) behind, never half a report.
+a temporary sibling directory and moved into place only when complete: a failed or
+interrupted run leaves the previous report (or nothing) behind, never half a report, and
+files in the directory that the report did not write are kept
+(:mod:`workbench.output_directory`).
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import html
 import json
 import os
 import shutil
+import subprocess
 import tempfile
+import threading
 import time
 from importlib import resources
 from pathlib import Path
 
+from workbench.json_output import dumps
 from workbench.output_directory import new_sibling, replace_directory
 
 __all__ = ["NOTEBOOKS", "SHORT_ENV", "execute_notebook", "notebook_path", "write_report"]
@@ -28,8 +34,6 @@ NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
              "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19",
              "03_frequency.ipynb": "Frequency domain: Fig. 3, Padé, delay margins, Fig. 5",
              "04_codegen.ipynb": "C code generation: verification and speed"}
-#: What a report directory holds (an existing directory with anything else is not replaced).
-REPORT_FILES = ("index.html", "table3.*", "fig*.png", "*.json", "0*_*.html")
 #: Environment variable that puts notebooks in short mode (short horizons, for tests).
 SHORT_ENV = "WORKBENCH_SHORT"
 
@@ -83,8 +87,47 @@ def execute_notebook(name: str, workdir: Path, short: bool = False, timeout: int
         with _environment(**{SHORT_ENV: "1" if short else "0", "JUPYTER_PATH": path}):
             client = NotebookClient(notebook, timeout=timeout, kernel_name="workbench-python",
                                     resources={"metadata": {"path": str(workdir)}})
-            client.execute()
+            _execute_interruptibly(client)
     return notebook
+
+
+def _execute_interruptibly(client) -> None:
+    """``client.execute()`` in a worker thread, the main thread waiting for it.
+
+    nbclient installs SIGINT/SIGTERM handlers of its own on the event loop when it runs in
+    the main thread; they kill the kernel, make nbclient's clean-up fail with an
+    AssertionError, and afterwards leave SIGTERM at its default (kill without clean-up).
+    In a worker thread it installs none: a signal reaches the command's own handler in the
+    main thread (:mod:`workbench.interruption`), which stops the kernel and lets the
+    interrupt end the command cleanly.
+    """
+    errors: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            # The kernel process's own stdout/stderr carry only its log (transport
+            # notices, and after an interrupt the tracebacks of its closing sockets);
+            # cell output and errors reach us through the protocol (CellExecutionError).
+            # asyncio.run: a loop of the thread's own, closed at the end (nbclient's
+            # synchronous wrapper would leave one open per thread).
+            asyncio.run(client.async_execute(stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.DEVNULL))
+        except BaseException as exc:  # handed to the main thread
+            errors.append(exc)
+
+    worker = threading.Thread(target=work, name="notebook", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.1)
+    except BaseException:
+        process = getattr(getattr(client.km, "provisioner", None), "process", None)
+        if process is not None and process.poll() is None:
+            process.kill()  # the worker then ends with DeadKernelError
+        worker.join(30)
+        raise
+    if errors:
+        raise errors[0]
 
 
 def _notebook_html(notebook) -> str:
@@ -129,10 +172,10 @@ def _frequency_outputs(tmp: Path, entries: list, short: bool) -> list[str]:
 
     data = fig3_data()
     findings = section31_findings(data)
-    margins = {name: {k: m[k] for k in ("delay_margin", "crossing_frequency")}
+    margins = {name: {k: m[k] for k in ("delay_margin", "crossing_frequency", "reason")}
                for name, loop in all_loops().items() if loop.controller.active
                for m in [delay_margin(loop)]}
-    (tmp / "frequency.json").write_text(json.dumps(
+    (tmp / "frequency.json").write_text(dumps(
         {"pade_order": data["pade_order"], "findings": findings, "margins": margins},
         indent=2))
     for name, fig in (("fig3.png", fig3(data)),
@@ -146,7 +189,8 @@ def _frequency_outputs(tmp: Path, entries: list, short: bool) -> list[str]:
     lines = [f"Section 3.1, {f['controller']}: {f['claim']}: "
              f"{'true' if f['holds'] else 'FALSE'} ({f['detail']})" for f in findings]
     lines += [f"Delay margin, {name}: {m['delay_margin']:.4g} s at "
-              f"{m['crossing_frequency']:.4g} rad/s" for name, m in margins.items()]
+              f"{m['crossing_frequency']:.4g} rad/s" if m["delay_margin"] is not None
+              else f"Delay margin, {name}: none ({m['reason']})" for name, m in margins.items()]
     return lines
 
 
@@ -169,7 +213,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
 
     started = time.perf_counter()
     out = Path(out).resolve()
-    tmp = new_sibling(out, REPORT_FILES)
+    tmp = new_sibling(out, ("index.html", "table3.md", "table3.csv", "table3.json"))
     stages = ["Table 3", "Fig. 4", "derivations", "frequency", *NOTEBOOKS, "index"]
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
     try:
@@ -178,7 +222,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         table = compute_table3(**kwargs)
         (tmp / "table3.md").write_text(table.to_markdown())
         (tmp / "table3.csv").write_text(table.to_csv())
-        (tmp / "table3.json").write_text(table.to_json())
+        (tmp / "table3.json").write_text(dumps(table.as_dict(), indent=2))
         bar.update()
 
         bar.set_postfix_str("Fig. 4")
@@ -196,7 +240,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         bar.set_postfix_str("symbolic verification")
         import derivations
         derived = derivations.run()
-        (tmp / "derive.json").write_text(json.dumps(derived, indent=2))
+        (tmp / "derive.json").write_text(dumps(derived, indent=2))
         entries.append(("derive.json", "Symbolic verification: verdicts (JSON)"))
         bar.update()
 
@@ -220,7 +264,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         index.write_text(_index_html(entries, table.findings() + verdicts + frequency_findings,
                                      time.perf_counter() - started))
         bar.update()
-        replace_directory(tmp, out, REPORT_FILES)
+        replace_directory(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -36,6 +36,7 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_ISO_DURATION",
+    "DEFAULT_ISO_PERIOD",
     "DEFAULT_ISO_SPEED",
     "ISO_CLASSES",
     "MAX_HARMONICS",
@@ -43,6 +44,7 @@ __all__ = [
     "Bump",
     "IsoRoad",
     "Road",
+    "iso_period",
     "make_road",
 ]
 
@@ -63,6 +65,9 @@ DEFAULT_ISO_SPEED = 19.0
 #: than 5 % between seeds (measured at 19 m/s over seeds 1-10: 13.8 %, 7.3 %, 4.1 %,
 #: 3.3 %, by :func:`workbench.calibration.iso_duration_spread`).
 DEFAULT_ISO_DURATION = 20.0
+#: Shortest period [s] of an ISO realisation (frequency resolution 0.01 Hz); longer runs
+#: get a longer period (:func:`iso_period`), so that no run sees the road repeat.
+DEFAULT_ISO_PERIOD = 100.0
 
 
 class Road(ABC):
@@ -204,7 +209,7 @@ class IsoRoad(Road):
     road_class: str = "C"
     speed: float = DEFAULT_ISO_SPEED
     seed: int = 1
-    period: float = 100.0
+    period: float = 100.0  # DEFAULT_ISO_PERIOD
     n_min: float = 0.011
     n_max: float = 2.83
     waviness: float = 2.0
@@ -289,9 +294,15 @@ class IsoRoad(Road):
     def sample(self, step: float, count: int, side: str = "right",
                ) -> tuple[np.ndarray, np.ndarray]:
         _check_side(side)
-        points = round(self.period / step)
+        ratio = self.period / step
+        points = round(ratio) if math.isfinite(ratio) else 0
         nyquist_ok = self._harmonics[-1] < points / 2
-        if abs(points * step - self.period) > 1e-9 * self.period or not nyquist_ok:
+        # The FFT evaluates a whole period: when that fits the memory budget (a direct sum
+        # costs count × harmonics operations, far more whenever the FFT fits).
+        from workbench.memory import budget
+        affordable = 0 < points and 64 * points <= budget()
+        if not affordable or abs(points * step - self.period) > 1e-9 * self.period \
+                or not nyquist_ok:
             return super().sample(step, count, side)
         # Σ A_k cos(2π k j/N + φ_k) on the grid is one inverse real FFT (exact, periodic).
         spectrum = np.zeros(points // 2 + 1, dtype=complex)
@@ -310,6 +321,14 @@ class IsoRoad(Road):
                 "n_max": self.n_max, "gd_n0": self.gd_n0}
 
 
+def iso_period(duration: float | None) -> float:
+    """Period [s] of an ISO realisation for a run of ``duration`` s: at least the run, whole
+    seconds, :data:`DEFAULT_ISO_PERIOD` at the least."""
+    if duration is None or duration <= DEFAULT_ISO_PERIOD:
+        return DEFAULT_ISO_PERIOD
+    return float(math.ceil(duration))
+
+
 @lru_cache(maxsize=8)
 def _bump_functions(bump: Bump):
     import sympy as sp
@@ -317,11 +336,16 @@ def _bump_functions(bump: Bump):
     return tuple(sp.lambdify(t, e, modules="numpy") for e in bump.symbolic())
 
 
-def make_road(name: str, speed: float | None = None, seed: int | None = None) -> Road:
+def make_road(name: str, speed: float | None = None, seed: int | None = None,
+              duration: float | None = None) -> Road:
     """The road called ``name`` (``"bump"`` or ``"iso-a"`` … ``"iso-h"``).
 
     ``speed`` [m/s] and ``seed`` apply to ISO roads only (defaults:
-    :data:`DEFAULT_ISO_SPEED`, seed 1); giving them for the bump is an error.
+    :data:`DEFAULT_ISO_SPEED`, seed 1); giving them for the bump is an error. ``duration``
+    [s] is the length of the run the road is for: an ISO road's period (its frequency
+    resolution) is then at least that long, so that the realisation never repeats within
+    the run (:data:`DEFAULT_ISO_PERIOD` for runs up to that length, which keeps the
+    realisation of every shorter run unchanged).
     """
     if name == "bump":
         if speed is not None or seed is not None:
@@ -330,6 +354,6 @@ def make_road(name: str, speed: float | None = None, seed: int | None = None) ->
     if name in ROAD_NAMES:
         return IsoRoad(road_class=name[-1].upper(),
                        speed=DEFAULT_ISO_SPEED if speed is None else speed,
-                       seed=1 if seed is None else seed)
+                       seed=1 if seed is None else seed, period=iso_period(duration))
     allowed = ", ".join(ROAD_NAMES)
     raise ValueError(f"road must be one of {allowed} (got {name!r})")

@@ -25,8 +25,10 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -35,6 +37,7 @@ import sympy as sp
 
 from workbench import lowering, model
 from workbench.controllers import Controller, get_controller
+from workbench.memory import BYTES_PER_STEP, require_fits
 from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 from workbench.roads import Road, make_road
 
@@ -53,22 +56,32 @@ DIVERGENCE_BOUND = 1.0
 
 @dataclass(frozen=True)
 class Reference:
-    """The reference ``x1r(t)`` of Eq. 5 and its derivatives, from a sympy expression in t.
+    """The reference ``x1r(t)`` of Eq. 5 and its derivatives.
 
     Parameters
     ----------
-    expression : sympy.Expr or str
-        A smooth function of ``t`` [m], e.g. ``"0.01*sin(2*pi*t)"``. Default 0.
+    expression : str or sympy.Expr
+        A smooth function of ``t`` [m], e.g. ``"0.01*sin(2*pi*t)"``. Default 0. A string is
+        parsed by :func:`workbench.expression.parse_expression` (a grammar of numbers,
+        ``t``, ``pi``, arithmetic and a few functions), never evaluated as Python; a sympy
+        expression (from the library, trusted code) is taken as is.
     """
 
     expression: sp.Expr | str = 0
 
     def __post_init__(self) -> None:
-        try:
-            expr = sp.sympify(self.expression, locals={"t": model.t})
-        except (sp.SympifyError, TypeError, SyntaxError) as exc:
-            raise ValueError(f"reference must be an expression in t (got {self.expression!r})"
-                             ) from exc
+        value = self.expression
+        if isinstance(value, str):
+            from workbench.expression import parse_expression
+            expr = parse_expression(value, "reference")
+            if len(expr.atoms(sp.Min, sp.Max)) > MAX_REFERENCE_MIN_MAX:
+                raise ValueError(f"reference: at most {MAX_REFERENCE_MIN_MAX} min/max calls "
+                                 "(their derivatives grow with each)")
+        elif isinstance(value, sp.Expr) or (isinstance(value, int | float)
+                                             and not isinstance(value, bool)):
+            expr = sp.sympify(value) if not isinstance(value, sp.Expr) else value
+        else:
+            raise ValueError(f"reference must be an expression in t (got {value!r})")
         extra = expr.free_symbols - {model.t}
         if extra:
             raise ValueError(f"reference may depend on t only (got symbols {extra})")
@@ -79,14 +92,35 @@ class Reference:
         return self.expression == 0
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(x1r, ẋ1r, ẍ1r)`` at the times ``t``."""
-        derivatives = [self.expression, sp.diff(self.expression, model.t),
-                       sp.diff(self.expression, model.t, 2)]
+        """``(x1r, ẋ1r, ẍ1r)`` at the times ``t``; ``ValueError`` where not finite.
+
+        At a kink of ``abs``, ``min`` or ``max`` the derivatives are the one-sided ones
+        (``sign`` at 0 is 0) and the Dirac impulses of the second derivative are dropped:
+        they have no value on a time grid.
+        """
+        first = sp.diff(self.expression, model.t)
+        second = sp.diff(first, model.t).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
         out = []
-        for expr in derivatives:
-            fn = sp.lambdify(model.t, expr, modules="numpy")
-            out.append(np.broadcast_to(np.asarray(fn(t), dtype=float), t.shape).copy())
+        for order, expr in enumerate((self.expression, first, second)):
+            fn = sp.lambdify(model.t, expr, modules=[_ELEMENTWISE, "numpy"])
+            with np.errstate(all="ignore"):
+                values = np.broadcast_to(np.asarray(fn(t), dtype=complex), t.shape)
+            bad = ~(np.isfinite(values) & (values.imag == 0))
+            if bad.any():
+                what = ("x1r(t)", "its first derivative", "its second derivative")[order]
+                raise ValueError(f"reference: {what} is not a finite real number at "
+                                 f"t = {float(t[np.argmax(bad)]):g} s")
+            out.append(values.real.copy())
         return tuple(out)
+
+
+#: numpy forms of Min, Max and Heaviside that work elementwise on arrays mixed with
+#: scalars (lambdify's defaults reduce over a stacked tuple, which fails for ``min(t, 1)``).
+_ELEMENTWISE = {"Min": lambda *a: functools.reduce(np.minimum, a),
+                "Max": lambda *a: functools.reduce(np.maximum, a),
+                "Heaviside": lambda x, h=0.5: np.heaviside(x, h)}
+#: Most ``min``/``max`` calls in a reference: each doubles the size of its derivatives.
+MAX_REFERENCE_MIN_MAX = 8
 
 
 @dataclass(frozen=True)
@@ -197,6 +231,55 @@ class SimulationResult:
         from workbench.metrics import check_constraints
         return check_constraints(self)
 
+    def warnings(self) -> list[str]:
+        """What makes this run's numbers doubtful, one sentence each (``[]`` if nothing).
+
+        * θ = 1/m_s outside ``[θ_min, θ_max]`` (Eq. 3 violated: the projection cannot reach
+          the true value);
+        * τ at or beyond the delay margin of the loop linearised at rest
+          (:func:`workbench.margins.delay_margin`), or that loop unstable without delay —
+          a run that has not diverged within its horizon is then growing, not settled;
+        * tyre lift-off: the dynamic tyre load above the static load (the model keeps the
+          wheel on the road, the real one would leave it; Eq. 4a);
+        * a road that repeats itself within the run.
+        """
+        out = []
+        theta = self.vehicle.theta
+        if self.controller.active and not (self.gains.theta_min <= theta
+                                           <= self.gains.theta_max):
+            out.append(f"theta = 1/m_s = {theta:.6g} 1/kg lies outside [theta_min, theta_max]"
+                       f" = [{self.gains.theta_min:.6g}, {self.gains.theta_max:.6g}] (Eq. 3): "
+                       "the estimate cannot reach it")
+        if self.controller.active:
+            out.extend(self._margin_warnings())
+        if self.tire_load.size and float(np.max(self.tire_load)) > self.vehicle.static_tire_load:
+            at = float(self.t[int(np.argmax(self.tire_load > self.vehicle.static_tire_load))])
+            out.append(f"tyre lift-off from t = {at:.4g} s: the dynamic tyre load exceeds the "
+                       f"static load {self.vehicle.static_tire_load:.6g} N (Eq. 4a); the model "
+                       "keeps the wheel on the road")
+        period = getattr(self.road, "period", None)
+        if period is not None and period < self.settings.duration:
+            out.append(f"the road repeats itself every {period:g} s, within this "
+                       f"{self.settings.duration:g} s run")
+        return out
+
+    def _margin_warnings(self) -> list[str]:
+        from workbench.frequency import linearize
+        from workbench.margins import delay_margin
+        tau = self.settings.tau
+        loop = linearize(self.controller, self.vehicle, self.gains, max(tau, 1e-9),
+                         self.e2_theta)
+        margin = delay_margin(loop)
+        if not margin.get("stable_without_delay", True):
+            return ["the loop linearised at rest is unstable even without delay: expect "
+                    "divergence (a run that has not diverged yet is growing)"]
+        bound = margin.get("delay_margin")
+        if bound is not None and math.isfinite(bound) and tau >= bound:
+            return [f"tau = {tau:g} s is at or beyond the delay margin {bound:.6g} s of the "
+                    "loop linearised at rest: expect divergence (a run that has not "
+                    "diverged yet is growing)"]
+        return []
+
     def parameters(self) -> dict:
         """All parameters of the run, flat (the ``parameters`` object of the JSON)."""
         speed = getattr(self.road, "speed", None)
@@ -237,11 +320,13 @@ def _run_python(rhs, outputs, control, adapt, theta_hat0: float,
 
     names = ("z_s", "zdot_s", "z_u", "zdot_u", "u", "u_applied", "theta_hat", "e1", "e2",
              "sprung_acc", "tire_load")
-    rec = {name: [0.0] * n for name in names}
-    q_s, qd_s = road.q_start.tolist(), road.qdot_start.tolist()
-    q_m, qd_m = road.q_mid.tolist(), road.qdot_mid.tolist()
-    q_e, qd_e = road.q_end.tolist(), road.qdot_end.tolist()
-    r0, r1, r2 = (a.tolist() for a in reference)
+    # array('d'): 8 bytes a sample (a list of floats costs 32) and a zero-copy numpy view.
+    zeros = bytes(8 * n)
+    rec = {name: array("d", zeros) for name in names}
+    q_s, qd_s = array("d", road.q_start), array("d", road.qdot_start)
+    q_m, qd_m = array("d", road.q_mid), array("d", road.qdot_mid)
+    q_e, qd_e = array("d", road.q_end), array("d", road.qdot_end)
+    r0, r1, r2 = (array("d", a) for a in reference)
 
     x1 = x2 = x3 = x4 = 0.0
     theta_hat = theta_hat0
@@ -251,42 +336,51 @@ def _run_python(rhs, outputs, control, adapt, theta_hat0: float,
     u_cmd = u_app = rate = e1 = e2 = 0.0
     diverged_at = None
     steps_done = n
-    for k in range(n):
-        if k % per_control == 0:
-            j = k // per_control
-            u_cmd, rate, e1, e2 = control(x1, x2, x3, x4, period * in_flight, theta_hat,
-                                          r0[j], r1[j], r2[j])
-            if d:
-                u_app = ring[head]
-                ring[head] = u_cmd
-                head = head + 1 if head + 1 < d else 0
-                in_flight += u_cmd - u_app
-            else:
-                u_app = u_cmd
-        acc, tire = outputs(x1, x2, x3, x4, u_app, q_s[k], qd_s[k])
-        for name, value in zip(names, (x1, x2, x3, x4, u_cmd, u_app, theta_hat, e1, e2,
-                                       acc, tire), strict=True):
-            rec[name][k] = value
-        # Classical RK4 with the held force u_app.
-        a1, a2, a3, a4 = rhs(x1, x2, x3, x4, u_app, q_s[k], qd_s[k])
-        b1, b2, b3, b4 = rhs(x1 + half * a1, x2 + half * a2, x3 + half * a3, x4 + half * a4,
-                             u_app, q_m[k], qd_m[k])
-        c1, c2, c3, c4 = rhs(x1 + half * b1, x2 + half * b2, x3 + half * b3, x4 + half * b4,
-                             u_app, q_m[k], qd_m[k])
-        d1, d2, d3, d4 = rhs(x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
-                             u_app, q_e[k], qd_e[k])
-        x1 += dt / 6 * (a1 + 2 * b1 + 2 * c1 + d1)
-        x2 += dt / 6 * (a2 + 2 * b2 + 2 * c2 + d2)
-        x3 += dt / 6 * (a3 + 2 * b3 + 2 * c3 + d3)
-        x4 += dt / 6 * (a4 + 2 * b4 + 2 * c4 + d4)
-        if (k + 1) % per_control == 0:
-            (theta_hat,) = adapt(theta_hat, rate)
-        if not (abs(x1) <= DIVERGENCE_BOUND and abs(x3) <= DIVERGENCE_BOUND
-                and math.isfinite(x2) and math.isfinite(x4)):
-            diverged_at = (k + 1) * dt
-            steps_done = k + 1
-            break
-    arrays = {name: np.asarray(values[:steps_done]) for name, values in rec.items()}
+    k = 0
+    try:
+        for k in range(n):
+            if k % per_control == 0:
+                j = k // per_control
+                u_cmd, rate, e1, e2 = control(x1, x2, x3, x4, period * in_flight, theta_hat,
+                                              r0[j], r1[j], r2[j])
+                if d:
+                    u_app = ring[head]
+                    ring[head] = u_cmd
+                    head = head + 1 if head + 1 < d else 0
+                    in_flight += u_cmd - u_app
+                else:
+                    u_app = u_cmd
+            acc, tire = outputs(x1, x2, x3, x4, u_app, q_s[k], qd_s[k])
+            for name, value in zip(names, (x1, x2, x3, x4, u_cmd, u_app, theta_hat, e1, e2,
+                                           acc, tire), strict=True):
+                rec[name][k] = value
+            # Classical RK4 with the held force u_app.
+            a1, a2, a3, a4 = rhs(x1, x2, x3, x4, u_app, q_s[k], qd_s[k])
+            b1, b2, b3, b4 = rhs(x1 + half * a1, x2 + half * a2, x3 + half * a3, x4 + half * a4,
+                                 u_app, q_m[k], qd_m[k])
+            c1, c2, c3, c4 = rhs(x1 + half * b1, x2 + half * b2, x3 + half * b3, x4 + half * b4,
+                                 u_app, q_m[k], qd_m[k])
+            d1, d2, d3, d4 = rhs(x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, x4 + dt * c4,
+                                 u_app, q_e[k], qd_e[k])
+            x1 += dt / 6 * (a1 + 2 * b1 + 2 * c1 + d1)
+            x2 += dt / 6 * (a2 + 2 * b2 + 2 * c2 + d2)
+            x3 += dt / 6 * (a3 + 2 * b3 + 2 * c3 + d3)
+            x4 += dt / 6 * (a4 + 2 * b4 + 2 * c4 + d4)
+            if (k + 1) % per_control == 0:
+                (theta_hat,) = adapt(theta_hat, rate)
+            if not (abs(x1) <= DIVERGENCE_BOUND and abs(x3) <= DIVERGENCE_BOUND
+                    and math.isfinite(x2) and math.isfinite(x4)):
+                diverged_at = (k + 1) * dt
+                steps_done = k + 1
+                break
+    except OverflowError:
+        # Python's float ** raises where IEEE arithmetic (the compiled backends) gives inf:
+        # the same divergence, reported after the step it happened in.
+        diverged_at = (k + 1) * dt
+        steps_done = k + 1
+        x1 = x2 = x3 = x4 = math.nan
+    arrays = {name: np.frombuffer(values, dtype=float)[:steps_done]
+              for name, values in rec.items()}
     arrays["final_state"] = np.array([x1, x2, x3, x4])
     arrays["steps"] = steps_done
     arrays["diverged_at"] = diverged_at
@@ -330,10 +424,12 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
     SimulationResult
     """
     controller = get_controller(controller)
-    road = make_road(road) if isinstance(road, str) else road
     vehicle = vehicle or Vehicle()
     gains = gains or ControllerGains()
     settings = settings or SimulationSettings()
+    road = make_road(road, duration=settings.duration) if isinstance(road, str) else road
+    require_fits(BYTES_PER_STEP * settings.steps, "duration/dt",
+                 f"a run of {settings.steps} RK4 steps")
     if backend in COMPILED_BACKENDS and backend not in BACKENDS:
         import workbench.backends  # noqa: F401  (registers them)
     if backend not in BACKENDS:
@@ -341,7 +437,7 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
         raise ValueError(f"backend must be one of {allowed} (got {backend!r})")
     if e2_theta not in ("estimate", "true"):
         raise ValueError(f"e2_theta must be 'estimate' or 'true' (got {e2_theta!r})")
-    if reference is None or isinstance(reference, str | int | float | sp.Expr):
+    if not isinstance(reference, Reference):
         reference = Reference(0 if reference is None else reference)
 
     samples = RoadSamples.from_road(road, settings)

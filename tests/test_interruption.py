@@ -1,0 +1,119 @@
+"""SIGINT and SIGTERM end a command with one line, status 130/143, and no debris."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from workbench.interruption import Interrupted, deferred_signals, exit_status, signal_handlers
+
+
+def test_handlers_raise_once_then_only_record():
+    with signal_handlers():
+        with pytest.raises(Interrupted) as exc:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        assert exc.value.signum == signal.SIGTERM
+        os.kill(os.getpid(), signal.SIGINT)  # during clean-up: recorded, not raised
+        time.sleep(0.01)
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    assert exit_status(signal.SIGINT) == 130 and exit_status(signal.SIGTERM) == 143
+
+
+def test_deferred_signals_deliver_after_the_block():
+    done = []
+    with signal_handlers(), pytest.raises(Interrupted):
+        with deferred_signals():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+            done.append("renames finished")
+        time.sleep(1)
+    assert done == ["renames finished"]
+
+
+def _start(argv, cwd, env=None):
+    return subprocess.Popen([sys.executable, "-m", "workbench.cli", *argv], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, **(env or {})})
+
+
+def _wait_for(predicate, timeout):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_long_simulation_ends_with_one_line(tmp_path, signum):
+    process = _start(["simulate", "--controller", "passive", "--duration", "200"], tmp_path)
+    try:
+        time.sleep(3)  # inside the run
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == 128 + signum
+    assert err.strip().splitlines() == [f"error: interrupted ({signal.Signals(signum).name})"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum, stage", [(signal.SIGINT, "notebook"),
+                                           (signal.SIGTERM, "Table 3")])
+def test_reproduce_interrupted_keeps_the_previous_report_and_leaves_no_debris(
+        tmp_path, signum, stage):
+    from workbench.output_directory import new_sibling, replace_directory
+    out = tmp_path / "report"
+    previous = new_sibling(out)
+    (previous / "index.html").write_text("previous report")
+    replace_directory(previous, out)
+    process = _start(["reproduce", "--short", "--out", str(out)], tmp_path)
+
+    def building():
+        return [p for p in tmp_path.iterdir() if p.name.startswith(".report.")]
+
+    def at_stage():
+        if stage == "Table 3":
+            return bool(building())
+        return any((p / "fig5.png").exists() for p in building())  # notebooks next
+
+    try:
+        assert _wait_for(at_stage, 600), "did not reach the stage"
+        if stage == "notebook":
+            time.sleep(2)  # a notebook kernel is running
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=120)
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == 128 + signum, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1] == f"error: interrupted ({signal.Signals(signum).name})"
+    assert (out / "index.html").read_text() == "previous report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_interrupted_compilation_leaves_nothing_in_the_cache(tmp_path):
+    cache = tmp_path / "cache"
+    process = _start(["simulate", "--backend", "c", "--duration", "0.01"], tmp_path,
+                     env={"WORKBENCH_CACHE": str(cache)})
+
+    def compiling():
+        return cache.exists() and any(p.is_dir() for p in cache.iterdir())
+
+    if not _wait_for(compiling, 120):
+        process.kill()
+        pytest.skip("the compilation finished before it could be interrupted")
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    leftovers = [p.name for p in cache.iterdir() if p.is_dir() or p.name.startswith(".")]
+    assert leftovers == []
+    if process.returncode == 0:
+        pytest.skip("the run finished before the signal arrived")
+    assert process.returncode == 143, err

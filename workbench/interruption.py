@@ -1,0 +1,93 @@
+"""Interruption: SIGINT and SIGTERM end a command cleanly, never half-way through a write.
+
+Python turns SIGINT into ``KeyboardInterrupt`` but lets SIGTERM kill the process at once,
+so ``finally`` blocks (temporary directories, half-built outputs) never run. Under
+:func:`signal_handlers` both signals raise :class:`Interrupted` at the first delivery, so
+every clean-up runs; a second signal during the clean-up is remembered, not raised, so the
+clean-up itself finishes. :func:`deferred_signals` holds both signals back while an output
+is moved into place (a few renames), so that an interrupt lands before or after, never in
+between.
+
+Examples
+--------
+>>> with deferred_signals():
+...     pass  # renames here are never interrupted half-way
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+
+__all__ = ["Interrupted", "deferred_signals", "exit_status", "received", "signal_handlers"]
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_received: list[int] = []
+
+
+class Interrupted(BaseException):
+    """A SIGINT or SIGTERM arrived (``signum``); a ``BaseException`` like
+    ``KeyboardInterrupt``, so ``except Exception`` does not swallow it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _handler(signum, frame) -> None:
+    first = not _received
+    _received.append(signum)
+    if first:
+        raise Interrupted(signum)
+
+
+def received() -> int | None:
+    """The first signal received under :func:`signal_handlers` (``None`` if none)."""
+    return _received[0] if _received else None
+
+
+def exit_status(signum: int) -> int:
+    """The shell's status for a command ended by ``signum``: 130 (SIGINT), 143 (SIGTERM)."""
+    return 128 + int(signum)
+
+
+@contextlib.contextmanager
+def signal_handlers():
+    """Within: SIGINT and SIGTERM raise :class:`Interrupted` once (then only recorded).
+
+    Installs nothing outside the main thread (signals are delivered there only).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _received.clear()
+    previous = {s: signal.signal(s, _handler) for s in _SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+@contextlib.contextmanager
+def deferred_signals():
+    """Within: SIGINT and SIGTERM are only recorded; one that arrived is raised again on
+    exit, to whatever handler was in place before (so it acts as if it came just after).
+
+    A handler swap rather than ``pthread_sigmask``: the mask is per thread, and a process
+    with other threads (tqdm's monitor, the notebook client's) would still take the signal.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    arrived: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: arrived.append(signum))
+                for s in _SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if arrived:
+            signal.raise_signal(arrived[0])
