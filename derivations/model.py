@@ -57,7 +57,7 @@ def check_eq1a_transcription() -> Check:
                  "as transcribed, the spring acts on ż_s − z_u (a velocity minus a "
                  "displacement), which contradicts Eq. 2b and the physics; with "
                  "f_ks(z_s − z_u) Eq. 1a gives Eq. 2b (check eq2). Likely a transcription "
-                 "artefact (NOTES.md), reported so that nobody implements it.",
+                 "artefact of the machine-read text, reported so that nobody implements it.",
                  correct=r"m_s\ddot z_s + f_{cs}(\dot z_s-\dot z_u) + f_{ks}(z_s - z_u) "
                          r"= u(t-\tau)")
 

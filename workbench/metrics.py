@@ -1,6 +1,6 @@
 """Performance metrics and the constraints of Eq. 4 for a simulation result.
 
-All RMS values are over the samples ``t = 0, dt, …, T − dt`` (ARCHITECTURE.md).
+All RMS values are over the samples ``t = 0, dt, …, T − dt`` (README, "The discrete-time contract").
 
 Examples
 --------

@@ -156,7 +156,7 @@ def newton_residuals(zddot_s: sp.Expr, zddot_u: sp.Expr) -> tuple[sp.Expr, sp.Ex
     """Newton's second law for both masses, Eq. 1a and 1b, as ``lhs − rhs``.
 
     Eq. 1a is written with the spring acting on ``z_s − z_u``: the transcription's
-    ``f_ks(ż_s − z_u)`` is a typo (NOTES.md; Eq. 2 and the physics agree).
+    ``f_ks(ż_s − z_u)`` is a typo (Eq. 2 and the physics agree).
     """
     eq1a = m_s * zddot_s + f_cs(zdot_s - zdot_u) + f_ks(z_s - z_u) - u_delayed
     eq1b = (m_u * zddot_u - f_cs(zdot_s - zdot_u) - f_ks(z_s - z_u)
@@ -270,8 +270,8 @@ theta_hat_rate = sp.Symbol("theta_hat_rate", real=True)
 def discrete_adaptive_update() -> sp.Expr:
     """One control period of Eq. 11: forward Euler, then the clip to [θ_min, θ_max].
 
-    ``θ̂_{k+1} = min(max(θ̂_k + T_c·θ̂̇_k, θ_min), θ_max)`` (ARCHITECTURE.md): the clip
-    keeps the estimate inside Eq. 3's set when a step overshoots a bound.
+    ``θ̂_{k+1} = min(max(θ̂_k + T_c·θ̂̇_k, θ_min), θ_max)`` (the discrete-time contract):
+    the clip keeps the estimate inside Eq. 3's set when a step overshoots a bound.
     """
     return sp.Min(sp.Max(theta_hat + T_c * theta_hat_rate, theta_min), theta_max)
 

@@ -9,7 +9,7 @@ no backend meets an overflow before the divergence check can see it).
   transcription damaged decided from the evidence (see the class docstring).
 * :class:`ControllerGains` — stand-ins for the paper's missing Table 2. Every default is an
   assumption of this workbench, not a value from the paper.
-* :class:`SimulationSettings` — the discrete-time contract (ARCHITECTURE.md).
+* :class:`SimulationSettings` — the discrete-time contract (README, "The discrete-time contract").
 
 Examples
 --------
@@ -241,7 +241,7 @@ def _whole_multiple(value: float, step: float) -> int | None:
 
 @dataclass(frozen=True)
 class SimulationSettings(_Parameters):
-    """The discrete-time contract of a simulation (ARCHITECTURE.md).
+    """The discrete-time contract of a simulation (README, "The discrete-time contract").
 
     Attributes
     ----------

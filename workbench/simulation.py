@@ -1,4 +1,4 @@
-"""Fixed-step simulation of the delayed closed loop (the contract of ARCHITECTURE.md).
+"""Fixed-step simulation of the delayed closed loop (the discrete-time contract, README).
 
 One period of the contract, for control step ``k`` at ``t_k = k·T_c``:
 

@@ -5,7 +5,8 @@
  * (included before it), so that the compiler can inline them. It allocates nothing
  * and keeps no static state; the caller owns every array.
  *
- * Per RK4 step k (control period = per steps, delay = d periods, ARCHITECTURE.md):
+ * Per RK4 step k (control period = per steps, delay = d periods; README, "The
+ * discrete-time contract"):
  *   at the start of a period: command u_k from the state, I = T_c * (sum of the ring),
  *   the plant receives the oldest command of the ring (u_{k-d}) during the period;
  *   record the sample; one RK4 step; at the end of a period: theta_hat update;
