@@ -4,10 +4,10 @@ Both keep the discrete-time contract of :mod:`workbench.simulation` and make a w
 **one call**: casadi's Python call layer costs tens of µs per call, which per step would
 cost seconds per run.
 
-* ``casadi`` — :func:`workbench.closed_loop.casadi_simulator`: one ``mapaccum`` over the
-  control periods, evaluated by casadi's virtual machine. It cannot stop early, so
-  divergence is detected afterwards on the samples (the arrays then end where the
-  reference backend's would).
+* ``casadi`` — :func:`workbench.closed_loop.casadi_simulator`: ``mapaccum`` over chunks of
+  control periods, evaluated by casadi's virtual machine, the delay line kept here between
+  chunks. A chunk cannot stop early, so divergence is detected on its samples (the arrays
+  then end where the reference backend's would) and the run stops after that chunk.
 * ``c`` — the Functions of :mod:`workbench.closed_loop` generated as C by casadi, with the
   loop of ``workbench/c/simulate.c`` (ring-buffer delay line, early stop on divergence)
   in the same translation unit, compiled once per parameter set
@@ -66,11 +66,16 @@ CASADI_CHUNK_STEPS = 5000
 
 def prepare_casadi(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
                    settings: SimulationSettings, e2_theta: str):
-    """Backend ``casadi``: the horizon in chunks of one casadi Function call each."""
+    """Backend ``casadi``: the horizon in chunks of one casadi Function call each.
+
+    The delay line is the array of every period's command: a chunk of at most ``d``
+    periods receives the commands reaching the plant, ``u_{k−d}``, all computed by earlier
+    chunks, and returns its own.
+    """
     per = settings.steps_per_control
     periods = -(-settings.steps // per)
-    chunk = max(1, min(periods, CASADI_CHUNK_STEPS // per))
     d = delay_steps(settings)
+    chunk = max(1, min(periods, CASADI_CHUNK_STEPS // per, d or periods))
     key = (controller, vehicle, gains, settings.replace(duration=settings.dt), e2_theta)
     # Built before the clock starts: the whole chunks and the last one.
     simulators = {count: _simulator(*key, count) for count in {chunk, periods % chunk or chunk}}
@@ -79,7 +84,8 @@ def prepare_casadi(controller: Controller, vehicle: Vehicle, gains: ControllerGa
         padded = periods * per
         roads = road.matrix  # 6 × N: q, q̇ at the start, midpoint and end of every step
         samples = np.empty((len(OUTPUT_NAMES), padded))
-        state = np.zeros(6 + max(d, 1))
+        commands = np.zeros(periods)
+        state = np.zeros(6)
         state[4] = gains.theta_hat0
         done = 0  # periods simulated
         while done < periods:
@@ -88,9 +94,13 @@ def prepare_casadi(controller: Controller, vehicle: Vehicle, gains: ControllerGa
             block = roads[:, first:min(last, settings.steps)]
             if block.shape[1] < last - first:  # a last, partial period: pad, then cut
                 block = np.hstack([block, np.zeros((6, last - first - block.shape[1]))])
-            states, full = simulators[count](state, reference[:, done:done + count],
-                                                   block)
+            source = np.arange(done, done + count) - d  # u_{k−d}; zero before any command
+            applied = np.where(source >= 0, commands[np.maximum(source, 0)], 0.0) if d \
+                else np.zeros(count)
+            states, full, u = simulators[count](state, reference[:, done:done + count],
+                                                block, applied[None, :])
             samples[:, first:last] = np.asarray(full)
+            commands[done:done + count] = np.asarray(u).ravel()
             state = np.asarray(states)[:, -1]
             done += count
             if _bad(samples[:4, first:last]).any() or _bad(state[:4, None])[0]:

@@ -15,11 +15,10 @@ Functions (names as in the generated C):
   (q, q̇) at the start, midpoint and end (left limit) of the step;
 * ``wb_step(x, u_applied, road) -> (x_next, [z̈_s, tyre load])`` — the RK4 step with the
   sample's outputs (z̈_s is the first stage's ẋ2), for the c backend's loop;
-* ``wb_controller_step(x, ref, ring, in_flight, theta_hat) -> (u, u_applied, ring_next,
-  in_flight_next, theta_hat_next, e1, e2)`` — one control period of the contract with the
-  delay line as a shift register (``ring[0]`` is the oldest command);
-* ``wb_period`` and ``wb_simulate`` — one control period of the whole loop, and the whole
-  horizon as one ``mapaccum`` over periods (for the casadi backend).
+* ``wb_period(state, ref, roads, u_applied) -> (state_next, samples, u)`` — one control
+  period of the whole loop, the command reaching the plant given (the caller keeps the
+  delay line), and ``wb_simulate`` — many periods as one ``mapaccum`` (the casadi
+  backend).
 
 Examples
 --------
@@ -110,55 +109,54 @@ def casadi_functions(controller: Controller, vehicle: Vehicle, gains: Controller
     step = ca.Function("wb_step", [x, u_applied, road], [x_next, ca.vertcat(k1[1], tire)],
                        ["x", "u_applied", "road"], ["x_next", "y"])
 
-    # One control period of the controller with the delay line as a shift register.
-    d = delay_steps(settings)
-    ring = ca.SX.sym("ring", max(d, 1))
-    in_flight = ca.SX.sym("in_flight")
-    u_cmd, u_rate, e1, e2 = control(x, settings.control_period * in_flight, theta_hat, ref)
-    if d:
-        applied = ring[0]
-        ring_next = ca.vertcat(ring[1:], u_cmd)
-        in_flight_next = in_flight + (u_cmd - applied)  # same order as the other backends
-    else:
-        applied, ring_next, in_flight_next = u_cmd, ring, in_flight
-    controller_step = ca.Function(
-        "wb_controller_step", [x, ref, ring, in_flight, theta_hat],
-        [u_cmd, applied, ring_next, in_flight_next, adapt(theta_hat, u_rate), e1, e2],
-        ["x", "ref", "ring", "in_flight", "theta_hat"],
-        ["u", "u_applied", "ring_next", "in_flight_next", "theta_hat_next", "e1", "e2"])
-
     # The whole loop over one control period (per RK4 steps), outputs of every sample.
+    # The command reaching the plant, u_{k−d}, is an input: the caller keeps the delay line
+    # (for d >= 1 that command is known before the period starts; for d = 0 it is the
+    # period's own command and the input is ignored). A delay line inside the Function
+    # would make its size, build time and memory grow with d (a 0.5 s delay: 2.3 GB).
+    d = delay_steps(settings)
     per = settings.steps_per_control
-    state = ca.SX.sym("state", 6 + max(d, 1))  # x(4), theta_hat, in_flight, ring
+    state = ca.SX.sym("state", 6)  # x(4), theta_hat, in_flight
     roads = ca.SX.sym("roads", 6, per)
-    xs, th, flight, rg = state[:4], state[4], state[5], state[6:]
-    u_k, ua_k, rg_next, flight_next, th_next, e1_k, e2_k = controller_step(xs, ref, rg, flight,
-                                                                           th)
+    fed = ca.SX.sym("u_applied")
+    xs, th, flight = state[:4], state[4], state[5]
+    u_k, rate_k, e1_k, e2_k = control(xs, settings.control_period * flight, th, ref)
+    if d:
+        ua_k = fed
+        flight_next = flight + (u_k - ua_k)  # the same order as the other backends
+    else:
+        ua_k, flight_next = u_k, flight
+    th_next = adapt(th, rate_k)
     columns = []
     xk = xs
     for j in range(per):
         y = outputs(xk, ua_k, roads[0, j], roads[1, j])
         columns.append(ca.vertcat(xk, u_k, ua_k, th, e1_k, e2_k, y))
         xk = rk4(xk, ua_k, roads[:, j])
-    period = ca.Function("wb_period", [state, ref, roads],
-                         [ca.vertcat(xk, th_next, flight_next, rg_next), ca.horzcat(*columns)],
-                         ["state", "ref", "roads"], ["state_next", "samples"])
-    return {f.name(): f for f in (plant, outputs, control, adapt, rk4, step, controller_step,
-                                  period)}
+    period = ca.Function("wb_period", [state, ref, roads, fed],
+                         [ca.vertcat(xk, th_next, flight_next), ca.horzcat(*columns), u_k],
+                         ["state", "ref", "roads", "u_applied"],
+                         ["state_next", "samples", "u"])
+    return {f.name(): f for f in (plant, outputs, control, adapt, rk4, step, period)}
 
 
 def casadi_simulator(functions: dict[str, ca.Function], periods: int) -> ca.Function:
-    """``wb_simulate(state0, refs, roads) -> (states, samples)`` over ``periods`` periods.
+    """``wb_simulate(state0, refs, roads, applied) -> (states, samples, commands)`` over
+    ``periods`` control periods.
 
-    ``refs`` is 3 × periods, ``roads`` 6 × (per·periods); ``samples`` is
-    11 × (per·periods), rows :data:`OUTPUT_NAMES`, ``states`` the state after each period.
+    ``refs`` is 3 × periods, ``roads`` 6 × (per·periods), ``applied`` 1 × periods (the
+    command reaching the plant in each period); ``samples`` is 11 × (per·periods), rows
+    :data:`OUTPUT_NAMES`, ``states`` the state after each period, ``commands`` the command
+    of each period.
     """
     mapped = functions["wb_period"].mapaccum("wb_horizon", periods, [0], [0])
     state0 = ca.MX.sym("state0", functions["wb_period"].size1_in(0))
     refs = ca.MX.sym("refs", 3, periods)
     per = functions["wb_period"].size2_in(2)
     roads = ca.MX.sym("roads", 6, per * periods)
-    # mapaccum takes the roads of each period as a 6 × per block: reshape column blocks.
-    states, samples = mapped(state0, refs, roads)
-    return ca.Function("wb_simulate", [state0, refs, roads], [states, samples],
-                       ["state0", "refs", "roads"], ["states", "samples"])
+    applied = ca.MX.sym("applied", 1, periods)
+    states, samples, commands = mapped(state0, refs, roads, applied)
+    return ca.Function("wb_simulate", [state0, refs, roads, applied],
+                       [states, samples, commands],
+                       ["state0", "refs", "roads", "applied"],
+                       ["states", "samples", "commands"])
