@@ -253,7 +253,7 @@ def format_benchmark(doc: dict) -> str:
     """The benchmark as a Markdown table."""
     runs = doc["seconds_per_run"]
     labels = {"python": "python backend (reference loop)",
-              "casadi": "casadi backend (virtual machine, one call)",
+              "casadi": "casadi backend (virtual machine, chunked calls)",
               "c": "c backend (generated C, one call)",
               "handwritten_c": "hand-written C loop (yardstick)",
               "solve_ivp": "scipy solve_ivp (see note)",

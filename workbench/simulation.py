@@ -412,7 +412,7 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
     vehicle, gains, settings
         Parameters (defaults: :mod:`workbench.params`).
     backend : str
-        ``"python"`` (reference loop), ``"casadi"`` (casadi's virtual machine, one call) or
+        ``"python"`` (reference loop), ``"casadi"`` (casadi's virtual machine, chunked calls) or
         ``"c"`` (generated C, compiled, one call).
     e2_theta : {"estimate", "true"}
         θ in the compensation term of Eq. 6: θ̂ (implementable) or the true θ (oracle).
