@@ -195,7 +195,7 @@ def test_freq_and_margin_commands(capsys):
 @pytest.mark.parametrize("argv, words", [
     (["freq", "--points", "1"], "points must be an integer >= 2"),
     (["freq", "--omega-min", "0"], "omega_min and omega_max"),
-    (["freq", "--tau", "0"], "tau must be in (0, 1000] s"),
+    (["freq", "--tau", "0"], "tau must be in [1e-06, 1000] s"),
     (["freq", "--pade-order", "90"], "pade_order must be an integer in [1, 20]"),
     (["freq", "--points", "100000000"], "points: a frequency response at 100000000"),
     (["freq", "--pade-order", "0"], "must be an integer >= 1"),

@@ -75,8 +75,8 @@ def test_reproduce_interrupted_keeps_the_previous_report_and_leaves_no_debris(
     replace_directory(previous, out)
     process = _start(["reproduce", "--short", "--out", str(out)], tmp_path)
 
-    def building():
-        return [p for p in tmp_path.iterdir() if p.name.startswith(".report.")]
+    def building():  # the report is built inside the existing directory
+        return [p for p in out.iterdir() if p.name.startswith(".report.")]
 
     def at_stage():
         if stage == "Table 3":
@@ -97,6 +97,7 @@ def test_reproduce_interrupted_keeps_the_previous_report_and_leaves_no_debris(
     assert err.strip().splitlines()[-1] == f"error: interrupted ({signal.Signals(signum).name})"
     assert (out / "index.html").read_text() == "previous report"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+    assert sorted(p.name for p in out.iterdir()) == [".workbench-manifest.json", "index.html"]
 
 
 def test_interrupted_compilation_leaves_nothing_in_the_cache(tmp_path):

@@ -124,7 +124,7 @@ def test_failed_move_puts_the_old_output_back(tmp_path, monkeypatch):
         return real_replace(source, target)
 
     monkeypatch.setattr(output_directory.os, "replace", replace)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(ValueError, match=r"^out: cannot write .* \(disk full\)"):
         replace_directory(tmp, out)
     monkeypatch.undo()
     assert (out / "index.html").read_text() == "old"
@@ -162,3 +162,78 @@ def test_codegen_keeps_the_files_of_the_defect_report(tmp_path, capsys):
     assert "holds Makefile" in capsys.readouterr().err
     assert sorted(p.name for p in other.iterdir()) == ["Makefile"]
     assert _hidden_leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("entry", ["../victim.txt", "/ABSOLUTE", "sub/../../victim.txt",
+                                   "./victim.txt", "link/victim.txt"])
+def test_a_manifest_cannot_reach_outside_its_directory(tmp_path, entry):
+    import hashlib
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    out = tmp_path / "out"
+    _write(out, {"index.html": "x"})
+    (out / "link").symlink_to(tmp_path)
+    target = str(victim) if entry == "/ABSOLUTE" else entry
+    record = {"size": victim.stat().st_size,
+              "sha256": hashlib.sha256(victim.read_bytes()).hexdigest()}
+    manifest = json.loads((out / MANIFEST).read_text())
+    manifest["files"][target] = record
+    (out / MANIFEST).write_text(json.dumps(manifest))
+    assert target not in read_manifest(out)
+    _write(out, {"index.html": "y"})  # would delete a stale own file
+    assert victim.read_text() == "keep me"
+
+
+@pytest.mark.parametrize("kind", ["directory", "symlink"])
+def test_a_users_entry_named_like_the_manifest_is_refused(tmp_path, kind):
+    out = tmp_path / "out"
+    out.mkdir()
+    if kind == "directory":
+        (out / MANIFEST).mkdir()
+        (out / MANIFEST / "data.txt").write_text("keep")
+    else:
+        (tmp_path / "elsewhere").write_text("keep")
+        (out / MANIFEST).symlink_to(tmp_path / "elsewhere")
+    with pytest.raises(ValueError, match=r"holds \.workbench-manifest\.json"):
+        _write(out, {"index.html": "x"})
+    assert os.path.lexists(out / MANIFEST)
+    if kind == "directory":
+        assert (out / MANIFEST / "data.txt").read_text() == "keep"
+
+
+def test_existing_output_is_built_inside_it_and_a_concurrent_creation_merges(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    tmp = new_sibling(out)
+    assert tmp.parent == out.resolve()  # same file system as the target, even a mount
+    (tmp / "index.html").write_text("x")
+    replace_directory(tmp, out)
+    assert (out / "index.html").read_text() == "x" and not _hidden_leftovers(out)[1:]
+    # Another run created the directory between our check and our rename.
+    new = tmp_path / "new"
+    tmp = new_sibling(new)
+    (tmp / "a.txt").write_text("ours")
+    new.mkdir()
+    (new / "b.txt").write_text("theirs")
+    replace_directory(tmp, new)
+    assert (new / "a.txt").read_text() == "ours" and (new / "b.txt").read_text() == "theirs"
+
+
+def test_unwritable_targets_are_one_line_errors(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    with pytest.raises(ValueError, match=r"^out"):
+        new_sibling(afile / "sub")
+    with pytest.raises(ValueError, match=r"^out: cannot write"):
+        new_sibling(tmp_path / ("x" * 300))
+
+
+def test_codegen_verify_builds_in_a_copy(tmp_path, capsys):
+    from workbench.cli import main
+    out = tmp_path / "pkg"
+    out.mkdir()
+    (out / "demo").write_text("#!/bin/sh\necho the user's own demo\n")
+    assert main(["codegen", "--out", str(out), "--duration", "1.2", "--verify"]) == 0
+    assert (out / "demo").read_text().startswith("#!/bin/sh")
+    assert not list(out.glob("*.o")) and not (out / "demo_float").exists()
+    assert "relative gap" in capsys.readouterr().out

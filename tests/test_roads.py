@@ -99,8 +99,8 @@ def test_iso_seed_and_class():
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"road_class": "Z"}, "road_class must be one of A-H"),
-    ({"speed": 0.0}, "speed must be > 0"),
-    ({"speed": -3.0}, "speed must be > 0"),
+    ({"speed": 0.0}, "speed must be in"),
+    ({"speed": -3.0}, "speed must be in"),
     ({"seed": -1}, "seed must be an integer >= 0"),
     ({"seed": 1.5}, "seed must be an integer >= 0"),
     ({"period": 0.0}, "period must be > 0"),

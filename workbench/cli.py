@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 import statistics
 import sys
@@ -190,8 +191,8 @@ def _cmd_table3(args) -> int:
 def _cmd_road(args) -> int:
     from workbench.memory import BYTES_PER_ROAD_SAMPLE, require_fits
     from workbench.output_file import check_writable_target, write_file
-    if not 0 < args.step <= 1:
-        raise ValueError(f"step must be in (0, 1] s (got {args.step!r})")
+    if not 1e-9 <= args.step <= 1:
+        raise ValueError(f"step must be in [1e-09, 1] s (got {args.step!r})")
     if args.duration is not None and not 0 < args.duration <= 1e6:
         raise ValueError(f"duration must be in (0, 1e+06] s (got {args.duration!r})")
     duration = args.duration or (5.0 if args.road == "bump" else DEFAULT_ISO_DURATION)
@@ -236,16 +237,29 @@ def _cmd_codegen(args) -> int:
                         args.e2_theta)
     print(f"wrote {len(PACKAGE_FILES)} files to {out}: {', '.join(PACKAGE_FILES)}")
     if args.verify:
+        import shutil
+        import tempfile
+
         from workbench.simulation import simulate
-        double = run_demo(build_demo(out, "demo"))
-        single = run_demo(build_demo(out, "demo_float"))
+        # Built in a copy: the user's DIR gets no demo binaries or objects from us.
+        with tempfile.TemporaryDirectory() as scratch:
+            copy = Path(scratch) / "package"
+            shutil.copytree(out, copy)
+            double = run_demo(build_demo(copy, "demo"))
+            single = run_demo(build_demo(copy, "demo_float"))
         reference = simulate(args.controller, "bump", vehicle, gains, settings,
                              e2_theta=args.e2_theta).metrics()["rms_sprung_acc"]
-        print(f"python backend rms_sprung_acc = {reference:.17g}")
+
+        def gap(value):
+            if reference is None or not math.isfinite(value):
+                return "diverged" if reference is None else "not finite"
+            return f"relative gap {abs(value / reference - 1):.2e}"
+        shown = "diverged" if reference is None else f"{reference:.17g}"
+        print(f"python backend rms_sprung_acc = {shown}")
         print(f"demo (double)  rms_sprung_acc = {double['rms_sprung_acc']:.17g} "
-              f"(relative gap {abs(double['rms_sprung_acc'] / reference - 1):.2e})")
+              f"({gap(double['rms_sprung_acc'])})")
         print(f"demo (float)   rms_sprung_acc = {single['rms_sprung_acc']:.17g} "
-              f"(relative gap {abs(single['rms_sprung_acc'] / reference - 1):.2e})")
+              f"({gap(single['rms_sprung_acc'])})")
     return 0
 
 
@@ -267,12 +281,14 @@ def _cmd_freq(args) -> int:
     if args.pade_order is not None and args.pade_order > MAX_PADE_ORDER:
         raise ValueError(f"pade_order must be an integer in [1, {MAX_PADE_ORDER}] "
                          f"(got {args.pade_order})")
-    if not (0 < args.omega_min < args.omega_max <= 1e9):
-        raise ValueError(f"omega_min and omega_max must satisfy 0 < omega_min < omega_max "
-                         f"<= 1e9 rad/s "
+    if not (1e-6 <= args.omega_min < args.omega_max <= 1e9):
+        raise ValueError(f"omega_min and omega_max must satisfy 1e-6 <= omega_min < "
+                         f"omega_max <= 1e9 rad/s "
                          f"(got {args.omega_min}, {args.omega_max})")
-    if not 0 < args.tau <= 1e3:
-        raise ValueError(f"tau must be in (0, 1000] s (got {args.tau})")
+    if not 1e-6 <= args.tau <= 1e3:
+        # Below a microsecond the Padé coefficients underflow (control.pade divides by
+        # zero from ~1e-30 s) and the delay is invisible at any plotted frequency.
+        raise ValueError(f"tau must be in [1e-06, 1000] s (got {args.tau})")
     vehicle, gains = _parameters(args)
     omega = np.geomspace(args.omega_min, args.omega_max, args.points)
     data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)

@@ -358,7 +358,11 @@ def delay_margin(loop: LinearLoop) -> DelayMargin:
         "reason"}``, every number finite or ``None`` (see :class:`DelayMargin`).
     """
     undelayed = np.linalg.eigvals(loop.a + np.outer(loop.b, loop.k))
-    stable = bool(np.max(undelayed.real) < 0)
+    # Real parts within rounding of zero (an undamped car: ±63.2j) are marginal, not
+    # unstable: the eigenvalue solver's own error is ~eps·‖A + bK‖.
+    tolerance = 1e-9 * max(1.0, float(np.max(np.abs(undelayed))))
+    stable = bool(np.max(undelayed.real) < -tolerance)
+    marginal = not stable and bool(np.max(undelayed.real) <= tolerance)
 
     def result(margin=None, omega=None, crossings=(), reason=None):
         return DelayMargin(delay_margin=margin, crossing_frequency=omega,
@@ -367,6 +371,9 @@ def delay_margin(loop: LinearLoop) -> DelayMargin:
 
     if not loop.controller.active:
         return result(reason="passive")
+    if marginal:
+        return result(reason="marginally stable without delay (roots on the imaginary "
+                      "axis: no margin to lose)")
     if not stable:
         return result(reason="unstable without delay")
     crossings = sorted([*_origin_crossing(loop), *_axis_crossings(loop)],

@@ -70,9 +70,26 @@ def read_manifest(out: Path) -> dict[str, dict]:
         if not isinstance(files, dict):
             return {}
         return {str(k): v for k, v in files.items()
-                if isinstance(v, dict) and {"size", "sha256"} <= v.keys()}
+                if isinstance(v, dict) and {"size", "sha256"} <= v.keys()
+                and _inside(Path(out), str(k))}
     except (OSError, ValueError, KeyError, TypeError):
         return {}
+
+
+def _inside(out: Path, relative: str) -> bool:
+    """Whether a manifest entry names a file inside ``out``: a plain relative path, no
+    ``..``, no symlinked directory on the way (a manifest from elsewhere must not reach
+    out of the directory it sits in)."""
+    parts = Path(relative).parts
+    if not parts or Path(relative).is_absolute() or any(p in ("..", ".", "") for p in parts) \
+            or relative != str(Path(*parts)) or parts[-1] == MANIFEST:
+        return False
+    directory = out
+    for part in parts[:-1]:
+        directory = directory / part
+        if directory.is_symlink():
+            return False
+    return True
 
 
 def _own_unchanged(out: Path, relative: str, record: dict) -> bool:
@@ -113,17 +130,36 @@ def new_sibling(out: Path, expected: tuple[str, ...] = ()) -> Path:
     rather than at the end.
     """
     out = Path(out).resolve()
-    _check_target(out)
-    if out.is_dir():
-        conflicts = _conflicts(out, expected, read_manifest(out))
-        if conflicts:
-            _refuse(out, conflicts)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)
+    try:
+        _check_target(out)
+        if out.is_dir():
+            _check_manifest_entry(out)
+            conflicts = _conflicts(out, expected, read_manifest(out))
+            if conflicts:
+                _refuse(out, conflicts)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        # Inside an existing ``out`` (its own file system, even if it is a mount point),
+        # else beside it: either way the final moves are renames on one file system.
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out if out.is_dir()
+                                    else out.parent))
+        try:
+            umask = os.umask(0)
+            os.umask(umask)
+            tmp.chmod(0o777 & ~umask)
+        except BaseException:  # an interrupt right after mkdtemp: leave nothing
+            tmp.rmdir()
+            raise
+    except OSError as exc:
+        raise ValueError(f"out: cannot write {out} ({exc.strerror or exc})") from None
     return tmp
+
+
+def _check_manifest_entry(out: Path) -> None:
+    """The manifest's name in ``out`` must be free or a regular file (a user's directory
+    or symlink of that name is not ours to replace)."""
+    path = out / MANIFEST
+    if os.path.lexists(path) and not stat.S_ISREG(os.lstat(path).st_mode):
+        _refuse(out, [MANIFEST])
 
 
 def replace_directory(tmp: Path, out: Path) -> None:
@@ -133,6 +169,15 @@ def replace_directory(tmp: Path, out: Path) -> None:
     that are not the command's own and would be overwritten; ``out`` is then unchanged.
     """
     tmp, out = Path(tmp), Path(out).resolve()
+    try:
+        _replace(tmp, out)
+    except OSError as exc:
+        raise ValueError(f"out: cannot write {out} ({exc.strerror or exc})") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _replace(tmp: Path, out: Path) -> None:
     _check_target(out)
     names = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*")
                    if p.is_file() and not p.is_symlink() and p.name != MANIFEST)
@@ -140,9 +185,14 @@ def replace_directory(tmp: Path, out: Path) -> None:
                 "files": {name: _record(tmp / name) for name in names}}
     (tmp / MANIFEST).write_text(json.dumps(document, indent=1, sort_keys=True) + "\n")
     if not os.path.lexists(out):
-        with deferred_signals():
-            tmp.rename(out)
-        return
+        try:
+            with deferred_signals():
+                tmp.rename(out)
+            return
+        except OSError:
+            if not out.is_dir():  # not a concurrent run that created it first
+                raise
+    _check_manifest_entry(out)
     old = read_manifest(out)
     conflicts = _conflicts(out, names, old)
     if conflicts:
@@ -153,7 +203,7 @@ def replace_directory(tmp: Path, out: Path) -> None:
              if name not in document["files"] and _own_unchanged(out, name, record)]
     replaced = [name for name in names if os.path.lexists(out / name)]
     moving = [*names, MANIFEST]
-    backup = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+    backup = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out))
     set_aside: list[tuple[Path, Path]] = []
     moved_in: list[tuple[Path, Path]] = []
     with deferred_signals():
@@ -177,4 +227,3 @@ def replace_directory(tmp: Path, out: Path) -> None:
             backup.rmdir()  # empty again: everything is back in place
             raise
         shutil.rmtree(backup, ignore_errors=True)
-        shutil.rmtree(tmp, ignore_errors=True)

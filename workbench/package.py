@@ -31,7 +31,7 @@ from pathlib import Path
 import casadi as ca
 
 from workbench.closed_loop import casadi_functions
-from workbench.codegen import find_compiler, generate_c, template
+from workbench.codegen import CompilerError, find_compiler, generate_c, template
 from workbench.controllers import get_controller
 from workbench.lowering import to_casadi
 from workbench.output_directory import new_sibling, replace_directory
@@ -130,17 +130,27 @@ def write_package(out: Path, controller: str = "adaptive", vehicle: Vehicle | No
 
 
 def build_demo(package: Path, target: str = "demo", extra_cflags: str = "") -> Path:
-    """Build ``demo`` (or ``demo_float``) of a package with its Makefile."""
+    """Build ``demo`` (or ``demo_float``) of a package with its Makefile.
+
+    Raises :class:`workbench.codegen.CompilerError` (one self-contained first line) when
+    ``make`` is missing or the build fails.
+    """
     if shutil.which("make") is None:
-        raise RuntimeError("make not found")
-    env = {**os.environ, "CC": find_compiler()}
+        raise CompilerError("make not found: install make to build the package's demo")
+    compiler = find_compiler()
+    env = {**os.environ, "CC": compiler}
     if extra_cflags:
         env["CFLAGS"] = f"-O2 {extra_cflags}"
     done = subprocess.run(["make", "-s", "-C", str(package), target], capture_output=True,
                           text=True, env=env)
-    if done.returncode != 0:
-        raise RuntimeError(f"building {target} failed:\n{done.stdout}{done.stderr}")
-    return Path(package) / target
+    executable = Path(package) / target
+    if done.returncode != 0 or not executable.is_file():
+        output = (done.stderr + done.stdout).strip().splitlines()
+        first = next((line for line in output if "error" in line), output[0] if output
+                     else "no error output")
+        raise CompilerError(f"building {target} with C compiler {compiler} failed: {first}"
+                            f"\n{done.stdout}{done.stderr}")
+    return executable
 
 
 def run_demo(executable: Path, wrapper: tuple[str, ...] = ()) -> dict[str, float]:

@@ -213,9 +213,9 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
 
     started = time.perf_counter()
     out = Path(out).resolve()
-    tmp = new_sibling(out, ("index.html", "table3.md", "table3.csv", "table3.json"))
     stages = ["Table 3", "Fig. 4", "derivations", "frequency", *NOTEBOOKS, "index"]
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
+    tmp = new_sibling(out, ("index.html", "table3.md", "table3.csv", "table3.json"))
     try:
         bar.set_postfix_str("Table 3 (6 simulations)")
         kwargs = {"iso_duration": 2.0, "bump_duration": 2.0} if short else {}

@@ -222,8 +222,8 @@ class IsoRoad(Road):
             raise ValueError(f"road_class must be one of A-H (got {self.road_class!r})")
         for attr in ("speed", "period", "n_min", "n_max", "waviness"):
             object.__setattr__(self, attr, _real(getattr(self, attr), attr))
-        if not self.speed > 0:
-            raise ValueError(f"speed must be > 0 m/s (got {self.speed!r})")
+        if not 0.01 <= self.speed <= 1000:
+            raise ValueError(f"speed must be in [0.01, 1000] m/s (got {self.speed!r})")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) \
                 or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0 (got {self.seed!r})")

@@ -74,9 +74,14 @@ class Reference:
         if isinstance(value, str):
             from workbench.expression import parse_expression
             expr = parse_expression(value, "reference")
-            if len(expr.atoms(sp.Min, sp.Max)) > MAX_REFERENCE_MIN_MAX:
-                raise ValueError(f"reference: at most {MAX_REFERENCE_MIN_MAX} min/max calls "
-                                 "(their derivatives grow with each)")
+            calls = list(sp.preorder_traversal(expr))
+            arguments = sum(len(c.args) for c in calls if isinstance(c, sp.Min | sp.Max))
+            functions = sum(isinstance(c, sp.Function) for c in calls)
+            if arguments > MAX_REFERENCE_MIN_MAX or functions > MAX_REFERENCE_CALLS:
+                raise ValueError(f"reference: at most {MAX_REFERENCE_CALLS} function calls "
+                                 f"and {MAX_REFERENCE_MIN_MAX} min/max arguments in all "
+                                 f"(got {functions} and {arguments}): its two derivatives "
+                                 "grow with the square of their number")
         elif isinstance(value, sp.Expr) or (isinstance(value, int | float)
                                              and not isinstance(value, bool)):
             expr = sp.sympify(value) if not isinstance(value, sp.Expr) else value
@@ -111,6 +116,10 @@ class Reference:
                 raise ValueError(f"reference: {what} is not a finite real number at "
                                  f"t = {float(t[np.argmax(bad)]):g} s")
             out.append(values.real.copy())
+        if out[0].size and np.max(np.abs(out[0])) > DIVERGENCE_BOUND:
+            at = float(t[int(np.argmax(np.abs(out[0]) > DIVERGENCE_BOUND))])
+            raise ValueError(f"reference: |x1r(t)| must stay within {DIVERGENCE_BOUND:g} m "
+                             f"(the divergence bound); it leaves it at t = {at:g} s")
         return tuple(out)
 
 
@@ -119,8 +128,10 @@ class Reference:
 _ELEMENTWISE = {"Min": lambda *a: functools.reduce(np.minimum, a),
                 "Max": lambda *a: functools.reduce(np.maximum, a),
                 "Heaviside": lambda x, h=0.5: np.heaviside(x, h)}
-#: Most ``min``/``max`` calls in a reference: each doubles the size of its derivatives.
+#: Most ``min``/``max`` arguments and function calls in a reference string: the second
+#: derivative of a product or a max of n terms has ~n² terms (a max of 63 took minutes).
 MAX_REFERENCE_MIN_MAX = 8
+MAX_REFERENCE_CALLS = 16
 
 
 @dataclass(frozen=True)
@@ -270,6 +281,9 @@ class SimulationResult:
         loop = linearize(self.controller, self.vehicle, self.gains, max(tau, 1e-9),
                          self.e2_theta)
         margin = delay_margin(loop)
+        if (margin.get("reason") or "").startswith("marginally"):
+            return ["the loop linearised at rest is only marginally stable without delay "
+                    "(undamped modes): disturbances do not decay"]
         if not margin.get("stable_without_delay", True):
             return ["the loop linearised at rest is unstable even without delay: expect "
                     "divergence (a run that has not diverged yet is growing)"]
