@@ -362,3 +362,12 @@ def test_random_loops_agree_with_the_argument_principle():
         else:
             assert [rhp_root_count(loop, tau) for tau in (1e-3, 1.0, 100.0)] == [0, 0, 0]
     assert min(checked.values()) >= 5
+
+
+def test_an_undamped_car_is_marginal_not_unstable():
+    # Eigenvalues exactly ±63.2j with c_s = c_u = 0: rounding must not make them unstable.
+    from workbench.frequency import linearize
+    from workbench.params import Vehicle
+    for name in ("adaptive", "adaptive-nocomp"):
+        m = delay_margin(linearize(name, Vehicle(c_s=0.0, c_u=0.0)))
+        assert m["delay_margin"] is None and m["reason"].startswith("marginally stable")

@@ -109,7 +109,7 @@ def test_iso_seed_and_class():
     ({"waviness": float("nan")}, "waviness must be a finite real"),
     ({"waviness": -2.0}, "waviness must be in"),
     ({"n_max": float("inf")}, "n_max must be a finite real"),
-    ({"speed": 1e6, "period": 1e4}, "harmonics"),
+    ({"speed": 1000.0, "period": 1e4}, "harmonics"),
 ])
 def test_iso_rejects(kwargs, message):
     with pytest.raises(ValueError, match=message):

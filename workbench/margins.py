@@ -359,8 +359,10 @@ def delay_margin(loop: LinearLoop) -> DelayMargin:
     """
     undelayed = np.linalg.eigvals(loop.a + np.outer(loop.b, loop.k))
     # Real parts within rounding of zero (an undamped car: ±63.2j) are marginal, not
-    # unstable: the eigenvalue solver's own error is ~eps·‖A + bK‖.
-    tolerance = 1e-9 * max(1.0, float(np.max(np.abs(undelayed))))
+    # unstable: the eigenvalue solver's own error is ~eps·‖A + bK‖ (absolute, so that a
+    # slow but clearly stable root of a badly scaled loop stays stable).
+    closed = loop.a + np.outer(loop.b, loop.k)
+    tolerance = 1e3 * np.finfo(float).eps * float(np.linalg.norm(closed, 2))
     stable = bool(np.max(undelayed.real) < -tolerance)
     marginal = not stable and bool(np.max(undelayed.real) <= tolerance)
 
