@@ -175,12 +175,11 @@ def test_any_flag_string_runs_or_gives_one_error_line(flag, text):
 def _zero_prepare(controller, vehicle, gains, settings, e2_theta):
     import numpy as np
 
+    from workbench.closed_loop import OUTPUT_NAMES
+
     def run(road, reference):
-        n = settings.steps
-        out = {name: np.zeros(n) for name in ("z_s", "zdot_s", "z_u", "zdot_u", "u",
-                                               "u_applied", "theta_hat", "e1", "e2",
-                                               "sprung_acc", "tire_load")}
-        out.update(final_state=np.zeros(4), steps=n, diverged_at=None)
+        out = {name: np.zeros(settings.steps) for name in OUTPUT_NAMES}
+        out.update(final_state=np.zeros(4), steps=settings.steps, diverged_at=None)
         return out
     return run
 

@@ -13,7 +13,8 @@ cost seconds per run.
   in the same translation unit, compiled once per parameter set
   (:func:`workbench.codegen.build_library`) and called through ctypes.
 
-Importing this module registers both in :data:`workbench.simulation.BACKENDS`.
+:func:`workbench.simulation.simulate` loads this module when one of them is asked for (it
+imports nothing from the simulation module: imports point one way).
 """
 
 from __future__ import annotations
@@ -23,17 +24,22 @@ from functools import lru_cache
 
 import numpy as np
 
-from workbench import simulation
 from workbench.closed_loop import OUTPUT_NAMES, casadi_functions, casadi_simulator
 from workbench.controllers import Controller
-from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.params import (
+    DIVERGENCE_BOUND,
+    ControllerGains,
+    SimulationSettings,
+    Vehicle,
+    delay_steps,
+)
 
 __all__ = ["prepare_c", "prepare_casadi"]
 
 
 def _bad(x: np.ndarray) -> np.ndarray:
     """Columns of a 4 × n state array outside the sane region of the contract."""
-    bound = simulation.DIVERGENCE_BOUND
+    bound = DIVERGENCE_BOUND
     return ~((np.abs(x[0]) <= bound) & (np.abs(x[2]) <= bound)
              & np.isfinite(x[1]) & np.isfinite(x[3]))
 
@@ -151,6 +157,3 @@ def prepare_c(controller: Controller, vehicle: Vehicle, gains: ControllerGains,
         return out
     return run
 
-
-simulation.BACKENDS.setdefault("casadi", prepare_casadi)
-simulation.BACKENDS.setdefault("c", prepare_c)

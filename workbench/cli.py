@@ -19,6 +19,7 @@ from workbench.interruption import Interrupted, exit_status, received, signal_ha
 from workbench.json_output import dumps
 from workbench.params import (
     GAIN_RANGES,
+    SETTINGS_RANGES,
     VEHICLE_RANGES,
     ControllerGains,
     SimulationSettings,
@@ -67,14 +68,12 @@ def _settings(args, road_name: str) -> SimulationSettings:
 
 
 def _real(text: str) -> float:
-    """A finite real number (``nan``, ``inf`` and hex floats refused; Python's ``float``
-    accepts all three)."""
+    """A finite real number (Python's ``float`` also accepts ``nan`` and ``inf``)."""
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
-    if text.strip().lower().lstrip("+-").startswith(("nan", "inf")) or \
-            value != value or value in (float("inf"), float("-inf")):
+    if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})")
     return value
 
@@ -193,8 +192,8 @@ def _cmd_road(args) -> int:
     from workbench.output_file import check_writable_target, write_file
     if not 1e-9 <= args.step <= 1:
         raise ValueError(f"step must be in [1e-09, 1] s (got {args.step!r})")
-    if args.duration is not None and not 0 < args.duration <= 1e6:
-        raise ValueError(f"duration must be in (0, 1e+06] s (got {args.duration!r})")
+    if args.duration is not None:
+        SETTINGS_RANGES["duration"].check("duration", args.duration)
     duration = args.duration or (5.0 if args.road == "bump" else DEFAULT_ISO_DURATION)
     count = round(duration / args.step) + 1
     require_fits(BYTES_PER_ROAD_SAMPLE * count, "duration/step",
@@ -271,16 +270,12 @@ def _linear_parameters(args, vehicle, gains) -> dict:
 def _cmd_freq(args) -> int:
     import numpy as np
 
-    from workbench.frequency import MAX_PADE_ORDER
     from workbench.frequency_study import fig3_data, section31_findings
     from workbench.memory import BYTES_PER_FREQUENCY, require_fits
     if args.points < 2:
         raise ValueError(f"points must be an integer >= 2 (got {args.points})")
     require_fits(BYTES_PER_FREQUENCY * args.points, "points",
                  f"a frequency response at {args.points} frequencies")
-    if args.pade_order is not None and args.pade_order > MAX_PADE_ORDER:
-        raise ValueError(f"pade_order must be an integer in [1, {MAX_PADE_ORDER}] "
-                         f"(got {args.pade_order})")
     if not (1e-6 <= args.omega_min < args.omega_max <= 1e9):
         raise ValueError(f"omega_min and omega_max must satisfy 1e-6 <= omega_min < "
                          f"omega_max <= 1e9 rad/s "

@@ -53,6 +53,7 @@ __all__ = [
     "cache_dir",
     "compile_shared",
     "find_compiler",
+    "first_error_line",
     "generate_c",
     "library_source",
     "load_shared",
@@ -247,30 +248,15 @@ def _record_problem(target: Path, key: str) -> str | None:
     return None
 
 
-def _first_error_line(text: str, tmp: str) -> str:
+def first_error_line(text: str, tmp: str = "") -> str:
     """The compiler's first error line (else its first line), temporary paths removed."""
-    lines = [line.replace(tmp + os.sep, "").strip() for line in text.splitlines()]
+    lines = [(line.replace(tmp + os.sep, "") if tmp else line).strip()
+             for line in text.splitlines()]
     lines = [line for line in lines if line]
     for line in lines:
         if "error" in line.lower():
             return line
     return lines[0] if lines else "no error output"
-
-
-def _write_atomically(path: Path, text: str, mode: int = 0o644) -> None:
-    """Write ``path`` through a temporary file in its directory and ``os.replace``."""
-    handle, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=path.suffix, dir=path.parent)
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def _keyed_source(source: str, key: str) -> str:
@@ -309,15 +295,17 @@ def _build(source: str, stem: str, flags, compiler: str, key: str, target: Path)
         if status is not None:
             tail = output[-4000:].replace(tmp + os.sep, "").rstrip()
             raise CompilerError(f"C compiler {compiler} failed to build {stem} ({status}): "
-                                f"{_first_error_line(output, tmp)}"
+                                f"{first_error_line(output, tmp)}"
                                 + (f"\n{tail}" if tail else ""))
         size, digest = _digest(out)
         os.replace(out, target)  # atomic: a concurrent build sees all or nothing
     # The record last: a library without a (matching) record is never trusted.
     record = {"format": _RECORD_FORMAT, "key": key, "library": target.name, "size": size,
               "sha256": digest}
-    _write_atomically(_record_path(target), json.dumps(record, indent=1) + "\n",
-                      mode=target.stat().st_mode & 0o666)  # shared like the library
+    from workbench.output_file import write_file
+    text = json.dumps(record, indent=1) + "\n"
+    write_file(_record_path(target), lambda handle: handle.write(text), name="compile cache")
+    os.chmod(_record_path(target), target.stat().st_mode & 0o666)  # shared like the library
 
 
 def _compile(source: str, stem: str, flags, force: bool = False

@@ -31,7 +31,13 @@ from pathlib import Path
 import casadi as ca
 
 from workbench.closed_loop import casadi_functions
-from workbench.codegen import CompilerError, find_compiler, generate_c, template
+from workbench.codegen import (
+    CompilerError,
+    find_compiler,
+    first_error_line,
+    generate_c,
+    template,
+)
 from workbench.controllers import get_controller
 from workbench.lowering import to_casadi
 from workbench.output_directory import new_sibling, replace_directory
@@ -145,9 +151,7 @@ def build_demo(package: Path, target: str = "demo", extra_cflags: str = "") -> P
                           text=True, env=env)
     executable = Path(package) / target
     if done.returncode != 0 or not executable.is_file():
-        output = (done.stderr + done.stdout).strip().splitlines()
-        first = next((line for line in output if "error" in line), output[0] if output
-                     else "no error output")
+        first = first_error_line(done.stderr + done.stdout)
         raise CompilerError(f"building {target} with C compiler {compiler} failed: {first}"
                             f"\n{done.stdout}{done.stderr}")
     return executable

@@ -27,8 +27,9 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, fields, replace
 
-__all__ = ["GAIN_RANGES", "MAX_DELAY_STEPS", "MAX_STEPS", "SETTINGS_RANGES", "VEHICLE_RANGES",
-           "ControllerGains", "SimulationSettings", "Vehicle", "delay_steps"]
+__all__ = ["DIVERGENCE_BOUND", "GAIN_RANGES", "MAX_DELAY_STEPS", "MAX_STEPS",
+           "SETTINGS_RANGES", "VEHICLE_RANGES", "ControllerGains", "SimulationSettings",
+           "Vehicle", "delay_steps"]
 
 #: Tolerance on ``value/step`` (relative to the count) for "is a whole number of steps".
 _INTEGER_TOLERANCE = 1e-9
@@ -36,6 +37,9 @@ _INTEGER_TOLERANCE = 1e-9
 #: larger run would not fit the memory of the sample arrays (a few GB).
 MAX_STEPS = 100_000_000
 MAX_DELAY_STEPS = 10_000_000
+#: |z_s| or |z_u| beyond this [m] (or a non-finite state) ends a run as diverged: part of
+#: the discrete-time contract every backend keeps.
+DIVERGENCE_BOUND = 1.0
 
 
 @dataclass(frozen=True)

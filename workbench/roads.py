@@ -34,6 +34,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from workbench.memory import budget
+
 __all__ = [
     "DEFAULT_ISO_DURATION",
     "DEFAULT_ISO_PERIOD",
@@ -299,7 +301,6 @@ class IsoRoad(Road):
         nyquist_ok = self._harmonics[-1] < points / 2
         # The FFT evaluates a whole period: when that fits the memory budget (a direct sum
         # costs count × harmonics operations, far more whenever the FFT fits).
-        from workbench.memory import budget
         affordable = 0 < points and 64 * points <= budget()
         if not affordable or abs(points * step - self.period) > 1e-9 * self.period \
                 or not nyquist_ok:

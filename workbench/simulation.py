@@ -38,7 +38,13 @@ import sympy as sp
 from workbench import lowering, model
 from workbench.controllers import Controller, get_controller
 from workbench.memory import BYTES_PER_STEP, require_fits
-from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.params import (
+    DIVERGENCE_BOUND,
+    ControllerGains,
+    SimulationSettings,
+    Vehicle,
+    delay_steps,
+)
 from workbench.roads import Road, make_road
 
 __all__ = [
@@ -50,8 +56,6 @@ __all__ = [
     "simulate",
 ]
 
-#: |z_s| or |z_u| beyond this [m] counts as divergence.
-DIVERGENCE_BOUND = 1.0
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,8 @@ class Reference:
                                  "grow with the square of their number")
         elif isinstance(value, sp.Expr) or (isinstance(value, int | float)
                                              and not isinstance(value, bool)):
-            expr = sp.sympify(value) if not isinstance(value, sp.Expr) else value
+            expr = value if isinstance(value, sp.Expr) else (
+                sp.Integer(value) if isinstance(value, int) else sp.Float(value, 17))
         else:
             raise ValueError(f"reference must be an expression in t (got {value!r})")
         extra = expr.free_symbols - {model.t}
@@ -406,7 +411,7 @@ def _run_python(rhs, outputs, control, adapt, theta_hat0: float,
 #: -> dict`` of the sample arrays, ``final_state``, ``steps``, ``diverged_at``. Only ``run``
 #: is timed. The compiled backends live in :mod:`workbench.backends`.
 BACKENDS: dict[str, Callable[..., Callable[..., dict]]] = {"python": _prepare_python}
-#: Backends registered on first use by :mod:`workbench.backends`.
+#: Backends added on first use from :mod:`workbench.backends`.
 COMPILED_BACKENDS = ("casadi", "c")
 
 
@@ -445,7 +450,8 @@ def simulate(controller: str | Controller = "adaptive", road: str | Road = "bump
     require_fits(BYTES_PER_STEP * settings.steps, "duration/dt",
                  f"a run of {settings.steps} RK4 steps")
     if backend in COMPILED_BACKENDS and backend not in BACKENDS:
-        import workbench.backends  # noqa: F401  (registers them)
+        from workbench import backends as compiled  # casadi and C: loaded when asked for
+        BACKENDS.update(casadi=compiled.prepare_casadi, c=compiled.prepare_c)
     if backend not in BACKENDS:
         allowed = ", ".join(repr(b) for b in ("python", *COMPILED_BACKENDS))
         raise ValueError(f"backend must be one of {allowed} (got {backend!r})")
