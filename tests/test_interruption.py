@@ -118,3 +118,21 @@ def test_interrupted_compilation_leaves_nothing_in_the_cache(tmp_path):
     if process.returncode == 0:
         pytest.skip("the run finished before the signal arrived")
     assert process.returncode == 143, err
+
+
+def test_an_interrupt_a_library_swallowed_still_ends_the_command(capsys, monkeypatch):
+    """A bare ``except:`` somewhere below may eat the first Interrupted: the command
+    still ends as interrupted at its next checkpoint."""
+    from workbench import cli
+
+    def swallowing(args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        except BaseException:  # what a careless library does
+            pass
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_derive", swallowing)  # build_parser looks it up
+    assert cli.main(["derive"]) == 143
+    assert capsys.readouterr().err.strip() == "error: interrupted (SIGTERM)"

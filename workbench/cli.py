@@ -15,7 +15,13 @@ from dataclasses import fields
 from pathlib import Path
 
 from workbench.controllers import CONTROLLERS
-from workbench.interruption import Interrupted, exit_status, received, signal_handlers
+from workbench.interruption import (
+    Interrupted,
+    checkpoint,
+    exit_status,
+    received,
+    signal_handlers,
+)
 from workbench.json_output import dumps
 from workbench.params import (
     GAIN_RANGES,
@@ -455,7 +461,9 @@ def main(argv: list[str] | None = None) -> int:
     with signal_handlers():
         try:
             args = parser.parse_args(argv)
-            return args.func(args)
+            status = args.func(args)
+            checkpoint()  # an interrupt some library swallowed still ends the command
+            return status
         except Interrupted as exc:
             return _interrupted(exc.signum)
         except KeyboardInterrupt:

@@ -20,7 +20,8 @@ import contextlib
 import signal
 import threading
 
-__all__ = ["Interrupted", "deferred_signals", "exit_status", "received", "signal_handlers"]
+__all__ = ["Interrupted", "checkpoint", "deferred_signals", "exit_status", "received",
+           "signal_handlers"]
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _received: list[int] = []
@@ -45,6 +46,14 @@ def _handler(signum, frame) -> None:
 def received() -> int | None:
     """The first signal received under :func:`signal_handlers` (``None`` if none)."""
     return _received[0] if _received else None
+
+
+def checkpoint() -> None:
+    """Raise :class:`Interrupted` if a signal arrived: a library that catches everything
+    (a bare ``except:``) may have swallowed the first raise; long jobs call this between
+    their stages so that such an interrupt still ends them."""
+    if _received:
+        raise Interrupted(_received[0])
 
 
 def exit_status(signum: int) -> int:

@@ -24,6 +24,7 @@ import time
 from importlib import resources
 from pathlib import Path
 
+from workbench.interruption import checkpoint
 from workbench.json_output import dumps
 from workbench.output_directory import new_sibling, replace_directory
 
@@ -224,6 +225,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         (tmp / "table3.csv").write_text(table.to_csv())
         (tmp / "table3.json").write_text(dumps(table.as_dict(), indent=2))
         bar.update()
+        checkpoint()
 
         bar.set_postfix_str("Fig. 4")
         import matplotlib.pyplot as plt
@@ -236,6 +238,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
             plt.close(fig)
             entries.append((f"fig4{panel}.png", f"Fig. 4{title[1:]}"))
         bar.update()
+        checkpoint()
 
         bar.set_postfix_str("symbolic verification")
         import derivations
@@ -243,10 +246,12 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         (tmp / "derive.json").write_text(dumps(derived, indent=2))
         entries.append(("derive.json", "Symbolic verification: verdicts (JSON)"))
         bar.update()
+        checkpoint()
 
         bar.set_postfix_str("frequency domain")
         frequency_findings = _frequency_outputs(tmp, entries, short)
         bar.update()
+        checkpoint()
 
         for name, title in NOTEBOOKS.items():
             bar.set_postfix_str(f"notebook {name}")
@@ -255,6 +260,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
             (tmp / html_name).write_text(_notebook_html(executed))
             entries.insert(list(NOTEBOOKS).index(name), (html_name, title))
             bar.update()
+            checkpoint()
 
         bar.set_postfix_str("index")
         index = tmp / "index.html"
@@ -264,6 +270,7 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         index.write_text(_index_html(entries, table.findings() + verdicts + frequency_findings,
                                      time.perf_counter() - started))
         bar.update()
+        checkpoint()
         replace_directory(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
