@@ -1,6 +1,6 @@
 """Symbolic checks of the paper's Section 2 (Eqs. 1-19), one module per group of equations.
 
-Each module imports the symbolic objects of :mod:`workbench.model` — the ones the
+Each module imports the symbolic objects of :mod:`workbench.models.quarter_car` — the ones the
 simulator runs — and is runnable as ``python -m derivations.<name>``:
 
 * :mod:`derivations.model` — Eq. 2 from Newton's law (Eq. 1);

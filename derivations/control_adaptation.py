@@ -1,7 +1,8 @@
 """Eqs. 9-12: the closed-loop error dynamics under the control law, and the adaptive law.
 
-The command of Eq. 12 and the adaptive law of Eq. 11 are those of :mod:`workbench.model`
-(the ones the simulator runs), substituted into the derivatives of
+The command of Eq. 12 and the adaptive law of Eq. 11 are those of
+:mod:`workbench.models.quarter_car` and :mod:`workbench.controllers.backstepping` (the ones
+the simulator runs), substituted into the derivatives of
 :mod:`derivations.error_dynamics` and rewritten in the error coordinates
 ``(e1, e2, J = ∫_{t−τ}^{t} u ds, θ̃ = θ̂ − θ)``.
 
@@ -24,7 +25,9 @@ from derivations.trajectory import (
     error_coordinates,
     time_derivative,
 )
-from workbench import model as wb
+from workbench.controllers import backstepping as bs
+from workbench.controllers import controller as law_inputs
+from workbench.models import quarter_car as wb
 
 __all__ = ["check_eq9", "check_eq11", "check_eq12", "checks", "closed_loop", "f_plus_u",
            "paper_e1_dot", "paper_e2_dot"]
@@ -32,17 +35,17 @@ __all__ = ["check_eq9", "check_eq11", "check_eq12", "checks", "closed_loop", "f_
 
 def paper_e1_dot() -> sp.Expr:
     """ė1 under Eq. 9 as the paper uses it in Eq. 16: ``−k1 e1 + e2 − θ∫u``."""
-    return -wb.k1 * E1 + E2 - wb.theta * J
+    return -bs.k1 * E1 + E2 - wb.theta * J
 
 
 def paper_e2_dot() -> sp.Expr:
     """ė2 under Eq. 12 as the paper uses it in Eq. 16: ``−k2 e2 − e1 − θ̃(f + u)``."""
-    return -wb.k2 * E2 - E1 - THETA_TILDE * FU
+    return -bs.k2 * E2 - E1 - THETA_TILDE * FU
 
 
 def f_plus_u(estimate: bool = False) -> sp.Expr:
     """``f(z, t) + u(t)`` under Eq. 12, in the error coordinates."""
-    return error_coordinates(along_trajectory(wb.suspension_force_f() + wb.u,
+    return error_coordinates(along_trajectory(wb.suspension_force_f() + law_inputs.u,
                                               estimate_varies=estimate), estimate)
 
 
@@ -93,10 +96,10 @@ def check_eq11(law: sp.Expr | None = None) -> Check:
     """Eq. 11 cancels the θ̃ term of V̇; at the projection bounds what remains is ≤ 0."""
     # The model's law, with f + u named FU: u = FU − f.
     if law is None:
-        law = wb.adaptive_law(E2, FU - wb.suspension_force_f())
+        law = bs.adaptive_law(E2, FU - wb.suspension_force_f())
     raw = law.args[-1][0] if isinstance(law, sp.Piecewise) else law
     # θ̃-terms of V̇ = e2·ė2 + θ̃·θ̂̇/r: from e2·(−θ̃·FU) and the law (θ̇ = 0).
-    cross = sp.expand(E2 * (-THETA_TILDE * FU) + THETA_TILDE * raw / wb.r)
+    cross = sp.expand(E2 * (-THETA_TILDE * FU) + THETA_TILDE * raw / bs.r)
     text = (r"\dot{\hat\theta} = r e_2[f(z,t) + u(t)]\ (\text{projected onto }"
             r"[\theta_{\min},\theta_{\max}])\ \Rightarrow\ e_2\dot e_2|_{\tilde\theta} + "
             r"r^{-1}\tilde\theta\dot{\hat\theta} \le 0")
@@ -107,18 +110,18 @@ def check_eq11(law: sp.Expr | None = None) -> Check:
     # On a bound with the raw rate pointing outwards, the model's law gives 0 and V̇ keeps
     # −θ̃·e2·FU. Write θ = bound ∓ δ (δ >= 0 exactly when θ lies inside the bounds).
     rho, r_pos, delta = sp.symbols("rho r_pos delta", positive=True)
-    leftover_max = (-(wb.theta_max - wb.theta) * E2 * FU).subs(wb.theta, wb.theta_max - delta)
-    leftover_min = (-(wb.theta_min - wb.theta) * E2 * FU).subs(wb.theta, wb.theta_min + delta)
+    leftover_max = (-(bs.theta_max - wb.theta) * E2 * FU).subs(wb.theta, bs.theta_max - delta)
+    leftover_min = (-(bs.theta_min - wb.theta) * E2 * FU).subs(wb.theta, bs.theta_min + delta)
     # Outward rate: r·e2·FU = ±ρ (ρ > 0), i.e. e2·FU = ±ρ/r.
     at_max = leftover_max.subs(E2 * FU, rho / r_pos)
     at_min = leftover_min.subs(E2 * FU, -rho / r_pos)
     stops = True
     if isinstance(law, sp.Piecewise):
-        probe = {wb.r: r_pos, wb.theta_hat: wb.theta_max}
+        probe = {bs.r: r_pos, bs.theta_hat: bs.theta_max}
         positive_e2, positive_fu = sp.symbols("e2p FUp", positive=True)
         stops = (law.subs({E2: positive_e2, FU: positive_fu}).subs(probe) == 0
                  and law.subs({E2: positive_e2, FU: -positive_fu})
-                 .subs({wb.r: r_pos, wb.theta_hat: wb.theta_min}) == 0)
+                 .subs({bs.r: r_pos, bs.theta_hat: bs.theta_min}) == 0)
     if not (stops and at_max.is_nonpositive and at_min.is_nonpositive):
         return Check("eq11", ["10", "11"], text, "fails", None,
                      f"at the bounds V̇ keeps {sp.sstr(at_max)} and {sp.sstr(at_min)}")

@@ -21,7 +21,9 @@ from derivations.trajectory import (
     time_derivative,
     u_t,
 )
-from workbench import model as wb
+from workbench.controllers import backstepping as bs
+from workbench.controllers import controller as law_inputs
+from workbench.models import quarter_car as wb
 
 __all__ = ["PAPER", "check_eq6_implementable", "check_eq7", "check_eq8", "check_leibniz",
            "checks", "e1_t", "e2_t", "paper_eq7", "paper_eq8"]
@@ -29,22 +31,22 @@ __all__ = ["PAPER", "check_eq6_implementable", "check_eq7", "check_eq8", "check_
 
 def e1_t() -> sp.Expr:
     """e1(t) = x1 − x1r (Eq. 5)."""
-    return along_trajectory(wb.error_e1())
+    return along_trajectory(bs.error_e1())
 
 
 def e2_t(estimate: bool = False) -> sp.Expr:
     """e2(t) of Eq. 6 with the true θ (paper) or the estimate θ̂(t) (implementable)."""
-    theta_e2 = wb.theta_hat if estimate else wb.theta
-    return along_trajectory(wb.error_e2(True, theta_e2), estimate_varies=estimate)
+    theta_e2 = bs.theta_hat if estimate else wb.theta
+    return along_trajectory(bs.error_e2(True, theta_e2), estimate_varies=estimate)
 
 
 def _f_t() -> sp.Expr:
     return along_trajectory(wb.suspension_force_f())
 
 
-def paper_eq7(e2: sp.Symbol = wb.e2) -> sp.Expr:
+def paper_eq7(e2: sp.Symbol = bs.e2) -> sp.Expr:
     """Right side of Eq. 7 as printed: ``e2 + x2d − ẋ1r − θ∫u``."""
-    return (e2 + along_trajectory(wb.virtual_control()) - along_trajectory(wb.x1r_dot)
+    return (e2 + along_trajectory(bs.virtual_control()) - along_trajectory(law_inputs.x1r_dot)
             - wb.theta * compensation_integral())
 
 
@@ -53,7 +55,7 @@ def paper_eq8() -> tuple[sp.Expr, sp.Expr]:
 
     ``θ[f + u(t−τ)] − ẋ2d + θ[u(t) − u(t−τ)]`` and ``θ[f + u(t)] − ẋ2d``.
     """
-    x2d_dot = along_trajectory(wb.virtual_control_rate())
+    x2d_dot = along_trajectory(bs.virtual_control_rate())
     middle = (wb.theta * (_f_t() + u_t(t - TAU)) - x2d_dot
               + wb.theta * (u_t(t) - u_t(t - TAU)))
     final = wb.theta * (_f_t() + u_t(t)) - x2d_dot
@@ -78,7 +80,7 @@ def check_eq7(claim: sp.Expr | None = None) -> Check:
     claim = paper_eq7() if claim is None else claim
     e1_dot = time_derivative(e1_t())
     # Substitute the definition of e2 (Eq. 6, true θ) into the claimed right side.
-    claimed = claim.xreplace({wb.e2: e2_t()})
+    claimed = claim.xreplace({bs.e2: e2_t()})
     ok = identity_verdict(e1_dot - claimed)
     text = r"\dot e_1 = e_2 + x_{2d} - \dot x_{1r} - \theta\int_{t-\tau}^{t}u(s)\,ds"
     if ok:

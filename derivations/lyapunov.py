@@ -32,8 +32,9 @@ from derivations.trajectory import (
     J,
     t,
 )
-from workbench import model as wb
-from workbench.params import ControllerGains
+from workbench.controllers import backstepping as bs
+from workbench.core.params import ControllerGains
+from workbench.models import quarter_car as wb
 
 __all__ = [
     "LAM",
@@ -66,15 +67,15 @@ _THETA_MAX_DEFAULT = sp.nsimplify(ControllerGains().theta_max)
 
 def paper() -> dict[str, sp.Expr]:
     """The paper's expressions, retyped from Eqs. 13-19 (in the error coordinates)."""
-    theta, k1, k2 = wb.theta, wb.k1, wb.k2
+    theta, k1, k2 = wb.theta, bs.k1, bs.k2
     return {
-        "V": wb.lyapunov_candidate(E1, E2, J, THETA_TILDE).subs(wb.r, _R),           # 13
+        "V": bs.lyapunov_candidate(E1, E2, J, THETA_TILDE).subs(bs.r, _R),           # 13
         "15a": (E1 * J, E1**2 + J**2 / 4),                                           # lhs, rhs
         "15b": (DELTA_U * J, J**2 + DELTA_U**2 / 4),
         "16-identity": -k1 * E1**2 - k2 * E2**2 - E1 * theta * J + theta * DELTA_U * J,
         "16-bound": -(k1 - theta) * E1**2 - k2 * E2**2 + 2 * theta * J**2 + DELTA_U**2 / 4,
         "alpha": DELTA_U**2 / 4,
-        "17": sp.Min(k1 - wb.theta_max, k2, -2 * wb.theta_max, 0, evaluate=False),
+        "17": sp.Min(k1 - bs.theta_max, k2, -2 * bs.theta_max, 0, evaluate=False),
         "19": _ALPHA / (2 * LAM) + (_V0 - _ALPHA / (2 * LAM)) * sp.exp(-2 * LAM * t),
     }
 
@@ -86,7 +87,7 @@ def v_dot(estimate: bool = False) -> sp.Expr:
     """
     v = paper()["V"]
     e1_dot, e2_dot = closed_loop(estimate)
-    rate = wb.adaptive_rate_raw(E2, FU - wb.suspension_force_f()).subs(wb.r, _R)
+    rate = bs.adaptive_rate_raw(E2, FU - wb.suspension_force_f()).subs(bs.r, _R)
     e2_dot = e2_dot.subs(THETA_HAT_DOT, rate)
     return sp.expand(sp.diff(v, E1) * e1_dot + sp.diff(v, E2) * e2_dot
                      + sp.diff(v, J) * DELTA_U + sp.diff(v, THETA_TILDE) * rate)
@@ -108,7 +109,7 @@ def check_eq13(v: sp.Expr | None = None) -> Check:
 
 def check_eq14_alpha() -> Check:
     """Eq. 14's claim that on A the delayed increment u(t) − u(t−τ) is bounded."""
-    state_free = wb.control_law().free_symbols & {wb.z_u, wb.zdot_u}
+    state_free = bs.control_law().free_symbols & {wb.z_u, wb.zdot_u}
     text = (r"\text{on } A:\ \|u(t) - u(t-\tau)\| \text{ has a maximum}")
     return Check(
         "eq14-alpha", ["14", "16"], text, "not-established", None,
@@ -187,7 +188,7 @@ def check_eq16_bound(claim: sp.Expr | None = None) -> Check:
         # The route the paper names: 15a (with −e1) on −θe1J and 15b on θΔuJ.
         _, rhs_a = paper()["15a"]
         _, rhs_b = paper()["15b"]
-        route = (-wb.k1 * E1**2 - wb.k2 * E2**2 + wb.theta * rhs_a.subs(E1, -E1)
+        route = (-bs.k1 * E1**2 - bs.k2 * E2**2 + wb.theta * rhs_a.subs(E1, -E1)
                  + wb.theta * rhs_b)
         slack = sp.expand(bound - route)
         _, route_condition, _ = semidefinite_verdict(slack, [E1, E2, J, DELTA_U], wb.theta)
@@ -206,7 +207,7 @@ def check_eq17(lam: sp.Expr | None = None) -> Check:
     text = r"\lambda = \min\{k_1-\theta_{\max},\ k_2,\ -2\theta_{\max},\ 0\}"
     if negative:
         value = sp.Min(*args)  # sympy orders the entries by the symbols' signs
-        example = value.subs(wb.theta_max, _THETA_MAX_DEFAULT)
+        example = value.subs(bs.theta_max, _THETA_MAX_DEFAULT)
         return Check(
             "eq17", ["17", "18", "19"], text, "fails", None,
             f"the set contains {sp.sstr(negative[0])} < 0 (θ_max > 0), so λ < 0 for every "
@@ -247,7 +248,7 @@ def _nonnegative_for_all_theta(minors) -> list[sp.Expr] | None:
         slope = sp.diff(rest, theta)
         if sp.diff(slope, theta) != 0:
             raise ValueError(f"minor not linear in theta: {rest}")
-        worst = rest.subs(theta, wb.theta_max if slope.is_negative else 0)
+        worst = rest.subs(theta, bs.theta_max if slope.is_negative else 0)
         worst = sp.factor(worst)
         kept = sp.Integer(1)
         for factor, power in sp.factor_list(worst)[1]:
@@ -268,15 +269,15 @@ def _strongest(conditions: list[sp.Expr]) -> list[sp.Expr]:
     bounds, other = [], []
     for c in conditions:
         expr = c.lhs - c.rhs
-        if wb.k1 in expr.free_symbols and sp.diff(expr, wb.k1).is_positive \
-                and sp.diff(expr, wb.k1, 2) == 0:
-            bounds.append(sp.solve(sp.Eq(expr, 0), wb.k1)[0])
+        if bs.k1 in expr.free_symbols and sp.diff(expr, bs.k1).is_positive \
+                and sp.diff(expr, bs.k1, 2) == 0:
+            bounds.append(sp.solve(sp.Eq(expr, 0), bs.k1)[0])
         else:
             other.append(c)
     keep = [b for i, b in enumerate(bounds)
             if not any(j != i and (other_b - b).is_positive
                        for j, other_b in enumerate(bounds))]
-    return [sp.Ge(wb.k1, b) for b in dict.fromkeys(keep)] + other
+    return [sp.Ge(bs.k1, b) for b in dict.fromkeys(keep)] + other
 
 
 def check_eq18(lam: sp.Expr | None = None) -> Check:
@@ -305,8 +306,8 @@ def check_eq18(lam: sp.Expr | None = None) -> Check:
                      "for every admissible value")
     condition = sp.And(*conditions)
     defaults = ControllerGains()
-    at_default = bool(condition.subs({wb.theta_max: _THETA_MAX_DEFAULT,
-                                      wb.k1: sp.nsimplify(defaults.k1)}))
+    at_default = bool(condition.subs({bs.theta_max: _THETA_MAX_DEFAULT,
+                                      bs.k1: sp.nsimplify(defaults.k1)}))
     return Check(
         "eq18", ["16", "17", "18"], text, "holds-if", sp.sstr(condition),
         f"the paper's λ is {sp.sstr(lam_value)} (eq17). From the exact v̇ (Eq. 16, first "
@@ -328,7 +329,7 @@ def check_eq18_from_bound(lam: sp.Expr | None = None) -> Check:
         raise ValueError("the Eq. 18 form is expected to be diagonal")
     # Each diagonal coefficient >= 0 is linear in λ: λ <= bound_i.
     bounds = [sp.solve(sp.Eq(m[i, i], 0), LAM)[0] for i in range(4)]
-    worst = [sp.simplify(b.subs(wb.theta, wb.theta_max)) for b in bounds]  # θ <= θ_max
+    worst = [sp.simplify(b.subs(wb.theta, bs.theta_max)) for b in bounds]  # θ <= θ_max
     needed = sp.Min(*worst)
     per_term = ", ".join(f"{name}: λ <= {sp.sstr(b)}"
                          for name, b in zip(("e1²", "e2²", "(∫u)²", "θ̃²"), worst, strict=True))
@@ -355,7 +356,7 @@ def check_eq18_from_bound(lam: sp.Expr | None = None) -> Check:
                      correct=correct)
     conditions = [_weakest_lower_bound(options) for _, options in unmet]
     condition = sp.And(*conditions)
-    at_default = condition.subs(wb.theta_max, _THETA_MAX_DEFAULT)
+    at_default = condition.subs(bs.theta_max, _THETA_MAX_DEFAULT)
     return Check(
         "eq18-from-bound", ["16", "17", "18"], text, "holds-if", sp.sstr(condition),
         f"every diagonal coefficient of −2λv − (bound − α) must be >= 0 ({per_term}), so "
@@ -368,7 +369,7 @@ def check_eq18_from_bound(lam: sp.Expr | None = None) -> Check:
 
 def _solve_bound(condition) -> sp.Expr:
     """The number L of a condition ``theta_max >= L``."""
-    return sp.solve(sp.Eq(condition.lhs, condition.rhs), wb.theta_max)[0]
+    return sp.solve(sp.Eq(condition.lhs, condition.rhs), bs.theta_max)[0]
 
 
 def _weakest_lower_bound(options) -> sp.Expr:
@@ -377,10 +378,10 @@ def _weakest_lower_bound(options) -> sp.Expr:
     Each option is solved for θ_max; an option whose bound exceeds another's for every
     admissible k1 is dropped (θ_max >= k1 + 2 implies θ_max >= 1).
     """
-    bounds = [sp.solve(sp.Eq(o.lhs, o.rhs), wb.theta_max)[0] for o in options]
+    bounds = [sp.solve(sp.Eq(o.lhs, o.rhs), bs.theta_max)[0] for o in options]
     keep = [i for i, b in enumerate(bounds)
             if not any(j != i and (b - other).is_positive for j, other in enumerate(bounds))]
-    return sp.Or(*[sp.Ge(wb.theta_max, bounds[i]) for i in keep])
+    return sp.Or(*[sp.Ge(bs.theta_max, bounds[i]) for i in keep])
 
 
 def check_eq19_solution(bound: sp.Expr | None = None) -> Check:

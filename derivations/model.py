@@ -8,7 +8,7 @@ from __future__ import annotations
 import sympy as sp
 
 from derivations.checks import Check, identity_verdict, main
-from workbench import model as wb
+from workbench.models import quarter_car as wb
 
 __all__ = ["check_eq1a_transcription", "check_eq2", "checks"]
 

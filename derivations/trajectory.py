@@ -1,11 +1,12 @@
 """The model's symbols as functions of time, and time derivatives along the plant.
 
-:mod:`workbench.model` writes every signal as a plain symbol (what a controller samples).
+:mod:`workbench.models.quarter_car` writes every signal as a plain symbol (what a controller
+samples).
 To differentiate along a trajectory the derivations turn them into functions of ``t``:
 states ``z_s(t)…``, the reference ``x1r(t)`` with ``ẋ1r``, ``ẍ1r`` its derivatives, the
 command ``u(t)`` and the compensation integral ``∫_{t−τ}^{t} u(s) ds`` as a sympy
 ``Integral``, whose derivative sympy takes by its own Leibniz rule. The plant's
-derivatives come from :func:`workbench.model.plant_rhs` (Eq. 2) with the delayed force
+derivatives come from :func:`workbench.models.quarter_car.plant_rhs` (Eq. 2) with the delayed force
 ``u(t − τ)``.
 """
 
@@ -13,7 +14,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from workbench import model
+from workbench.controllers import backstepping as bs
+from workbench.controllers import controller as law_inputs
+from workbench.models import quarter_car as model
 
 __all__ = [
     "DELTA_U",
@@ -59,20 +62,20 @@ def along_trajectory(expr: sp.Expr, estimate_varies: bool = False) -> sp.Expr:
     Parameters
     ----------
     expr : sympy.Expr
-        An expression in :mod:`workbench.model` symbols.
+        An expression in :mod:`workbench.models.quarter_car` symbols.
     estimate_varies : bool
         Replace θ̂ by a function ``θ̂(t)`` (the adaptive estimate); otherwise θ̂ stays a
         constant symbol.
     """
     x1r = _x1r_t(t)
     mapping = {**state_functions(),
-               model.x1r: x1r, model.x1r_dot: sp.diff(x1r, t),
-               model.x1r_ddot: sp.diff(x1r, t, 2),
-               model.I: compensation_integral(), model.u: u_t(t),
+               law_inputs.x1r: x1r, law_inputs.x1r_dot: sp.diff(x1r, t),
+               law_inputs.x1r_ddot: sp.diff(x1r, t, 2),
+               law_inputs.I: compensation_integral(), law_inputs.u: u_t(t),
                model.u_delayed: u_t(t - TAU),
                model.q: _q_t(t), model.qdot: sp.diff(_q_t(t), t)}
     if estimate_varies:
-        mapping[model.theta_hat] = theta_hat_t(t)
+        mapping[bs.theta_hat] = theta_hat_t(t)
     return sp.sympify(expr).xreplace(mapping)
 
 
@@ -92,7 +95,7 @@ def time_derivative(expr_t: sp.Expr) -> sp.Expr:
 #: Symbols of the error coordinates: e1, e2, J = ∫_{t−τ}^{t} u ds, θ̃ = θ̂ − θ, and the
 #: signals the Lyapunov argument keeps as such: Δu = u(t) − u(t−τ), FU = f(z, t) + u(t),
 #: θ̂̇ (the adaptation rate).
-E1, E2 = model.e1, model.e2
+E1, E2 = bs.e1, bs.e2
 J, THETA_TILDE, DELTA_U, FU, THETA_HAT_DOT = sp.symbols(
     "J thetatilde Deltau FU thetahat_dot", real=True)
 
@@ -100,15 +103,16 @@ J, THETA_TILDE, DELTA_U, FU, THETA_HAT_DOT = sp.symbols(
 def error_coordinates(expr_t: sp.Expr, estimate: bool = False) -> sp.Expr:
     """Rewrite a closed-loop time expression in the error coordinates.
 
-    The command ``u(t)`` is replaced by the control law (Eq. 12, :mod:`workbench.model`)
-    with the e2 of Eq. 6 (true θ, or θ̂ if ``estimate``); ``u(t − τ)`` by ``u(t) − Δu``;
+    The command ``u(t)`` is replaced by the control law (Eq. 12,
+    :mod:`workbench.controllers.backstepping`) with the e2 of Eq. 6 (true θ, or θ̂ if
+    ``estimate``); ``u(t − τ)`` by ``u(t) − Δu``;
     the integral by ``J``; θ̂ by ``θ + θ̃`` and its rate by ``θ̂̇``; then ``z_s`` and ``ż_s``
     are eliminated through ``e1 = z_s − x1r`` (Eq. 5) and the chosen ``e2`` (Eq. 6).
     """
     states = state_functions()
-    theta_e2 = model.theta_hat if estimate else model.theta
-    e2_expr = along_trajectory(model.error_e2(True, theta_e2), estimate_varies=estimate)
-    law = along_trajectory(model.control_law(model.error_e2(True, theta_e2)),
+    theta_e2 = bs.theta_hat if estimate else model.theta
+    e2_expr = along_trajectory(bs.error_e2(True, theta_e2), estimate_varies=estimate)
+    law = along_trajectory(bs.control_law(bs.error_e2(True, theta_e2)),
                            estimate_varies=estimate)
     out = expr_t.xreplace({u_t(t - TAU): u_t(t) - DELTA_U})
     out = out.xreplace({u_t(t): law})
@@ -120,5 +124,5 @@ def error_coordinates(expr_t: sp.Expr, estimate: bool = False) -> sp.Expr:
     out = out.xreplace({states[model.z_s]: zs_value}).xreplace(
         {states[model.zdot_s]: zdot_value})
     out = out.xreplace({compensation_integral(): J, theta_hat_t(t): model.theta + THETA_TILDE,
-                        model.theta_hat: model.theta + THETA_TILDE})
+                        bs.theta_hat: model.theta + THETA_TILDE})
     return sp.simplify(sp.expand(out))

@@ -10,7 +10,7 @@ import matplotlib
 import numpy as np
 import pytest
 
-from workbench.roads import Road
+from workbench.sim.roads import Road
 
 matplotlib.use("Agg")
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from workbench.comparison import table3_scenarios
-from workbench.params import ControllerGains, SimulationSettings
-from workbench.simulation import simulate
+from workbench.core.params import ControllerGains, SimulationSettings
+from workbench.sim.simulation import simulate
+from workbench.study.table3 import table3_scenarios
 
 SIGNALS = ("z_s", "zdot_s", "z_u", "zdot_u", "u", "u_applied", "theta_hat", "e1", "e2",
            "sprung_acc", "tire_load")
@@ -39,7 +39,8 @@ def test_backends_agree_on_table3(road, controller):
 @pytest.mark.parametrize("backend", ["casadi", "c"])
 def test_backends_agree_with_held_commands_reference_and_oracle(backend):
     settings = SimulationSettings(control_period=5e-4, duration=2.0)
-    kwargs = dict(settings=settings, e2_theta="true", reference="0.01*sin(2*pi*t)")
+    kwargs = dict(gains=ControllerGains(e2_theta="true"), settings=settings,
+                  reference="0.01*sin(2*pi*t)")
     assert_agree(simulate("adaptive", "bump", **kwargs, backend="python"),
                  simulate("adaptive", "bump", **kwargs, backend=backend))
 
@@ -73,7 +74,7 @@ def test_no_delay_and_unknown_backend():
 def test_casadi_runs_in_chunks_that_join_exactly(monkeypatch):
     """Chunk boundaries (state carried between calls) do not change a sample, also with a
     partial last control period and a divergence inside a later chunk."""
-    from workbench import backends
+    from workbench.sim import backends
     monkeypatch.setattr(backends, "CASADI_CHUNK_STEPS", 700)  # many chunks, odd size
     settings = SimulationSettings(dt=1e-4, control_period=3e-4, tau=0.0099, duration=1.5001)
     assert_agree(simulate("adaptive", "bump", settings=settings, backend="python"),

@@ -2,15 +2,15 @@
 
 import pytest
 
-from workbench.calibration import (
+from workbench.core.params import SimulationSettings, Vehicle
+from workbench.sim.roads import DEFAULT_ISO_DURATION, DEFAULT_ISO_SPEED, IsoRoad
+from workbench.sim.simulation import simulate
+from workbench.study.calibration import (
     damping_digit_study,
     expected_passive_rms_acc,
     iso_speed_for_passive_rms,
 )
-from workbench.paper import TABLE3
-from workbench.params import SimulationSettings, Vehicle
-from workbench.roads import DEFAULT_ISO_DURATION, DEFAULT_ISO_SPEED, IsoRoad
-from workbench.simulation import simulate
+from workbench.study.paper import TABLE3
 
 
 def test_c_s_digit_is_the_only_one_within_one_percent():

@@ -56,7 +56,7 @@ def test_simulate_repeat_and_options(capsys):
     (["simulate", "--m-u", "-45"], "m_u must be in [0.001, 1e+06] kg"),
     (["simulate", "--k-s", "-1"], "k_s must be in (0, 1e+09] N/m"),
     (["simulate", "--k-u", "0"], "k_u must be in (0, 1e+10] N/m"),
-    (["simulate", "--controller", "lqr"], "invalid choice: 'lqr'"),
+    (["simulate", "--controller", "pid"], "controller must be one of"),
     (["simulate", "--road", "gravel"], "invalid choice: 'gravel'"),
     (["simulate", "--dt", "0"], "dt must be in [1e-09, 1] s"),
     (["simulate", "--dt=-1e-4"], "dt must be in [1e-09, 1] s"),
@@ -122,7 +122,7 @@ def _one_error_line(code, err):
 def instant_backend(monkeypatch):
     """The python backend replaced by zeros: the CLI's parsing and validation are under
     test, not the numbers (and no example may start a long run)."""
-    from workbench import simulation
+    from workbench.sim import simulation
     monkeypatch.setitem(simulation.BACKENDS, "python", _zero_prepare)
 
 
@@ -154,7 +154,7 @@ def test_any_flag_string_runs_or_gives_one_error_line(flag, text):
     import contextlib
     import io
 
-    from workbench import simulation
+    from workbench.sim import simulation
     patch = pytest.MonkeyPatch()
     real = simulation.BACKENDS["python"]
     try:
@@ -172,14 +172,15 @@ def test_any_flag_string_runs_or_gives_one_error_line(flag, text):
         assert _one_error_line(code, err.getvalue()), err.getvalue()
 
 
-def _zero_prepare(controller, vehicle, gains, settings, e2_theta):
+def _zero_prepare(loop):
     import numpy as np
 
-    from workbench.closed_loop import OUTPUT_NAMES
+    steps = loop.settings.steps
 
     def run(road, reference):
-        out = {name: np.zeros(settings.steps) for name in OUTPUT_NAMES}
-        out.update(final_state=np.zeros(4), steps=settings.steps, diverged_at=None)
+        out = {name: np.zeros(steps) for name in loop.rows}
+        out.update(final_state=np.zeros(len(loop.plant.states)), steps=steps,
+                   diverged_at=None)
         return out
     return run
 

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench import codegen
-from workbench.codegen import (
+from workbench.closed_loop import ClosedLoop
+from workbench.codegen import compiler as codegen
+from workbench.codegen.compiler import (
     CompilerError,
     CompilerNotFoundError,
     build_library,
@@ -26,10 +27,9 @@ from workbench.codegen import (
     library_source,
     load_shared,
 )
-from workbench.controllers import CONTROLLERS
-from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
-from workbench.roads import Bump
-from workbench.simulation import RoadSamples, simulate
+from workbench.core.params import ControllerGains, SimulationSettings, delay_steps
+from workbench.sim.roads import Bump
+from workbench.sim.simulation import RoadSamples, simulate
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                                 reason="no C compiler")
@@ -75,9 +75,12 @@ def compile_calls(monkeypatch) -> list:
     return calls
 
 
+def loop_for(name="adaptive", gains=None, settings=SETTINGS):
+    return ClosedLoop.build(name, params=gains or ControllerGains(), settings=settings)
+
+
 def source_for(gains=None, settings=SETTINGS) -> str:
-    return library_source(CONTROLLERS["adaptive"], Vehicle(), gains or ControllerGains(),
-                          settings)
+    return library_source(loop_for("adaptive", gains, settings))
 
 
 def run_c(gains=None):
@@ -367,7 +370,8 @@ def test_unusable_cache_falls_back_to_a_temporary_one(case, tmp_path, monkeypatc
 def test_temporary_cache_is_removed_at_exit(tmp_path):
     (tmp_path / "file").write_text("")
     env = {**os.environ, "WORKBENCH_CACHE": str(tmp_path / "file")}
-    done = subprocess.run([sys.executable, "-c", "from workbench.codegen import cache_dir; "
+    done = subprocess.run([sys.executable, "-c",
+                           "from workbench.codegen.compiler import cache_dir; "
                            "p = cache_dir(); assert p.is_dir(); print(p)"],
                           capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
@@ -380,7 +384,7 @@ def test_library_source_is_what_build_library_compiles(cache, monkeypatch):
     real = codegen.load_shared
     monkeypatch.setattr(codegen, "load_shared",
                         lambda source, stem, *a: sources.append(source) or real(source, stem))
-    build_library(CONTROLLERS["adaptive"], Vehicle(), ControllerGains(), SETTINGS)
+    build_library(loop_for())
     assert sources == [source_for()]
     assert "int wb_simulate(int n, int per, int d" in sources[0]
 
@@ -396,9 +400,9 @@ DRIVER = r"""
 #include <stdio.h>
 #include <stdlib.h>
 
-int wb_simulate(int n, int per, int d, double control_period, double theta_hat0,
-                const double* roads, const double* refs, double* ring, double* samples,
-                double* final_state);
+int wb_simulate(int n, int per, int d, double control_period, const double* m0,
+                const double* roads, const double* refs, double* ring, const int* bounded,
+                double* samples, double* final_state);
 
 static double* read_doubles(const char* name, long count) {
   double* data = malloc((size_t)count * sizeof *data);
@@ -411,13 +415,18 @@ static double* read_doubles(const char* name, long count) {
   return data;
 }
 
-/* driver n per d control_period theta_hat0 roads.bin refs.bin out.bin */
+/* driver n per d control_period theta_hat0 roads.bin refs.bin out.bin: the paper's loop,
+ * 4 states (the positions bounded), one memory value, 13 rows */
+#define NX 4
+#define ROWS 13
 int main(int argc, char** argv) {
   int n, per, d, steps, ring_size;
+  const int bounded[NX] = {1, 0, 1, 0};
   long periods;
-  double *roads, *refs, *ring, *samples, final_state[4];
+  double *roads, *refs, *ring, *samples, final_state[NX], m0[1];
   FILE* out;
   if (argc != 9) return 2;
+  m0[0] = strtod(argv[5], 0);
   n = atoi(argv[1]); per = atoi(argv[2]); d = atoi(argv[3]);
   periods = (n + per - 1) / per;
   roads = read_doubles(argv[6], 6L * n);
@@ -428,13 +437,13 @@ int main(int argc, char** argv) {
 #define WB_DRIVER_SHORT 0
 #endif
   /* exactly the size (WB_DRIVER_SHORT: one too few, the control): overruns are caught */
-  samples = malloc((11 * (size_t)n - WB_DRIVER_SHORT) * sizeof *samples);
-  steps = wb_simulate(n, per, d, strtod(argv[4], 0), strtod(argv[5], 0), roads, refs, ring,
+  samples = malloc((ROWS * (size_t)n - WB_DRIVER_SHORT) * sizeof *samples);
+  steps = wb_simulate(n, per, d, strtod(argv[4], 0), m0, roads, refs, ring, bounded,
                       samples, final_state);
   out = fopen(argv[8], "wb");
   fwrite(&steps, sizeof steps, 1, out);
-  fwrite(final_state, sizeof *final_state, 4, out);
-  fwrite(samples, sizeof *samples, 11 * (size_t)n, out);
+  fwrite(final_state, sizeof *final_state, NX, out);
+  fwrite(samples, sizeof *samples, ROWS * (size_t)n, out);
   fclose(out);
   free(roads); free(refs); free(ring); free(samples);
   return 0;
@@ -464,15 +473,17 @@ def sanitizer_compiler(tmp_path_factory):
 
 
 SIGNALS = ("z_s", "zdot_s", "z_u", "zdot_u", "u", "u_applied", "theta_hat", "e1", "e2",
-           "sprung_acc", "tire_load")  # the rows of wb_simulate's samples
+           "sprung_acc", "suspension_travel", "tire_load",
+           "tire_deflection")  # the rows of wb_simulate's samples (ClosedLoop.rows)
 
 
 def sanitized_run(cc, tmp_path, name, gains, settings, *defines):
     """Build the backend library's source (library_source) and DRIVER under the
     sanitizers, run it on the bump: (completed process, steps, final state, samples)."""
     n, per, d = settings.steps, settings.steps_per_control, delay_steps(settings)
-    (tmp_path / "lib.c").write_text(library_source(CONTROLLERS[name], Vehicle(), gains,
-                                                   settings))
+    loop = loop_for(name, gains, settings)
+    assert loop.rows == SIGNALS
+    (tmp_path / "lib.c").write_text(library_source(loop))
     (tmp_path / "driver.c").write_text(DRIVER)
     RoadSamples.from_road(Bump(), settings).matrix.astype(np.float64).tofile(
         tmp_path / "roads.bin")
@@ -491,7 +502,7 @@ def sanitized_run(cc, tmp_path, name, gains, settings, *defines):
     raw = (tmp_path / "out.bin").read_bytes()
     steps = int(np.frombuffer(raw[:4], dtype=np.intc)[0])
     final_state = np.frombuffer(raw[4:36], dtype=np.float64)
-    samples = np.frombuffer(raw[36:], dtype=np.float64).reshape(11, n)[:, :steps]
+    samples = np.frombuffer(raw[36:], dtype=np.float64).reshape(len(SIGNALS), n)[:, :steps]
     return run, steps, final_state, samples
 
 

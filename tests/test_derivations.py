@@ -13,8 +13,9 @@ from derivations import lyapunov as ly
 from derivations import model as dm
 from derivations.checks import Check, semidefinite_verdict
 from derivations.trajectory import DELTA_U, E1, E2, FU, TAU, THETA_TILDE, J, t, u_t
-from workbench import model as wb
 from workbench.cli import main
+from workbench.controllers import backstepping as bs
+from workbench.models import quarter_car as wb
 
 EXPECTED = {
     "eq2": "holds", "eq1a-transcription": "fails", "eq8-leibniz": "holds", "eq7": "holds",
@@ -66,11 +67,11 @@ def test_eq18_condition_is_sharp_numerically():
     # k1 + 2θ_max >= 1/4. Check the smallest eigenvalue either side, at θ = θ_max.
     from derivations.checks import quadratic_form_matrix
     p = ly.paper()
-    form = (-2 * (-2 * wb.theta_max) * p["V"] + p["alpha"] - p["16-identity"])
+    form = (-2 * (-2 * bs.theta_max) * p["V"] + p["alpha"] - p["16-identity"])
     m = quadratic_form_matrix(form, [E1, E2, J, THETA_TILDE, DELTA_U])
     r = next(s for s in m.free_symbols if s.name == "r")
     for k1, sign in ((0.25 - 2 * 0.01 + 0.02, 1), (0.25 - 2 * 0.01 - 0.02, -1)):
-        values = {wb.k1: k1, wb.k2: 5.0, wb.theta_max: 0.01, wb.theta: 0.01, r: 1e-5}
+        values = {bs.k1: k1, bs.k2: 5.0, bs.theta_max: 0.01, wb.theta: 0.01, r: 1e-5}
         smallest = np.linalg.eigvalsh(np.array(m.subs(values), dtype=float))[0]
         assert np.sign(smallest) == sign, (k1, smallest)
 
@@ -110,8 +111,8 @@ def test_eq8_wrong_sign():
 
 
 def test_eq9_and_eq12_wrong_sign():
-    assert ca.check_eq9(-wb.k1 * E1 - E2 - wb.theta * J).verdict == "fails"
-    assert ca.check_eq12(-wb.k2 * E2 + E1 - THETA_TILDE * FU).verdict == "fails"
+    assert ca.check_eq9(-bs.k1 * E1 - E2 - wb.theta * J).verdict == "fails"
+    assert ca.check_eq12(-bs.k2 * E2 + E1 - THETA_TILDE * FU).verdict == "fails"
 
 
 def test_semidefinite_verdict_refuses_unsigned_parameter():
@@ -121,8 +122,8 @@ def test_semidefinite_verdict_refuses_unsigned_parameter():
 
 
 def test_eq11_wrong_law():
-    assert ca.check_eq11(-wb.r * E2 * FU).verdict == "fails"
-    assert ca.check_eq11(2 * wb.r * E2 * FU).verdict == "fails"
+    assert ca.check_eq11(-bs.r * E2 * FU).verdict == "fails"
+    assert ca.check_eq11(2 * bs.r * E2 * FU).verdict == "fails"
 
 
 def test_eq15_wrong_coefficient():
@@ -136,19 +137,19 @@ def test_eq13_wrong_sign():
 
 
 def test_eq16_identity_and_bound_wrong_sign():
-    wrong = ly.paper()["16-identity"] + 2 * wb.k1 * E1**2
+    wrong = ly.paper()["16-identity"] + 2 * bs.k1 * E1**2
     assert ly.check_eq16_identity(wrong).verdict == "fails"
     bound = ly.paper()["16-bound"] - 2 * wb.theta * E1**2   # −(k1 + θ) e1²
     assert ly.check_eq16_bound(bound).verdict == "fails"
 
 
 def test_eq17_eq18_on_corrected_lambda():
-    good = sp.Min(wb.k1 - wb.theta_max, wb.k2, -2)
+    good = sp.Min(bs.k1 - bs.theta_max, bs.k2, -2)
     assert ly.check_eq18_from_bound(good).verdict == "holds"
-    assert ly.check_eq18_from_bound(wb.k2 + 1).verdict == "fails"
-    assert ly.check_eq18(wb.k2 + 1).verdict == "fails"      # e2² coefficient k2 − λ < 0
-    assert ly.check_eq18(-wb.k2 - wb.k1 - 1).verdict in ("holds", "holds-if")
-    assert ly.check_eq17(sp.Min(wb.k1, wb.k2)).verdict == "holds-if"
+    assert ly.check_eq18_from_bound(bs.k2 + 1).verdict == "fails"
+    assert ly.check_eq18(bs.k2 + 1).verdict == "fails"      # e2² coefficient k2 − λ < 0
+    assert ly.check_eq18(-bs.k2 - bs.k1 - 1).verdict in ("holds", "holds-if")
+    assert ly.check_eq17(sp.Min(bs.k1, bs.k2)).verdict == "holds-if"
 
 
 def test_eq19_wrong_solution_and_positive_rate():

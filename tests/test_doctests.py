@@ -2,16 +2,29 @@
 
 import doctest
 import importlib
+import pkgutil
 
 import pytest
 
-MODULES = ["params", "model", "lowering", "controllers", "roads", "simulation", "metrics",
-           "paper", "calibration"]
+import workbench
+
+#: Modules that must carry at least one example.
+WITH_EXAMPLES = ["core.params", "models.quarter_car", "models.plant", "models.actuator_lag",
+                 "models.registry", "controllers.controller", "controllers.backstepping",
+                 "controllers.skyhook", "controllers.lqr", "controllers.registry",
+                 "closed_loop", "sim.lowering", "sim.casadi_loop", "sim.delay_line",
+                 "sim.roads", "sim.simulation", "sim.metrics", "study.paper",
+                 "study.calibration"]
+#: Every module of the package (examples anywhere are run).
+ALL = sorted(m.name.removeprefix("workbench.") for m in
+             pkgutil.walk_packages(workbench.__path__, "workbench.")
+             if not m.name.startswith("workbench.notebooks"))
 
 
-@pytest.mark.parametrize("name", MODULES)
+@pytest.mark.parametrize("name", ALL)
 def test_docstring_examples(name):
     module = importlib.import_module(f"workbench.{name}")
     failures, tried = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
-    assert tried > 0, f"workbench.{name} has no example"
+    if name in WITH_EXAMPLES:
+        assert tried > 0, f"workbench.{name} has no example"
     assert failures == 0

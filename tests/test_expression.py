@@ -12,15 +12,15 @@ import sympy as sp
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
-import workbench.expression
-from workbench import model
-from workbench.expression import (
+import workbench.core.expression
+from workbench.core.expression import (
     MAX_BITS,
     MAX_CALLS,
     MAX_DEPTH,
     MAX_LENGTH,
     parse_expression,
 )
+from workbench.models import quarter_car as model
 
 ALLOWED = ("(allowed: numbers, t, pi, + - * / ^, ( ), "
            "sin cos tan exp log sqrt tanh abs min max)")
@@ -272,7 +272,7 @@ def test_messages_say_what_and_where(text, fragment):
 
 
 def test_docstring_examples():
-    failures, tried = doctest.testmod(workbench.expression, optionflags=doctest.ELLIPSIS)
+    failures, tried = doctest.testmod(workbench.core.expression, optionflags=doctest.ELLIPSIS)
     assert tried > 0
     assert failures == 0
 

@@ -1,4 +1,5 @@
-"""Linearised loops against an independent solution; Padé; margins; Fig. 5; the claims."""
+"""The paper's linearised loops against an independent solution; Padé; margins; Fig. 5;
+the claims. (Other plants and controllers: ``tests/test_lti_plugins.py``.)"""
 
 import json
 from dataclasses import replace
@@ -7,19 +8,28 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.frequency import all_loops, linearize, pade_window_integral
-from workbench.frequency_study import (
+from workbench.closed_loop import ClosedLoop
+from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.lti.linear_loop import linearize, pade_window_integral
+from workbench.lti.margins import delay_margin, rightmost_roots
+from workbench.sim.simulation import simulate
+from workbench.study.frequency_study import (
     DEFAULT_OMEGA,
+    FIG3_OUTPUTS,
     PADE_TOLERANCE,
     default_pade_order,
     fig3_data,
     fig5_data,
     pade_study,
+    paper_loops,
     section31_findings,
 )
-from workbench.margins import delay_margin, rightmost_roots
-from workbench.params import ControllerGains, SimulationSettings, Vehicle
-from workbench.simulation import simulate
+from workbench.study.paper import PAPER_CONTROLLERS
+
+
+def paper(controller, **kw):
+    """The paper's loop ``controller`` on its quarter car, linearised at τ = 0.01 s."""
+    return linearize(ClosedLoop.build(controller, **kw))
 
 
 def independent_response(controller, omega, tau=0.01):
@@ -57,9 +67,9 @@ def independent_response(controller, omega, tau=0.01):
 @pytest.mark.parametrize("controller", ["passive", "adaptive", "adaptive-nocomp"])
 def test_exact_response_matches_independent_solution(controller):
     omega = np.geomspace(0.5, 2000, 300)
-    ours = linearize(controller).response(omega)
+    ours = paper(controller).response(omega)
     theirs = independent_response(controller, omega)
-    for name in ours:
+    for name in theirs:
         np.testing.assert_allclose(ours[name], theirs[name], rtol=1e-6)
 
 
@@ -77,21 +87,23 @@ def test_default_pade_order_is_within_one_percent():
 
 
 def test_statespace_matches_the_direct_formula_and_names_signals():
-    loop = linearize("adaptive")
+    loop = paper("adaptive")
     ss = loop.statespace(6)
-    assert list(ss.input_labels) == ["q", "qdot"]
-    assert list(ss.output_labels) == ["sprung_acc", "suspension_travel", "tire_load"]
+    assert list(ss.input_labels) == ["q"]
+    # The tyre load has a direct q̇ term (c_u > 0): improper in q, left out.
+    assert list(ss.output_labels) == ["sprung_acc", "suspension_travel", "tire_deflection"]
+    assert ss.nstates == 4 + 6
     omega = np.array([3.0, 30.0, 300.0])
-    values = ss(1j * omega)  # outputs × inputs × frequencies
-    per_metre = values[:, 0, :] + 1j * omega * values[:, 1, :]
+    values = ss(1j * omega)[:, 0, :]  # outputs × frequencies
     direct = loop.response(omega, 6)
-    for i, name in enumerate(direct):
-        np.testing.assert_allclose(per_metre[i], direct[name], rtol=1e-7)
+    for i, name in enumerate(ss.output_labels):
+        np.testing.assert_allclose(values[i], direct[name], rtol=1e-7)
 
 
 def test_window_integral_has_no_pole_at_zero_but_the_naive_realisation_does():
     import control
-    loop = linearize("adaptive")
+    loop = paper("adaptive")
+    n = loop.n
     num, den = pade_window_integral(loop.tau, 8)
     assert abs(np.polyval(den, 0)) > 0 and np.polyval(num, 0) == pytest.approx(
         loop.tau * np.polyval(den, 0), rel=1e-9)  # G_I(0) = τ
@@ -99,28 +111,28 @@ def test_window_integral_has_no_pole_at_zero_but_the_naive_realisation_does():
     # Naive: İ = u − u_d as an integrator state. Its closed loop has a root at s = 0.
     pnum, pden = control.pade(loop.tau, 8)
     delay = control.tf2ss(control.tf(pnum, pden))
-    n = delay.nstates
-    a = np.zeros((4 + n + 1, 4 + n + 1))
-    # states: x (4), delay (n), I (1); u = K x + k_I I, u_d = C_d xd + D_d u
-    k_full = np.concatenate([loop.k, np.zeros(n), [loop.k_i]])
-    cd = np.concatenate([np.zeros(4), delay.C[0], [0.0]])
+    p = delay.nstates
+    a = np.zeros((n + p + 1, n + p + 1))
+    # states: x (n), delay (p), I (1); u = K x + k_I I, u_d = C_d xd + D_d u
+    k_full = np.concatenate([loop.k, np.zeros(p), [loop.k_i]])
+    cd = np.concatenate([np.zeros(n), delay.C[0], [0.0]])
     u_d = cd + delay.D[0, 0] * k_full
-    a[:4] = np.outer(loop.b, u_d)
-    a[:4, :4] += loop.a
-    a[4:4 + n] = np.outer(delay.B[:, 0], k_full)
-    a[4:4 + n, 4:4 + n] += delay.A
+    a[:n] = np.outer(loop.b, u_d)
+    a[:n, :n] += loop.a
+    a[n:n + p] = np.outer(delay.B[:, 0], k_full)
+    a[n:n + p, n:n + p] += delay.A
     a[-1] = k_full - u_d
     eig = np.linalg.eigvals(a)
     assert np.min(np.abs(eig)) < 1e-6  # the spurious root s = 0
     others = eig[np.abs(eig) > 1e-6]
     ours = loop.poles(8)
-    assert ours.size == 4 + 8 and np.min(np.abs(ours)) > 1.0
+    assert ours.size == n + 8 and np.min(np.abs(ours)) > 1.0
     np.testing.assert_allclose(np.sort_complex(others), np.sort_complex(ours), rtol=1e-6)
 
 
 @pytest.mark.parametrize("controller", ["adaptive", "adaptive-nocomp"])
 def test_delay_margin_is_a_root_on_the_axis_and_padé_agrees(controller):
-    loop = linearize(controller)
+    loop = paper(controller)
     m = delay_margin(loop)
     tau, omega = m["delay_margin"], m["crossing_frequency"]
     assert 0.01 < tau < 1.0
@@ -134,12 +146,13 @@ def test_delay_margin_is_a_root_on_the_axis_and_padé_agrees(controller):
 def test_simulation_either_side_of_the_margin(controller):
     # Adaptation off (θ̂ frozen at θ̂0, as linearised); τ a whole number of steps.
     gains = ControllerGains(r=0.0)
-    margin = delay_margin(linearize(controller, gains=gains))["delay_margin"]
+    margin = delay_margin(paper(controller, params=gains))["delay_margin"]
     runs = {}
     for factor in (0.8, 1.25):
         tau = round(factor * margin / 1e-4) * 1e-4
-        runs[factor] = simulate(controller, "bump", gains=gains, backend="c",
+        loop = ClosedLoop.build(controller, params=gains,
                                 settings=SimulationSettings(tau=tau, duration=12.0))
+        runs[factor] = simulate(loop, "bump", backend="c")
     stable, unstable = runs[0.8], runs[1.25]
     t = stable.t
     early = np.max(np.abs(stable.z_s[(t > 2) & (t < 4)]))
@@ -149,12 +162,17 @@ def test_simulation_either_side_of_the_margin(controller):
 
 
 def test_passive_has_no_margin_and_bad_tau():
-    m = delay_margin(linearize("passive"))
+    m = delay_margin(paper("passive"))
     assert m["delay_margin"] is None and m["crossing_frequency"] is None
     assert m["reason"] == "passive" and m["crossings"] == []
     json.dumps(m, allow_nan=False)  # standard JSON: no inf
+    for tau in (0.0, -0.01, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="tau must be > 0"):
+            linearize(ClosedLoop.build("adaptive"), tau=tau)
+    # A loop simulated without delay has no default τ to linearise at.
+    loop = ClosedLoop.build("adaptive", settings=SimulationSettings(tau=0.0))
     with pytest.raises(ValueError, match="tau must be > 0"):
-        linearize("adaptive", tau=0.0)
+        linearize(loop)
 
 
 def test_findings_can_say_true_and_false():
@@ -206,17 +224,77 @@ def test_freq_bad_input(capsys, argv, words):
     assert len(err) == 1 and err[0].startswith("error: ") and words in err[0]
 
 
-def test_all_loops_and_replace():
-    loops = all_loops()
-    assert set(loops) == {"passive", "adaptive", "adaptive-nocomp"}
-    assert replace(loops["adaptive"], tau=0.02).tau == 0.02
+def test_paper_loops_and_replace():
+    loops = paper_loops(tau=0.02)
+    assert tuple(loops) == PAPER_CONTROLLERS
+    assert [loop.name for loop in loops.values()] == list(PAPER_CONTROLLERS)
+    assert all(loop.tau == 0.02 for loop in loops.values())
+    assert loops["passive"].is_passive and not loops["adaptive"].is_passive
+    assert replace(loops["adaptive"], tau=0.03).tau == 0.03
     assert DEFAULT_OMEGA.size == 1000
+    # Vehicle and gains reach the loops.
+    heavy = paper_loops(Vehicle(m_s=400.0), ControllerGains(k1=5.0))["adaptive"]
+    assert heavy.loop.plant_params.m_s == 400.0 and heavy.loop.params.k1 == 5.0
+    assert heavy.b[1] == pytest.approx(1 / 400.0)
 
 
-def test_frd_objects_hold_the_exact_response():
-    loop = linearize("adaptive")
+def test_fig3_data_holds_the_three_outputs_of_fig3():
+    data = fig3_data(np.geomspace(1, 100, 20), pade_order=8)
+    assert tuple(data["exact"]) == PAPER_CONTROLLERS
+    for block in ("exact", "responses"):
+        assert all(tuple(per) == tuple(FIG3_OUTPUTS) for per in data[block].values())
+
+
+def test_frd_holds_the_exact_response():
+    loop = paper("adaptive")
     omega = np.array([2.0, 20.0, 200.0])
-    frds = loop.frd(omega)
+    frd = loop.frd(omega)
     exact = loop.response(omega)
-    for name, frd in frds.items():
-        np.testing.assert_allclose(frd(1j * omega[1]), exact[name][1], rtol=1e-12)
+    assert frd.output_labels == list(loop.outputs) and frd.input_labels == ["q"]
+    for i, name in enumerate(loop.outputs):
+        np.testing.assert_allclose(frd(1j * omega[1])[i, 0], exact[name][1], rtol=1e-12)
+
+
+def test_figures_label_the_paper_cases_and_take_other_controllers():
+    from types import SimpleNamespace
+
+    import matplotlib.pyplot as plt
+
+    from workbench.controllers.registry import CONTROLLERS
+    from workbench.study.figures import fig3, fig4_panel, fig5, pade_study_plot, roots_plot
+    omega = np.geomspace(1, 1000, 30)
+    data = fig3_data(omega, pade_order=6)
+    labels = [CONTROLLERS[name].label for name in PAPER_CONTROLLERS]
+    figures = [fig3(data)]
+    assert [line.get_label() for line in figures[0].axes[0].get_lines()][:6:2] == labels
+    study = pade_study(orders=range(1, 4), omega=omega)
+    figures.append(pade_study_plot(study, 3))
+    # Any loop, by name: a built-in outside the paper and a plug-in name.
+    loops = {**paper_loops(), "skyhook": linearize(ClosedLoop.build("skyhook")),
+             "my_law.py:LAW": linearize(ClosedLoop.build("lqr"))}
+    margins = {name: delay_margin(lp) for name, lp in loops.items() if not lp.is_passive}
+    taus = np.array([0.01, 0.05])
+    figures.append(roots_plot(taus, {n: rightmost_roots(loops[n], taus, 6) for n in margins},
+                              margins))
+    assert [line.get_label() for line in figures[-1].axes[0].get_lines()][:-2:2] == [
+        *labels[1:], CONTROLLERS["skyhook"].label, "my_law.py:LAW"]
+    psd = {"omega": omega, "duration": 1.0, "backend": "python",
+           "simulated": {n: np.ones_like(omega) for n in (*PAPER_CONTROLLERS, "lqr")},
+           "linear": {n: np.ones_like(omega) for n in (*PAPER_CONTROLLERS, "lqr")}}
+    figures.append(fig5(psd))
+    run = SimpleNamespace(t=omega, sprung_acc=omega)
+    figures.append(fig4_panel({("bump", name): run for name in PAPER_CONTROLLERS}, "a"))
+    assert [line.get_label() for line in figures[-1].axes[0].get_lines()] == labels
+    for figure in figures:
+        plt.close(figure)
+
+
+def test_the_papers_cases_on_the_actuator_plant():
+    from workbench.models.actuator_lag import ActuatorVehicle
+    loops = paper_loops(ActuatorVehicle(omega_a=80.0), tau=0.01, plant="quarter-car-actuator")
+    assert tuple(loops) == PAPER_CONTROLLERS
+    assert all(lp.n == 5 and lp.loop.plant_params.omega_a == 80.0 for lp in loops.values())
+    data = fig3_data(np.geomspace(1, 100, 10), pade_order=8, plant="quarter-car-actuator")
+    direct = paper_loops(plant="quarter-car-actuator")["adaptive"].response(data["omega"])
+    np.testing.assert_array_equal(data["exact"]["adaptive"]["sprung_acc"],
+                                  np.abs(direct["sprung_acc"]))

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from workbench.interruption import Interrupted, deferred_signals, exit_status, signal_handlers
+from workbench.core.interruption import Interrupted, deferred_signals, exit_status, signal_handlers
 
 
 def test_handlers_raise_once_then_only_record():
@@ -68,7 +68,7 @@ def test_a_long_simulation_ends_with_one_line(tmp_path, signum):
                                            (signal.SIGTERM, "Table 3")])
 def test_reproduce_interrupted_keeps_the_previous_report_and_leaves_no_debris(
         tmp_path, signum, stage):
-    from workbench.output_directory import new_sibling, replace_directory
+    from workbench.core.output_directory import new_sibling, replace_directory
     out = tmp_path / "report"
     previous = new_sibling(out)
     (previous / "index.html").write_text("previous report")

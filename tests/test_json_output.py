@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 
-from workbench.json_output import dumps, standard
+from workbench.core.json_output import dumps, standard
 
 
 def test_non_finite_numbers_become_null_everywhere():

@@ -1,9 +1,11 @@
-"""Delay margins (workbench.margins): every crossing at any frequency, JSON-safe results.
+"""Delay margins (workbench.lti.margins): every crossing at any frequency, JSON-safe results.
 
 The margins are checked against methods that share nothing with the crossing search: a
 direct 2-D solve of F(jω, τ) = 0 from the minima of |F| on a grid, closed forms for
 hand-made loops, and the number of closed-loop roots in the right half plane by the
 argument principle (valid at any crossing frequency, unlike a Padé approximation).
+Hand-made loops have their natural number of states (1, 2, 4): the search is generic in n.
+The helpers here are reused by ``tests/test_lti_plugins.py``.
 """
 
 import json
@@ -13,28 +15,39 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from workbench.controllers import get_controller
-from workbench.frequency import LinearLoop, linearize
-from workbench.margins import crossing_polynomial, delay_margin
-from workbench.params import ControllerGains
+from workbench.closed_loop import ClosedLoop
+from workbench.core.params import ControllerGains, Vehicle
+from workbench.lti.linear_loop import LinearLoop, linearize
+from workbench.lti.margins import crossing_polynomial, delay_margin
 
 KEYS = {"delay_margin", "crossing_frequency", "crossings", "stable_without_delay", "reason"}
 
 
 # --- hand-made loops ------------------------------------------------------------------------
 
-def make_loop(a, b, k, k_i=0.0, controller="adaptive"):
-    """A :class:`LinearLoop` from small matrices (padded to the 4 states; outputs unused)."""
-    full = np.zeros((4, 4))
-    a = np.asarray(a, dtype=float)
+#: The loop a hand-made LinearLoop names (its matrices are the test's own).
+HOLDER = ClosedLoop.build("adaptive")
+
+
+def paper(controller, **kw):
+    """The paper's loop ``controller`` on its quarter car, linearised at τ = 0.01 s."""
+    return linearize(ClosedLoop.build(controller, **kw))
+
+
+def make_loop(a, b, k, k_i=0.0, pad_to=None):
+    """A :class:`LinearLoop` of its natural size from small matrices (no outputs), or padded
+    with stable decoupled states −1, −2, … to ``pad_to`` states."""
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    n = pad_to or a.shape[0]
+    full = np.zeros((n, n))
     full[:a.shape[0], :a.shape[1]] = a
-    for i in range(a.shape[0], 4):  # the unused states: stable, decoupled
+    for i in range(a.shape[0], n):  # the unused states: stable, decoupled
         full[i, i] = -float(i)
-    pad = np.zeros(4)
-    b = np.pad(np.asarray(b, dtype=float), (0, 4 - len(b)))
-    k = np.pad(np.asarray(k, dtype=float), (0, 4 - len(k)))
-    return LinearLoop(get_controller(controller), 0.01, full, b, pad, pad, k, float(k_i),
-                      np.zeros((3, 4)), np.zeros(3), np.zeros(3), np.zeros(3))
+    zeros = np.zeros(n)
+    b = np.pad(np.asarray(b, dtype=float), (0, n - len(b)))
+    k = np.pad(np.asarray(k, dtype=float), (0, n - len(k)))
+    return LinearLoop(HOLDER, 0.01, full, b, zeros, zeros, k, float(k_i), np.zeros((0, n)),
+                      np.zeros(0), np.zeros(0), np.zeros(0), outputs=())
 
 
 def first_order(pole, gain, k_i=0.0):
@@ -53,7 +66,8 @@ def root_radius(loop) -> float:
     """ρ with |F(s) − 1| < 1/2 for Re s ≥ 0, |s| ≥ ρ: no closed-loop root there.
 
     |z| ≤ 1 and |1 − z| ≤ 2 in the right half plane, so |F − 1| ≤ |G| + 2|k_I|/|s|, and
-    |G(s)| ≤ Σ_{i<4} |K Aⁱ b|/|s|^{i+1} + ‖K‖‖A‖⁴‖b‖/(|s|⁴(|s| − ‖A‖)) (Neumann series).
+    |G(s)| ≤ Σ_{i<4} |K Aⁱ b|/|s|^{i+1} + ‖K‖‖A‖⁴‖b‖/(|s|⁴(|s| − ‖A‖)) (the Neumann series
+    cut after four terms: a bound for any number of states).
     """
     a, b, k = loop.a, loop.b, loop.k
     norm_a = np.linalg.norm(a, 2)
@@ -157,7 +171,7 @@ def assert_json_safe(result):
 @pytest.mark.parametrize("controller, tau, omega", [("adaptive", 0.13452, 14.82),
                                                     ("adaptive-nocomp", 0.0522467, 25.0)])
 def test_default_margins_against_a_direct_solve(controller, tau, omega):
-    loop = linearize(controller)
+    loop = paper(controller)
     m = delay_margin(loop)
     assert_json_safe(m)
     assert m["reason"] is None and m["stable_without_delay"]
@@ -178,7 +192,7 @@ EXTREME = [(1e4, 1e4), (1e5, 1e5), (1e6, 1e6), (1e6, 10.0), (10.0, 1e6)]
 @pytest.mark.parametrize("controller", ["adaptive", "adaptive-nocomp"])
 @pytest.mark.parametrize("k1, k2", EXTREME)
 def test_extreme_gains_have_a_finite_margin_with_a_root_on_the_axis(controller, k1, k2):
-    loop = linearize(controller, gains=ControllerGains(k1=k1, k2=k2))
+    loop = paper(controller, params=ControllerGains(k1=k1, k2=k2))
     m = delay_margin(loop)
     assert_json_safe(m)
     assert m["reason"] is None and 0 < m["delay_margin"] < 1
@@ -190,7 +204,7 @@ def test_extreme_gains_have_a_finite_margin_with_a_root_on_the_axis(controller, 
 @pytest.mark.parametrize("controller", ["adaptive", "adaptive-nocomp"])
 def test_the_reported_high_gain_case_is_found_outside_the_old_band(controller):
     # k1 = 1e6: the simulation diverges at τ = 0.01 s; the old 1e-2..1e5 rad/s scan said inf.
-    m = delay_margin(linearize(controller, gains=ControllerGains(k1=1e6)))
+    m = delay_margin(paper(controller, params=ControllerGains(k1=1e6)))
     assert m["delay_margin"] < 0.01 and m["crossing_frequency"] > 1e5
 
 
@@ -214,7 +228,7 @@ def test_two_crossings_eleven_decades_apart_in_a_badly_scaled_loop():
     # came out −3.8e17 instead of +3.6e7 and the crossing at 1e-4 rad/s was lost).
     p1, p2 = 1e-3, 1e6
     c = math.sqrt(1e-8 + 1e14 + p1 ** 2 + p2 ** 2)
-    loop = make_loop([[0.0, 1.0], [-p1 * p2, -(p1 + p2)]], [0.0, 1.0], [0.0, -c])
+    loop = make_loop([[0.0, 1.0], [-p1 * p2, -(p1 + p2)]], [0.0, 1.0], [0.0, -c], pad_to=4)
     # Q(0) = |D(0)|² (N(0) = 0), D(0) = p1·p2·2·3 with the two padding states.
     assert crossing_polynomial(loop)[0] == pytest.approx(3.6e7, rel=1e-12)
     m = delay_margin(loop)
@@ -251,7 +265,7 @@ def test_no_crossing_means_stable_for_every_delay(loop):
 
 
 def test_passive_has_no_feedback():
-    m = delay_margin(linearize("passive"))
+    m = delay_margin(paper("passive"))
     assert_json_safe(m)
     assert m["reason"] == "passive" and m["stable_without_delay"]
 
@@ -259,9 +273,9 @@ def test_passive_has_no_feedback():
 # --- (f) standard JSON, every case ----------------------------------------------------------
 
 @pytest.mark.parametrize("make", [
-    lambda: linearize("passive"),
-    lambda: linearize("adaptive"),
-    lambda: linearize("adaptive-nocomp", gains=ControllerGains(k1=1e6)),
+    lambda: paper("passive"),
+    lambda: paper("adaptive"),
+    lambda: paper("adaptive-nocomp", params=ControllerGains(k1=1e6)),
     lambda: first_order(1.0, 2.0),
     lambda: first_order(1.0, -0.5),
     lambda: first_order(1.0, 0.0, k_i=2.0),
@@ -303,7 +317,7 @@ def test_a_stabilising_real_crossing_is_listed_but_is_not_the_margin():
 # --- tangencies: what a scan cannot see -----------------------------------------------------
 
 def test_exact_and_near_tangencies():
-    # G = c/(s² + s + 1.25): Q = (x − 0.75)²·|(s + 2)(s + 3)|² for c = 1 (|G| ≤ 1, = 1 at
+    # G = c/(s² + s + 1.25): Q = (x − 0.75)² for c = 1 (|G| ≤ 1, = 1 at
     # ω = √0.75): the roots touch the axis without crossing. No sign change anywhere.
     loop = second_order(1.0, 1.25, 1.0)
     m = delay_margin(loop)
@@ -322,17 +336,20 @@ def test_exact_and_near_tangencies():
 
 # --- the polynomial -----------------------------------------------------------------------
 
-@pytest.mark.parametrize("controller, gains", [
-    ("adaptive", ControllerGains()), ("adaptive-nocomp", ControllerGains()),
-    ("adaptive", ControllerGains(k1=1e6, k2=1e6))])
-def test_crossing_polynomial_is_the_state_space_crossing_function(controller, gains):
-    loop = linearize(controller, gains=gains)
+@pytest.mark.parametrize("controller, gains, plant", [
+    ("adaptive", ControllerGains(), "quarter-car"),
+    ("adaptive-nocomp", ControllerGains(), "quarter-car"),
+    ("adaptive", ControllerGains(k1=1e6, k2=1e6), "quarter-car"),
+    ("adaptive", ControllerGains(), "quarter-car-actuator"),
+    ("skyhook", None, "quarter-car-actuator"), ("lqr", None, "quarter-car-actuator")])
+def test_crossing_polynomial_is_the_state_space_crossing_function(controller, gains, plant):
+    loop = linearize(ClosedLoop.build(controller, plant, params=gains))
     q = crossing_polynomial(loop)
-    assert q.size == 5 and q[-1] == 1.0
+    assert q.size == loop.n + 1 and q[-1] == 1.0  # degree n, monic
     omega = np.geomspace(0.1, 1e7, 40)
     g = loop.open_loop(1j * omega)
     h = 1 - np.abs(g) ** 2 - 2 * loop.k_i * g.imag / omega
-    d = np.abs(np.linalg.det(1j * omega[:, None, None] * np.eye(4) - loop.a)) ** 2
+    d = np.abs(np.linalg.det(1j * omega[:, None, None] * np.eye(loop.n) - loop.a)) ** 2
     scale = d * (1 + np.abs(g) ** 2 + np.abs(2 * loop.k_i * g.imag / omega))
     np.testing.assert_allclose(np.polynomial.polynomial.polyval(omega ** 2, q) / scale,
                                d * h / scale, atol=1e-10)
@@ -342,15 +359,17 @@ def test_crossing_polynomial_is_the_state_space_crossing_function(controller, ga
 
 @pytest.mark.slow
 def test_random_loops_agree_with_the_argument_principle():
-    # Eigenvalues over eight decades, gains up to 1e6, with and without the window.
+    # 1 to 6 states, eigenvalues over eight decades, gains up to 1e6, with and without
+    # the window.
     rng = np.random.default_rng(7)
     checked = {None: 0, "no crossing": 0}
     while sum(checked.values()) < 40:
-        v = rng.normal(size=(4, 4)) + 2 * np.eye(4)
-        a = v @ np.diag(-(10 ** rng.uniform(-3, 5, 4))) @ np.linalg.inv(v)
-        k = rng.normal(size=4) * 10 ** rng.uniform(-2, 6)
+        n = int(rng.integers(1, 7))
+        v = rng.normal(size=(n, n)) + 2 * np.eye(n)
+        a = v @ np.diag(-(10 ** rng.uniform(-3, 5, n))) @ np.linalg.inv(v)
+        k = rng.normal(size=n) * 10 ** rng.uniform(-2, 6)
         k_i = 0.0 if rng.random() < 0.4 else rng.normal() * 10 ** rng.uniform(-2, 3)
-        loop = make_loop(a, rng.normal(size=4), k, k_i)
+        loop = make_loop(a, rng.normal(size=n), k, k_i)
         m = delay_margin(loop)
         assert_json_safe(m)
         if m["reason"] == "unstable without delay":
@@ -366,8 +385,6 @@ def test_random_loops_agree_with_the_argument_principle():
 
 def test_an_undamped_car_is_marginal_not_unstable():
     # Eigenvalues exactly ±63.2j with c_s = c_u = 0: rounding must not make them unstable.
-    from workbench.frequency import linearize
-    from workbench.params import Vehicle
     for name in ("adaptive", "adaptive-nocomp"):
-        m = delay_margin(linearize(name, Vehicle(c_s=0.0, c_u=0.0)))
+        m = delay_margin(paper(name, plant_params=Vehicle(c_s=0.0, c_u=0.0)))
         assert m["delay_margin"] is None and m["reason"].startswith("marginally stable")

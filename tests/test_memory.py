@@ -2,8 +2,8 @@
 
 import pytest
 
-from workbench import memory
-from workbench.memory import BUDGET_ENV, budget, parse_size, require_fits
+from workbench.core import memory
+from workbench.core.memory import BUDGET_ENV, budget, parse_size, require_fits
 
 
 @pytest.mark.parametrize("text, value", [("1e9", 1e9), ("512M", 512 * 2**20),
@@ -35,8 +35,8 @@ def test_available_memory_is_positive():
 
 
 def test_a_simulation_is_refused_before_it_allocates(monkeypatch):
-    from workbench.params import SimulationSettings
-    from workbench.simulation import simulate
+    from workbench.core.params import SimulationSettings
+    from workbench.sim.simulation import simulate
     monkeypatch.setenv(BUDGET_ENV, "10M")
     with pytest.raises(ValueError, match=r"^duration/dt: a run of 50000 RK4 steps"):
         simulate("passive", "bump", settings=SimulationSettings())

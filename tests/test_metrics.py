@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from workbench.metrics import rms, settling_time
-from workbench.params import ControllerGains, SimulationSettings, Vehicle
-from workbench.simulation import simulate
+from workbench.core.params import SimulationSettings, Vehicle
+from workbench.sim.metrics import rms, settling_time
+from workbench.sim.simulation import simulate
 
 
 def test_rms_of_sine():
@@ -43,17 +43,19 @@ def test_constraints_report_violations():
     assert result.constraints()["suspension_travel"] is False
     ok = simulate("passive", "bump", settings=SimulationSettings(duration=2.0))
     assert ok.constraints() == {"tire_load": True, "suspension_travel": True}
-    # Eq. 4a uses the lightest admissible sprung mass 1/θ_max.
-    heavy_bound = ControllerGains(theta_max=1 / 5.0, theta_hat0=1 / 300)
-    low = simulate("passive", "bump", gains=heavy_bound, settings=SimulationSettings(
-        duration=2.0))
-    assert low.constraints()["tire_load"] is False
+    # Eq. 4a: the dynamic tyre load within the static load (m_s + m_u)·g of the plant,
+    # whatever the controller (a light car on the bump loses contact).
+    light = simulate("passive", "bump", Vehicle(m_s=5.0, m_u=5.0),
+                     settings=SimulationSettings(duration=2.0))
+    peak = float(np.max(np.abs(light.tire_load)))
+    assert peak > 10.0 * 9.81 and light.constraints()["tire_load"] is False
+    assert ok.constraints()["tire_load"] and float(np.max(np.abs(ok.tire_load))) < 369 * 9.81
 
 
 def test_delay_mismatch_decomposition():
     # z̈_s = θ[f(t) − f(t−τ)] + θ·W(t−τ)/θ̂(t−τ), W = ẋ2d − k2 e2 − e1 = −k1 ż_s − k2 e2 − e1
     # for x1r = 0 (Eqs. 2b, 9, 12), with W from the recorded errors, typed here by hand.
-    from workbench.metrics import delay_mismatch_acceleration
+    from workbench.sim.metrics import delay_mismatch_acceleration
 
     for per in (1, 10):  # control period dt and 10·dt (held commands)
         settings = SimulationSettings(duration=2.0, control_period=per * 1e-4)

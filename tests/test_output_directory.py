@@ -5,8 +5,8 @@ import os
 
 import pytest
 
-from workbench import output_directory
-from workbench.output_directory import MANIFEST, new_sibling, read_manifest, replace_directory
+from workbench.core import output_directory
+from workbench.core.output_directory import MANIFEST, new_sibling, read_manifest, replace_directory
 
 
 def _write(out, files):

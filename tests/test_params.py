@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from workbench.params import (
+from workbench.core.params import (
     GAIN_RANGES,
     SETTINGS_RANGES,
     VEHICLE_RANGES,
@@ -161,7 +161,7 @@ def _log_uniform(interval):
 def test_valid_parameters_run_or_report_divergence(data):
     """Anywhere in the allowed space a run ends normally: finite samples, or divergence
     with its time — never an exception, never a silent non-finite number."""
-    from workbench.simulation import simulate
+    from workbench.sim.simulation import simulate
     vehicle = Vehicle(**{n: data.draw(_log_uniform(r)) for n, r in VEHICLE_RANGES.items()
                          if n in ("m_s", "m_u", "k_s", "k_u", "c_s", "delta_s")})
     low = data.draw(_log_uniform(GAIN_RANGES["theta_min"]))

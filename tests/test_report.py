@@ -4,9 +4,10 @@ import json
 
 import pytest
 
-from workbench import report
 from workbench.cli import main
-from workbench.comparison import compute_table3 as _compute_table3
+from workbench.controllers.registry import CONTROLLERS
+from workbench.study import report
+from workbench.study.table3 import compute_table3 as _compute_table3
 
 
 @pytest.mark.slow
@@ -24,12 +25,15 @@ def test_reproduce_short_writes_complete_report(tmp_path, capsys):
     assert names == {"index.html", "table3.md", "table3.csv", "table3.json",
                      "fig4a.png", "fig4b.png", "fig4c.png", "fig4d.png",
                      "01_time_domain.html", "02_derivations.html", "03_frequency.html",
-                     "04_codegen.html", "fig3.png", "fig5.png", "frequency.json",
-                     "derive.json"}
+                     "04_codegen.html", "05_compare.html", "fig3.png", "fig5.png",
+                     "frequency.json", "derive.json", "compare.png", "compare.md",
+                     "compare.json"}
     index = (out / "index.html").read_text()
     for name in names - {"index.html"}:
         assert name in index
     assert len(json.loads((out / "table3.json").read_text())["cells"]) == 6
+    compared = json.loads((out / "compare.json").read_text())["controllers"]
+    assert [c["controller"] for c in compared] == list(CONTROLLERS)
     html = (out / "01_time_domain.html").read_text()
     assert "Short mode" in html and "Traceback" not in html
     derivation_html = (out / "02_derivations.html").read_text()
@@ -38,7 +42,7 @@ def test_reproduce_short_writes_complete_report(tmp_path, capsys):
 
 
 def test_failed_reproduce_leaves_previous_report(tmp_path, monkeypatch, capsys):
-    from workbench.output_directory import new_sibling, replace_directory
+    from workbench.core.output_directory import new_sibling, replace_directory
     out = tmp_path / "report"
     previous = new_sibling(out)  # a previous report: written by the command, with manifest
     (previous / "index.html").write_text("old")
@@ -48,7 +52,7 @@ def test_failed_reproduce_leaves_previous_report(tmp_path, monkeypatch, capsys):
         raise RuntimeError("notebook failed")
 
     monkeypatch.setattr(report, "execute_notebook", boom)
-    monkeypatch.setattr("workbench.comparison.compute_table3", lambda **kw: _tiny_table())
+    monkeypatch.setattr("workbench.study.table3.compute_table3", lambda **kw: _tiny_table())
     with pytest.raises(RuntimeError, match="notebook failed"):
         report.write_report(out, short=True, progress=False)
     assert (out / "index.html").read_text() == "old"
@@ -58,7 +62,7 @@ def test_failed_reproduce_leaves_previous_report(tmp_path, monkeypatch, capsys):
 def test_failed_reproduce_creates_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(report, "execute_notebook",
                         lambda *a, **k: (_ for _ in ()).throw(RuntimeError("x")))
-    monkeypatch.setattr("workbench.comparison.compute_table3", lambda **kw: _tiny_table())
+    monkeypatch.setattr("workbench.study.table3.compute_table3", lambda **kw: _tiny_table())
     with pytest.raises(RuntimeError):
         report.write_report(tmp_path / "new", short=True, progress=False)
     assert list(tmp_path.iterdir()) == []

@@ -5,9 +5,9 @@ import pytest
 from conftest import SineRoad, ZeroRoad, relative_error
 from scipy.linalg import expm
 
-from workbench.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
-from workbench.roads import Bump
-from workbench.simulation import Reference, simulate
+from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.sim.roads import Bump
+from workbench.sim.simulation import Reference, simulate
 
 
 def linear_passive_matrices(v: Vehicle):
@@ -116,11 +116,11 @@ def test_oracle_equals_estimate_when_estimate_is_exact():
     vehicle = Vehicle()
     gains = ControllerGains(r=0.0, theta_hat0=vehicle.theta)
     settings = SimulationSettings(duration=2.0)
-    a = simulate("adaptive", "bump", vehicle, gains, settings, e2_theta="estimate")
-    b = simulate("adaptive", "bump", vehicle, gains, settings, e2_theta="true")
+    a = simulate("adaptive", "bump", vehicle, gains, settings)
+    b = simulate("adaptive", "bump", vehicle, gains.replace(e2_theta="true"), settings)
     np.testing.assert_allclose(a.sprung_acc, b.sprung_acc, rtol=1e-12, atol=1e-12)
-    c = simulate("adaptive", "bump", vehicle, ControllerGains(r=0.0), settings,
-                 e2_theta="true")
+    c = simulate("adaptive", "bump", vehicle, ControllerGains(r=0.0, e2_theta="true"),
+                 settings)
     assert not np.allclose(a.sprung_acc, c.sprung_acc)
 
 
@@ -155,15 +155,15 @@ def test_table3_passive_bump_within_one_percent():
 def test_bad_arguments():
     with pytest.raises(ValueError, match="backend must be one of"):
         simulate("passive", "bump", backend="fortran")
-    with pytest.raises(ValueError, match="e2_theta must be"):
-        simulate("adaptive", "bump", e2_theta="maybe")
+    with pytest.raises(ValueError, match="e2_theta must be one of 'estimate', 'true'"):
+        simulate("adaptive", "bump", gains=ControllerGains(e2_theta="maybe"))
     with pytest.raises(ValueError, match="reference: unknown name 'x'"):
         Reference("x + t")
     import sympy as sp
     with pytest.raises(ValueError, match="reference may depend on t only"):
         Reference(sp.Symbol("x") + 1)  # a sympy expression from trusted code
     with pytest.raises(ValueError, match="controller must be one of"):
-        simulate("lqr", "bump")
+        simulate("pid", "bump")
     with pytest.raises(ValueError, match="road must be one of"):
         simulate("passive", "cobbles")
 
@@ -204,7 +204,7 @@ def test_warnings_name_what_makes_a_run_doubtful():
 
 
 def test_road_shorter_than_the_run_is_reported():
-    from workbench.roads import IsoRoad
+    from workbench.sim.roads import IsoRoad
     result = simulate("passive", IsoRoad("C", period=1.0),
                       settings=SimulationSettings(duration=2.0, dt=1e-3))
     assert any("repeats itself every 1 s" in w for w in result.warnings())

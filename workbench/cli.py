@@ -14,24 +14,18 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from workbench.controllers import CONTROLLERS
-from workbench.interruption import (
+from workbench.controllers.registry import CONTROLLERS, get_controller
+from workbench.core.interruption import (
     Interrupted,
     checkpoint,
     exit_status,
     received,
     signal_handlers,
 )
-from workbench.json_output import dumps
-from workbench.params import (
-    GAIN_RANGES,
-    SETTINGS_RANGES,
-    VEHICLE_RANGES,
-    ControllerGains,
-    SimulationSettings,
-    Vehicle,
-)
-from workbench.roads import DEFAULT_ISO_DURATION, ROAD_NAMES, make_road
+from workbench.core.json_output import dumps
+from workbench.core.params import SETTINGS_RANGES, SimulationSettings
+from workbench.models.registry import PLANTS, get_plant
+from workbench.sim.roads import DEFAULT_ISO_DURATION, ROAD_NAMES, make_road
 
 __all__ = ["main"]
 
@@ -45,27 +39,99 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _add_parameter_options(parser: argparse.ArgumentParser) -> None:
-    """``--m-s``, ``--k1``, ``--theta-min`` … : every vehicle and gain field, by name."""
-    group = parser.add_argument_group("vehicle and controller parameters (defaults: "
-                                      "workbench.params)")
-    for cls, ranges in ((Vehicle, VEHICLE_RANGES), (ControllerGains, GAIN_RANGES)):
+def _parameter_owners(extra_controllers=()) -> dict[str, list]:
+    """Every parameter field of the built-in plants and controllers (and of plug-ins
+    named on the command line), by name, with the dataclasses that declare it."""
+    owners: dict[str, list] = {}
+    classes = [p.parameters for p in PLANTS.values()]
+    classes += [c.parameters for c in (*CONTROLLERS.values(), *extra_controllers)]
+    for cls in dict.fromkeys(classes):  # each dataclass once, in order
         for f in fields(cls):
-            unit = ranges[f.name].unit
-            group.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=_real,
-                               metavar="X", help=f"{cls.__name__}.{f.name} [{unit}] "
-                               f"(default {f.default:g})".replace("%", "%%"))
+            owners.setdefault(f.name, []).append(cls)
+    return owners
 
 
-def _parameters(args) -> tuple[Vehicle, ControllerGains]:
-    def pick(cls):
-        given = {f.name: getattr(args, f.name) for f in fields(cls)
-                 if getattr(args, f.name, None) is not None}
-        return cls(**given)
-    return pick(Vehicle), pick(ControllerGains)
+def _add_parameter_options(parser: argparse.ArgumentParser, extra_controllers=()) -> None:
+    """``--m-s``, ``--k1``, ``--c-sky``, ``--omega-a`` … : every parameter of every plant and
+    controller, by name (each applies to the plant or controller that declares it)."""
+    group = parser.add_argument_group(
+        "plant and controller parameters (each flag applies where it is declared; "
+        "defaults: the dataclass of the plant or controller)")
+    users = {}
+    for c in (*CONTROLLERS.values(), *extra_controllers):
+        for name in c.parameter_names():
+            users.setdefault(name, []).append(c.name)
+    for p in PLANTS.values():
+        for name in p.parameter_names():
+            users.setdefault(name, []).append(p.name)
+    for name, classes in _parameter_owners(extra_controllers).items():
+        cls = classes[0]
+        default = next(f.default for f in fields(cls) if f.name == name)
+        where = ", ".join(dict.fromkeys(users.get(name, [])))
+        flag = f"--{name.replace('_', '-')}"
+        if name in cls.choices:
+            group.add_argument(flag, dest=name, choices=cls.choices[name],
+                               help=f"[{where}] (default {default})".replace("%", "%%"))
+            continue
+        shown = "" if default is None else f", default {default:g}"
+        group.add_argument(flag, dest=name, type=_real, metavar="X",
+                           help=f"{cls.unit(name)} [{where}]{shown}".replace("%", "%%"))
+
+
+def _given(args, cls) -> dict:
+    return {f.name: getattr(args, f.name) for f in fields(cls)
+            if getattr(args, f.name, None) is not None}
+
+
+def _loop(args, controller: str | None = None, road_name: str = "bump"):
+    """The ClosedLoop of the command line: the plant and controller named, their
+    parameters from the flags, the settings from the run options. A parameter flag that
+    neither declares is an error (it would silently do nothing)."""
+    from workbench.closed_loop import ClosedLoop
+    plant = get_plant(getattr(args, "plant", "quarter-car"))
+    law = get_controller(controller or args.controller)
+    declared = {*plant.parameter_names(), *law.parameter_names()}
+    stray = [n for n in _parameter_owners((law,)) if getattr(args, n, None) is not None
+             and n not in declared]
+    if stray:
+        flags = ", ".join(f"--{n.replace('_', '-')}" for n in stray)
+        raise ValueError(f"{flags}: not a parameter of controller {law.name!r} or plant "
+                         f"{plant.name!r} (theirs: "
+                         f"{', '.join(sorted(declared)) or 'none'})")
+    return ClosedLoop(plant, law, plant.parameters(**_given(args, plant.parameters)),
+                      law.parameters(**_given(args, law.parameters)),
+                      _settings(args, road_name))
+
+
+def _plugins_named(argv) -> list:
+    """Plug-in controllers named by ``--controller PATH.py:NAME`` in ``argv``, loaded before
+    the parser is built so that their parameters become flags (errors: ValueError)."""
+    found = []
+    for i, arg in enumerate(argv):
+        value = None
+        if arg == "--controller" and i + 1 < len(argv):
+            value = argv[i + 1]
+        elif arg.startswith("--controller="):
+            value = arg.split("=", 1)[1]
+        if value:
+            for name in value.split(","):
+                if ".py:" in name:
+                    found.append(get_controller(name))
+    return found
+
+
+def _controller_name(text: str) -> str:
+    """A built-in controller's name or a plug-in ``PATH.py:NAME`` (loaded, checked)."""
+    try:
+        get_controller(text)
+        return text
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _settings(args, road_name: str) -> SimulationSettings:
+    if not hasattr(args, "dt"):  # commands without run options: the defaults
+        return SimulationSettings()
     duration = args.duration
     if duration is None:
         duration = 5.0 if road_name == "bump" else DEFAULT_ISO_DURATION
@@ -121,7 +187,7 @@ def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) 
         parser.add_argument("--road", default="bump", choices=ROAD_NAMES,
                             help="road profile (default bump, Eq. 20)")
         parser.add_argument("--speed", type=_real, help="vehicle speed on iso-* roads [m/s] "
-                            "(default 19, see workbench.roads.DEFAULT_ISO_SPEED)")
+                            "(default 19, see workbench.sim.roads.DEFAULT_ISO_SPEED)")
         parser.add_argument("--seed", type=_seed, help="seed of an iso-* road (default 1)")
     parser.add_argument("--tau", type=_real, default=0.01, help="actuator delay [s] "
                         "(default 0.01)")
@@ -139,20 +205,19 @@ def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) 
 
 
 def _cmd_simulate(args) -> int:
-    from workbench.simulation import simulate
-    vehicle, gains = _parameters(args)
-    settings = _settings(args, args.road)
+    from workbench.sim.simulation import simulate
+    loop = _loop(args, road_name=args.road)
+    settings = loop.settings
     road = make_road(args.road, args.speed, args.seed, duration=settings.duration)
     walls = []
     result = None
     for _ in range(args.repeat):
-        result = simulate(args.controller, road, vehicle, gains, settings,
-                          backend=args.backend, e2_theta=args.e2_theta,
-                          reference=args.reference)
+        result = simulate(loop, road, backend=args.backend, reference=args.reference)
         walls.append(result.wall_seconds)
     warnings = result.warnings()
     out = {
-        "controller": args.controller, "road": args.road, "backend": args.backend,
+        "controller": args.controller, "plant": loop.plant.name, "road": args.road,
+        "backend": args.backend,
         "parameters": result.parameters(),
         "metrics": result.metrics(),
         "constraints": result.constraints(),
@@ -169,7 +234,7 @@ def _cmd_simulate(args) -> int:
         return 0
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    print(f"{result.controller.label} on {args.road} "
+    print(f"{result.controller.label} on {args.road}, {loop.plant.label} "
           f"({settings.duration:g} s, dt {settings.dt:g} s, tau {settings.tau:g} s, "
           f"backend {args.backend})")
     if result.diverged:
@@ -184,8 +249,9 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_table3(args) -> int:
-    from workbench.comparison import compute_table3
-    vehicle, gains = _parameters(args)
+    from workbench.study.table3 import compute_table3
+    loop = _loop(args, "adaptive")
+    vehicle, gains = loop.plant_params, loop.params
     table = compute_table3(vehicle, gains, backend=args.backend,
                            progress=not args.json and sys.stderr.isatty())
     print(dumps(table.as_dict(), indent=2) if args.json else table.to_markdown(),
@@ -194,8 +260,8 @@ def _cmd_table3(args) -> int:
 
 
 def _cmd_road(args) -> int:
-    from workbench.memory import BYTES_PER_ROAD_SAMPLE, require_fits
-    from workbench.output_file import check_writable_target, write_file
+    from workbench.core.memory import BYTES_PER_ROAD_SAMPLE, require_fits
+    from workbench.core.output_file import check_writable_target, write_file
     if not 1e-9 <= args.step <= 1:
         raise ValueError(f"step must be in [1e-09, 1] s (got {args.step!r})")
     if args.duration is not None:
@@ -235,25 +301,22 @@ def _cmd_derive(args) -> int:
 
 
 def _cmd_codegen(args) -> int:
-    from workbench.package import PACKAGE_FILES, build_demo, run_demo, write_package
-    vehicle, gains = _parameters(args)
-    settings = _settings(args, "bump")
-    out = write_package(Path(args.out), args.controller, vehicle, gains, settings,
-                        args.e2_theta)
+    from workbench.codegen.package import PACKAGE_FILES, build_demo, run_demo, write_package
+    loop = _loop(args)
+    out = write_package(Path(args.out), loop)
     print(f"wrote {len(PACKAGE_FILES)} files to {out}: {', '.join(PACKAGE_FILES)}")
     if args.verify:
         import shutil
         import tempfile
 
-        from workbench.simulation import simulate
+        from workbench.sim.simulation import simulate
         # Built in a copy: the user's DIR gets no demo binaries or objects from us.
         with tempfile.TemporaryDirectory() as scratch:
             copy = Path(scratch) / "package"
             shutil.copytree(out, copy)
             double = run_demo(build_demo(copy, "demo"))
             single = run_demo(build_demo(copy, "demo_float"))
-        reference = simulate(args.controller, "bump", vehicle, gains, settings,
-                             e2_theta=args.e2_theta).metrics()["rms_sprung_acc"]
+        reference = simulate(loop, "bump").metrics()["rms_sprung_acc"]
 
         def gap(value):
             if reference is None or not math.isfinite(value):
@@ -268,16 +331,17 @@ def _cmd_codegen(args) -> int:
     return 0
 
 
-def _linear_parameters(args, vehicle, gains) -> dict:
-    return {**vehicle.as_dict(), **gains.as_dict(), "tau": args.tau, "e2_theta": "estimate",
-            "linearisation": "at rest, theta_hat frozen at theta_hat0, adaptation off, x1r = 0"}
+_LINEARISATION = ("at rest: x = 0, road = 0, x1r = 0, the law's memory frozen at its initial "
+                  "value (the paper's laws: theta_hat frozen at theta_hat0, adaptation off)")
 
 
-def _cmd_freq(args) -> int:
-    import numpy as np
+def _linear_parameters(loop, tau: float) -> dict:
+    return {**loop.plant_params.as_dict(), **loop.params.as_dict(), **loop.law.reported,
+            "tau": tau, "plant": loop.plant.name, "linearisation": _LINEARISATION}
 
-    from workbench.frequency_study import fig3_data, section31_findings
-    from workbench.memory import BYTES_PER_FREQUENCY, require_fits
+
+def _check_frequency_options(args) -> None:
+    from workbench.core.memory import BYTES_PER_FREQUENCY, require_fits
     if args.points < 2:
         raise ValueError(f"points must be an integer >= 2 (got {args.points})")
     require_fits(BYTES_PER_FREQUENCY * args.points, "points",
@@ -290,18 +354,47 @@ def _cmd_freq(args) -> int:
         # Below a microsecond the Padé coefficients underflow (control.pade divides by
         # zero from ~1e-30 s) and the delay is invisible at any plotted frequency.
         raise ValueError(f"tau must be in [1e-06, 1000] s (got {args.tau})")
-    vehicle, gains = _parameters(args)
+
+
+def _cmd_freq(args) -> int:
+    import numpy as np
+
+    from workbench.lti.linear_loop import linearize
+    from workbench.study.frequency_study import default_pade_order, fig3_data, section31_findings
+    _check_frequency_options(args)
     omega = np.geomspace(args.omega_min, args.omega_max, args.points)
+    if args.controller is not None:  # one loop, any controller the linearisation supports
+        loop = _loop(args)
+        linear = linearize(loop, args.tau)
+        order = args.pade_order or default_pade_order()
+        exact = linear.response(omega)
+        pade = linear.response(omega, order)
+        if args.json:
+            print(dumps({"omega": omega.tolist(), "pade_order": order,
+                         "controller": args.controller, "plant": loop.plant.name,
+                         "parameters": _linear_parameters(loop, args.tau),
+                         "responses": {o: np.abs(v).tolist() for o, v in pade.items()},
+                         "exact": {o: np.abs(v).tolist() for o, v in exact.items()}}))
+            return 0
+        print(f"Frequency responses |y/q| of {loop.controller.label} on {loop.plant.label}, "
+              f"{args.points} points {args.omega_min:g}-{args.omega_max:g} rad/s, exact delay "
+              f"(peak over the band):")
+        for name, values in exact.items():
+            k = int(np.argmax(np.abs(values)))
+            print(f"  {name:18s} peak {abs(values[k]):.4g} at {omega[k]:.4g} rad/s")
+        return 0
+    loop = _loop(args, "adaptive")
+    vehicle, gains = loop.plant_params, loop.params
     data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)
     findings = section31_findings(data)
     if args.json:
         def listed(block):
             return {c: {o: v.tolist() for o, v in per.items()} for c, per in block.items()}
         print(dumps({"omega": omega.tolist(), "pade_order": data["pade_order"],
-                          "parameters": _linear_parameters(args, vehicle, gains),
-                          "responses": listed(data["responses"]),
-                          "exact": listed(data["exact"]), "findings": findings,
-                          "seconds": data["seconds"]}))
+                     "parameters": _linear_parameters(loop, args.tau),
+                     "responses": listed(data["responses"]),
+                     "exact": listed(data["exact"]), "findings": findings,
+                     "seconds": data["seconds"]}))
         return 0
     print(f"Frequency responses per metre of road displacement, {args.points} points "
           f"{args.omega_min:g}-{args.omega_max:g} rad/s, Padé order {data['pade_order']} "
@@ -313,22 +406,25 @@ def _cmd_freq(args) -> int:
 
 
 def _cmd_margin(args) -> int:
-    from workbench.frequency import linearize
-    from workbench.margins import delay_margin
-    vehicle, gains = _parameters(args)
+    from workbench.lti.linear_loop import linearize
+    from workbench.lti.margins import delay_margin
+    from workbench.study.paper import PAPER_CONTROLLERS
+    names = args.controller.split(",") if args.controller else \
+        [n for n in PAPER_CONTROLLERS if n != "passive"]
     out = {}
-    for name in ("adaptive", "adaptive-nocomp"):
-        m = delay_margin(linearize(name, vehicle, gains))
+    for name in names:
+        m = delay_margin(linearize(_loop(args, name)))
         out[name] = {"delay_margin": m["delay_margin"],
                      "crossing_frequency": m["crossing_frequency"],
                      "stable_without_delay": m["stable_without_delay"],
                      "reason": m.get("reason")}
     method = ("exact: imaginary-axis crossings of the characteristic function "
               "1 − e^{−sτ}G(s) − k_I(1 − e^{−sτ})/s of the loop linearised at rest "
-              "(θ̂ frozen, adaptation off); τ is both the actuator delay and the "
-              "compensation window")
+              "(the law's memory frozen: for the paper's laws θ̂ frozen, adaptation off); "
+              "τ is both the actuator delay and the compensation window")
     if args.json:
-        print(dumps({"margins": out, "method": method}, indent=2))
+        print(dumps({"margins": out, "method": method,
+                     "plant": get_plant(args.plant).name}, indent=2))
         return 0
     print(f"Delay margins ({method}):")
     for name, m in out.items():
@@ -340,8 +436,36 @@ def _cmd_margin(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from workbench.study.compare import compare
+    names = args.controller.split(",") if args.controller else None
+    if names:
+        for name in names:
+            get_controller(name)  # a bad name: one error line before any work
+    if args.out is not None:
+        from workbench.core.output_file import check_writable_target
+        check_writable_target(Path(args.out))
+    comparison = compare(names, plant=args.plant, backend=args.backend,
+                         progress=not args.json and sys.stderr.isatty())
+    if args.out is not None:
+        import matplotlib.pyplot as plt
+
+        from workbench.core.output_file import write_file
+        fig = comparison.figure()
+        write_file(args.out, lambda handle: fig.savefig(handle, dpi=110, format="png"),
+                   binary=True)
+        plt.close(fig)
+    if args.json:
+        print(comparison.to_json())
+        return 0
+    print(comparison.to_markdown(), end="")
+    for finding in comparison.findings():
+        print(f"- {finding}")
+    return 0
+
+
 def _cmd_bench(args) -> int:
-    from workbench.benchmark import format_benchmark, run_benchmark
+    from workbench.study.benchmark import format_benchmark, run_benchmark
     doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty())
     print(dumps(doc, indent=2) if args.json else format_benchmark(doc), end="")
     if args.json:
@@ -350,7 +474,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from workbench.report import write_report
+    from workbench.study.report import write_report
     index = write_report(Path(args.out), short=args.short, progress=True)
     print(f"report written: {index}")
     return 0
@@ -364,7 +488,17 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _add_controller_options(parser, default: str = "adaptive") -> None:
+    names = ", ".join(CONTROLLERS)
+    parser.add_argument("--controller", type=_controller_name, default=default,
+                        help=f"{names}, or PATH.py:NAME (a plug-in: a Controller named NAME "
+                        f"in the Python file PATH.py; default {default})")
+    parser.add_argument("--plant", default="quarter-car", choices=list(PLANTS),
+                        help="plant (default quarter-car)")
+
+
+def build_parser(plugins=()) -> argparse.ArgumentParser:
+    """The parser; ``plugins``: plug-in controllers whose parameters become flags."""
     parser = _Parser(prog="workbench", description="Control-design workbench for an active "
                      "quarter-car suspension with actuator delay (Yao et al., J. "
                      "Vibroengineering 21(3), 2019): simulate, verify, generate C, analyse.")
@@ -372,23 +506,20 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("simulate", help="one time-domain run")
-    p.add_argument("--controller", default="adaptive", choices=list(CONTROLLERS))
+    _add_controller_options(p)
     _add_run_options(p)
-    p.add_argument("--e2-theta", default="estimate", choices=["estimate", "true"],
-                   help="theta in the compensation term of Eq. 6: the estimate "
-                   "(implementable, default) or the true value (oracle)")
     p.add_argument("--reference", help="x1r(t) [m], an expression in t: numbers, t, pi, "
                    "+ - * / ^, sin cos tan exp log sqrt tanh abs min max (default 0)")
     p.add_argument("--repeat", type=_repeat, default=1,
                    help="run N times; report the median wall time per run")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
-    _add_parameter_options(p)
+    _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("table3", help="the paper's Table 3 beside the workbench's")
     p.add_argument("--backend", default="python", choices=["python", "casadi", "c"])
     p.add_argument("--json", action="store_true", help="JSON on stdout")
-    _add_parameter_options(p)
+    _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_table3)
 
     p = sub.add_parser("road", help="write a road profile (t, q, qdot) as CSV")
@@ -409,12 +540,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "Makefile and a demo")
     p.add_argument("--out", required=True, help="directory to write (its own files "
                    "replaced on a rerun; other files kept)")
-    p.add_argument("--controller", default="adaptive", choices=["adaptive", "adaptive-nocomp"])
+    _add_controller_options(p)
     _add_run_options(p, with_road=False, with_backend=False)
-    p.add_argument("--e2-theta", default="estimate", choices=["estimate", "true"])
     p.add_argument("--verify", action="store_true", help="build and run the demo (double "
                    "and float) and compare with the python backend")
-    _add_parameter_options(p)
+    _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_codegen)
 
     p = sub.add_parser("freq", help="frequency responses (Fig. 3), Padé and exact delay, "
@@ -425,14 +555,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--omega-min", type=_real, default=1.0, help="rad/s (default 1)")
     p.add_argument("--omega-max", type=_real, default=1000.0, help="rad/s (default 1000)")
     p.add_argument("--tau", type=_real, default=0.01, help="delay [s] (default 0.01)")
+    p.add_argument("--controller", type=_controller_name, default=None,
+                   help="one controller's responses (default: the paper's three cases, "
+                   "Fig. 3, and the claims of Section 3.1)")
+    p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
     p.add_argument("--json", action="store_true", help="JSON on stdout")
-    _add_parameter_options(p)
+    _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_freq)
 
     p = sub.add_parser("margin", help="delay margin of each controller (exact delay)")
+    p.add_argument("--controller", default=None, help="controller(s), comma-separated "
+                   "(default: adaptive,adaptive-nocomp); laws the linearisation does not "
+                   "support are an error")
+    p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
     p.add_argument("--json", action="store_true", help="JSON on stdout")
-    _add_parameter_options(p)
+    _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_margin)
+
+    p = sub.add_parser("compare", help="every controller on the bump and the C road: "
+                       "comfort, travel, tyre load, constraints, delay margin")
+    p.add_argument("--controller", default=None, help="controllers, comma-separated "
+                   "(built-in names or PATH.py:NAME; default: every built-in one)")
+    p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
+    p.add_argument("--backend", default=None, choices=["python", "casadi", "c"],
+                   help="simulation backend (default c if a C compiler is installed)")
+    p.add_argument("--out", default=None, help="also write the figure to this PNG file")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("bench", help="speed of the backends, a hand-written C loop, "
                        "solve_ivp and the embedded controller step")
@@ -456,10 +605,11 @@ def main(argv: list[str] | None = None) -> int:
     interrupted by SIGINT/SIGTERM (one line; outputs are left as they were before the
     command); 141 when the reader of stdout went away (``| head``).
     """
-    from workbench.codegen import CompilerError
-    parser = build_parser()
+    from workbench.codegen.compiler import CompilerError
+    argv = sys.argv[1:] if argv is None else list(argv)
     with signal_handlers():
         try:
+            parser = build_parser(_plugins_named(argv))
             args = parser.parse_args(argv)
             status = args.func(args)
             checkpoint()  # an interrupt some library swallowed still ends the command

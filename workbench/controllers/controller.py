@@ -1,0 +1,186 @@
+"""The controller interface: a sampled-data law as sympy data.
+
+At control instant ``k`` (time ``t_k = k·T_c``) a law may read
+
+* the sampled plant states (the plant's own state symbols),
+* the reference ``x1r`` and its derivatives ``x1r_dot``, ``x1r_ddot`` (:data:`REFERENCE`),
+* the window integral ``I_k = T_c·(u_{k−d} + … + u_{k−1})`` (:data:`I`; Eq. 6, exact under
+  the hold),
+* the command reaching the plant in this period, ``u_{k−d}`` (the plant's actuator
+  symbol; for ``d = 0`` it is the period's own command, unknown when the law runs, and is
+  passed as 0 — a law that needs it must handle ``d = 0`` itself),
+* its own memory ``m_k`` (symbols it declares), and the constant ``T_c`` (:data:`T_c`).
+
+It returns the command ``u_k = g(…)``, the memory update ``m_{k+1} = h(…, u_k)`` (the
+command enters as the symbol :data:`u`) and named signals to log (which may also use
+``u``). A :class:`Controller` declares its parameters (a validated dataclass) and builds
+its :class:`Law` for a plant, the plant's numbers, its own numbers and the simulation
+settings (so a law may be designed on the plant: LQR, a predictor).
+
+Examples
+--------
+>>> from workbench.controllers.registry import get_controller
+>>> from workbench.models.quarter_car import quarter_car
+>>> law = get_controller("lqr").law(quarter_car())
+>>> law.memory, sorted(law.reported)
+((), ['gain'])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+
+import sympy as sp
+
+from workbench.core.params import Parameters, SimulationSettings
+
+__all__ = ["REFERENCE", "Controller", "I", "Law", "NoParameters", "T_c", "u", "x1r",
+           "x1r_ddot", "x1r_dot"]
+
+#: The command u_k of the period (in memory updates and logged signals).
+u = sp.Symbol("u", real=True)
+#: Window integral I_k = ∫_{t_k−τ}^{t_k} u ds = T_c·Σ_{i=1..d} u_{k−i} (Eq. 6).
+I = sp.Symbol("I", real=True)  # noqa: E741
+#: Reference x1r(t) of the sprung-mass position and its first two derivatives (Eq. 5).
+x1r, x1r_dot, x1r_ddot = sp.symbols("x1r x1r_dot x1r_ddot", real=True)
+REFERENCE = (x1r, x1r_dot, x1r_ddot)
+#: Control period T_c [s].
+T_c = sp.Symbol("T_c", positive=True)
+
+
+@dataclass(frozen=True)
+class NoParameters(Parameters):
+    """The parameters of a controller that has none."""
+
+
+@dataclass(frozen=True, eq=False)
+class Law:
+    """One controller built for one plant (see the module docstring).
+
+    Attributes
+    ----------
+    command : sympy.Expr
+        ``u_k``, in the readable signals and the memory.
+    memory : tuple of sympy.Symbol
+        ``m_k`` (empty for a static law).
+    initial : tuple of float
+        ``m_0``.
+    update : tuple of sympy.Expr
+        ``m_{k+1}``, may contain :data:`u`.
+    signals : Mapping[str, sympy.Expr]
+        Logged signals (held over the period), may contain :data:`u`.
+    values : Mapping[sympy.Symbol, float]
+        Numbers of the law's own parameter symbols (substituted by every backend).
+    reported : Mapping[str, object]
+        Numbers computed when the law was built (e.g. an LQR gain), for the JSON.
+    frozen_memory : bool
+        The linearisation at rest may freeze the memory at ``initial`` (a slowly adapted
+        parameter estimate); ``False`` when the memory is a dynamic state of the loop (a
+        predictor), which the linearisation then refuses.
+    warnings : tuple of str
+        What makes this law doubtful on this plant (an assumption it is built on that
+        the plant's numbers violate), one sentence each; every run repeats them.
+    """
+
+    command: sp.Expr
+    memory: tuple[sp.Symbol, ...] = ()
+    initial: tuple[float, ...] = ()
+    update: tuple[sp.Expr, ...] = ()
+    signals: Mapping[str, sp.Expr] = field(default_factory=dict)
+    values: Mapping[sp.Symbol, float] = field(default_factory=dict)
+    reported: Mapping[str, object] = field(default_factory=dict)
+    frozen_memory: bool = True
+    warnings: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "command", sp.sympify(self.command))
+        object.__setattr__(self, "memory", tuple(self.memory))
+        object.__setattr__(self, "initial", tuple(float(v) for v in self.initial))
+        object.__setattr__(self, "update", tuple(sp.sympify(e) for e in self.update))
+        object.__setattr__(self, "signals", {k: sp.sympify(v) for k, v in self.signals.items()})
+        object.__setattr__(self, "values", dict(self.values))
+        if not (len(self.memory) == len(self.initial) == len(self.update)):
+            raise ValueError(f"law: {len(self.memory)} memory symbols, {len(self.initial)} "
+                             f"initial values and {len(self.update)} updates must agree")
+        if u in self.command.free_symbols:
+            raise ValueError("law: the command cannot depend on itself (the symbol u)")
+
+    @property
+    def is_passive(self) -> bool:
+        """Whether the law commands no force at all (``u ≡ 0``)."""
+        return self.command == 0
+
+    def readable(self, plant) -> tuple[sp.Symbol, ...]:
+        """Every symbol the law may read on ``plant`` (its inputs, in the backends' order:
+        states, reference, I, u_{k−d}, memory)."""
+        return (*plant.states, *REFERENCE, I, plant.actuator, *self.memory)
+
+    def check(self, plant, plant_params, name: str) -> None:
+        """``ValueError`` if an expression reads a symbol it may not (or has no value).
+
+        Besides its inputs a law may use its own parameter symbols and the plant's (the
+        nominal numbers a model-based law is designed with, e.g. the spring of Eq. 12).
+        """
+        allowed = {*self.readable(plant), T_c, *self.values, *plant.values(plant_params)}
+        for what, exprs in (("command", [self.command]), ("update", self.update),
+                            ("signals", list(self.signals.values()))):
+            extra = set().union(*(e.free_symbols for e in exprs)) - allowed
+            if what != "command":
+                extra -= {u}
+            if extra:
+                raise ValueError(f"controller {name}: its {what} reads "
+                                 f"{', '.join(sorted(map(str, extra)))}, which is neither "
+                                 "a readable signal of the plant nor a parameter with a "
+                                 "value")
+
+
+@dataclass(frozen=True, eq=False)
+class Controller:
+    """A controller: its name, its parameters and how it builds its law for a plant.
+
+    Attributes
+    ----------
+    name, label : str
+        Command-line name (``--controller``) and human-readable name.
+    build : callable
+        ``build(plant, plant_params, params, settings) -> Law``.
+    parameters : type
+        Its :class:`workbench.core.params.Parameters` dataclass (default
+        :class:`NoParameters`).
+    description : str
+        One sentence for ``--help`` and the docs.
+    """
+
+    name: str
+    label: str
+    build: Callable[..., Law]
+    parameters: type = NoParameters
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError("controller: name must be a non-empty string")
+        if not (isinstance(self.parameters, type) and issubclass(self.parameters, Parameters)):
+            raise ValueError(f"controller {self.name}: parameters must be a Parameters "
+                             "dataclass (workbench.core.params.Parameters)")
+
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(self.parameters))
+
+    def law(self, plant, plant_params: Parameters | None = None,
+            params: Parameters | None = None,
+            settings: SimulationSettings | None = None) -> Law:
+        """The law on ``plant`` (defaults for everything not given), checked."""
+        plant_params = plant_params if plant_params is not None else plant.parameters()
+        params = params if params is not None else self.parameters()
+        settings = settings if settings is not None else SimulationSettings()
+        if not isinstance(params, self.parameters):
+            raise ValueError(f"controller {self.name}: parameters must be a "
+                             f"{self.parameters.__name__} (got {type(params).__name__})")
+        law = self.build(plant, plant_params, params, settings)
+        if not isinstance(law, Law):
+            raise ValueError(f"controller {self.name}: build must return a Law "
+                             f"(got {type(law).__name__})")
+        law.check(plant, plant_params, self.name)
+        return law

@@ -1,0 +1,438 @@
+"""Delay margins of the linearised closed loops, with the delay treated exactly.
+
+The characteristic function of :class:`workbench.lti.linear_loop.LinearLoop` is
+
+    F(s, τ) = 1 − z·G(s) − k_I·(1 − z)/s,    z = e^{−sτ},   G = K (sI − A)⁻¹ b = N/D,
+
+with τ both the actuator delay and the compensation window (the controller knows τ),
+n the number of plant states (4 for the paper's car, Eq. 2; 5 behind an actuator lag; any
+n here), ``D = det(sI − A)`` (monic, degree n) and ``N = K adj(sI − A) b`` (degree ≤ n − 1).
+Multiplied by ``s·D`` it is the quasi-polynomial ``P₀(s) + Q₀(s)·e^{−sτ}``,
+``P₀ = (s − k_I)·D``, ``Q₀ = k_I·D − s·N``, with τ-independent coefficients (the
+multiplication adds the spurious root s = 0). ``deg P₀ = n + 1 > deg Q₀``: the equation is
+*retarded*, so for every τ > 0 only finitely many roots lie in any right half plane, they
+move continuously with τ, and none comes from infinity into Re s ≥ 0. As τ → 0⁺ the
+window integral vanishes and the finite roots tend to the eigenvalues of ``A + bK`` (the
+others go to Re s → −∞). So if ``A + bK`` is Hurwitz the loop stays stable until a root
+reaches the imaginary axis, and the **delay margin** is the smallest τ > 0 with a root
+there. A passive law (K = 0, k_I = 0: F ≡ 1) has no margin (reason ``"passive"``).
+
+**Roots s = jω, ω > 0.** On the axis F is linear in z: a root exists for some τ exactly
+where ``|z| = 1`` for ``z(ω) = −(1 − k_I/(jω))/(k_I/(jω) − G(jω))``, i.e. where
+
+    h(ω) = |1 − k_I/(jω)|² − |k_I/(jω) − G(jω)|² = 1 − |G|² − 2·k_I·Im G(jω)/ω
+
+vanishes (``h = (|.| − |.|)·(|.| + |.|)``: the sign and the roots of the ``|.| − |.|`` form,
+with the ``k_I²/ω²`` terms cancelled analytically instead of numerically at small ω). Then
+``τ = ((−arg z) mod 2π + 2πm)/ω``; the smallest positive branch (m = 0) is reported, the
+others are larger by multiples of ``2π/ω``. Multiplied by ``|D(jω)|² > 0``, h is the real
+polynomial in ``x = ω²`` (:func:`crossing_polynomial`)
+
+    Q(x) = |D|² − |N|² + 2·k_I·Im(D·N̄)/ω
+         = E_D² + x·O_D² − E_N² − x·O_N² + 2·k_I·(O_D·E_N − E_D·O_N),
+
+``p(jω) = E_p(x) + jω·O_p(x)``: ``(|P₀|² − |Q₀|²)/ω²``, the Cooke–van den Driessche
+polynomial of the quasi-polynomial with its factor x (the spurious root) removed, degree n,
+leading coefficient 1 (``|D(jω)|² = ω^{2n} + …`` and ``deg N < n``). Its positive roots are
+*all* the crossing frequencies (squared), and the sign of ``dQ/dx`` there is the direction
+of the crossing (> 0: the roots move into the right half plane as τ grows; a root of even
+multiplicity is a tangency).
+
+**Why no crossing is missed.** A scan of h on a grid misses two roots inside one cell and
+every tangency; ``numpy.roots`` (companion eigenvalues, absolute error ≈ ε × the largest
+root) loses the small roots when they span many decades; and Q's coefficients computed in
+floating point can be wrong even in sign: the Markov sums ``Σ d_j K A^{i−j} b`` cancel
+catastrophically when A's eigenvalues span decades (a test loop with crossings at 1e-4 and
+1e7 rad/s gets Q(0) ≈ −3.8e17 instead of +3.6e7, and its low crossing is lost). Here
+instead (a few tens of ms per loop):
+
+1. Q is built in **exact rational arithmetic** (:class:`fractions.Fraction`) from the binary
+   floats of A, b, K, k_I (Faddeev–LeVerrier, n steps: ``D`` and ``adj(sI − A) b``, exact):
+   it is the polynomial of the given loop, however the gains or the frequencies are
+   scaled, for any number of states.
+2. Its square-free part ``Q/gcd(Q, Q′)`` (exact) has the same distinct roots, all simple, and
+   its **Sturm sequence** counts them exactly in any interval. Cauchy's bounds
+   ``|q₀|/(|q₀| + max|q_i|) < x < 1 + max|q_i/q_n|`` contain every non-zero root; geometric
+   bisection with exact Sturm counts isolates each positive root in its own interval, and
+   bisection on the exact sign narrows it to one floating-point step. Nothing depends on a
+   grid density or on the conditioning of the coefficients.
+3. Each root is **polished on h** (brentq, state-space G, inside its isolating interval); its
+   multiplicity parity (the sign of Q either side) gives the direction or ``"tangent"``. A
+   tangency counts as a crossing: at that τ roots sit on the axis (asymptotic stability is
+   lost there even if they do not cross).
+
+**Real roots through s = 0.** ``F(0, τ) = 1 − G(0) − k_I·τ``: with ``k_I ≠ 0`` a real root
+crosses the origin at ``τ₀ = (1 − G(0))/k_I`` when ``τ₀ > 0`` (exact, from D(0) and N(0));
+it is included as a crossing at ω = 0. (A real root reaches the imaginary axis only there.)
+
+No rational approximation of the delay enters; high-order Padé, time simulation and the
+argument principle cross-check the margins (``tests/test_frequency.py``,
+``tests/test_margins.py``, ``tests/test_lti_plugins.py``). The result holds only finite
+floats or ``None``: standard JSON (``json.dumps(..., allow_nan=False)``).
+:func:`margin_summary` answers for a :class:`~workbench.closed_loop.ClosedLoop` directly.
+
+Examples
+--------
+>>> summary = margin_summary(ClosedLoop.build("adaptive"))
+>>> round(summary["delay_margin"], 4), round(summary["crossing_frequency"], 2)
+(0.1345, 14.82)
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+from itertools import pairwise
+
+import numpy as np
+from scipy import optimize
+
+from workbench.closed_loop import ClosedLoop
+from workbench.lti.linear_loop import LinearLoop, linearize
+
+__all__ = ["DelayMargin", "crossing_polynomial", "delay_margin", "margin_summary",
+           "rightmost_roots"]
+
+_EPS = np.finfo(float).eps
+
+
+class DelayMargin(dict):
+    """The result of :func:`delay_margin` (a plain ``dict``, JSON-ready).
+
+    Keys
+    ----
+    delay_margin : float or None
+        Smallest delay [s] with a closed-loop root on the imaginary axis; ``None`` when there
+        is none (see ``reason``).
+    crossing_frequency : float or None
+        Frequency [rad/s] of that root (0.0 for a real root through s = 0).
+    crossings : list of dict
+        Every crossing frequency, ascending: ``omega`` [rad/s]; ``tau`` [s], the smallest
+        positive delay with a root at ``jω`` (the others are ``tau + 2πm/omega``);
+        ``direction``, ``"destabilising"``, ``"stabilising"`` or ``"tangent"`` (how the
+        roots cross as τ grows); ``abs_z``, |z| there (1 to rounding).
+    stable_without_delay : bool
+        Whether ``A + bK`` (the loop at τ → 0) has all eigenvalues in Re < 0.
+    reason : str or None
+        ``None`` when a finite margin exists; otherwise ``"passive"`` (no feedback),
+        ``"unstable without delay"`` or ``"no crossing"`` (stable for every delay).
+    """
+
+
+# --- exact polynomials (lists of Fractions, lowest power first, no trailing zeros) ----------
+
+def _trim(p):
+    p = list(p)
+    while p and p[-1] == 0:
+        p.pop()
+    return p
+
+
+def _add(p, q):
+    n = max(len(p), len(q))
+    return _trim((p[i] if i < len(p) else 0) + (q[i] if i < len(q) else 0) for i in range(n))
+
+
+def _scale(p, c):
+    return _trim(c * v for v in p)
+
+
+def _mul(p, q):
+    if not p or not q:
+        return []
+    out = [Fraction(0)] * (len(p) + len(q) - 1)
+    for i, u in enumerate(p):
+        for j, v in enumerate(q):
+            out[i + j] += u * v
+    return _trim(out)
+
+
+def _derivative(p):
+    return _trim(i * p[i] for i in range(1, len(p)))
+
+
+def _value(p, x):
+    out = Fraction(0)
+    for c in reversed(p):
+        out = out * x + c
+    return out
+
+
+def _divmod(p, q):
+    p, quotient = list(p), [Fraction(0)] * max(len(p) - len(q) + 1, 1)
+    while len(p) >= len(q) and p:
+        factor, shift = p[-1] / q[-1], len(p) - len(q)
+        quotient[shift] = factor
+        p = _trim(p[:shift] + [u - factor * v for u, v in zip(p[shift:], q, strict=True)])
+    return _trim(quotient), p
+
+
+def _monic(p):
+    return _scale(p, 1 / p[-1])
+
+
+def _gcd(p, q):
+    while q:
+        p, q = q, _divmod(p, q)[1]
+    return _monic(p)
+
+
+def _even_odd(p):
+    """``p(jω) = E(x) + jω·O(x)``, x = ω²."""
+    even, odd = [Fraction(0)] * (len(p) // 2 + 1), [Fraction(0)] * (len(p) // 2 + 1)
+    for power, value in enumerate(p):
+        (odd if power % 2 else even)[power // 2] += (-1) ** (power // 2) * value
+    return _trim(even), _trim(odd)
+
+
+def _plant_polynomials(loop: LinearLoop):
+    """Exact ``D = det(sI − A)`` and ``N = K adj(sI − A) b`` (Faddeev–LeVerrier, n × n)."""
+    a = [[Fraction(float(v)) for v in row] for row in np.asarray(loop.a, dtype=float)]
+    b = [Fraction(float(v)) for v in np.asarray(loop.b, dtype=float)]
+    k = [Fraction(float(v)) for v in np.asarray(loop.k, dtype=float)]
+    n = len(a)
+    d, num = [Fraction(1)], []
+    adj_b = b  # B_i b, B_0 = I, B_i = A B_{i−1} + c_i I: adj(sI − A) = Σ B_i s^{n−1−i}
+    m = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+    for step in range(1, n + 1):
+        num.append(sum((u * v for u, v in zip(k, adj_b, strict=True)), Fraction(0)))
+        am = [[sum((a[i][r] * m[r][j] for r in range(n)), Fraction(0)) for j in range(n)]
+              for i in range(n)]
+        c = -sum(am[i][i] for i in range(n)) / step
+        d.append(c)
+        m = [[am[i][j] + (c if i == j else 0) for j in range(n)] for i in range(n)]
+        adj_b = [sum((m[i][j] * b[j] for j in range(n)), Fraction(0)) for i in range(n)]
+    return _trim(d[::-1]), _trim(num[::-1])
+
+
+def _exact_crossing_polynomial(loop: LinearLoop):
+    d, n = _plant_polynomials(loop)
+    ed, od = _even_odd(d)
+    en, on = _even_odd(n)
+    x = [Fraction(0), Fraction(1)]
+    q = _add(_mul(ed, ed), _mul(x, _mul(od, od)))
+    q = _add(q, _scale(_add(_mul(en, en), _mul(x, _mul(on, on))), -1))
+    cross = _add(_mul(od, en), _scale(_mul(ed, on), -1))
+    return _add(q, _scale(cross, 2 * Fraction(float(loop.k_i))))
+
+
+def crossing_polynomial(loop: LinearLoop) -> np.ndarray:
+    """Coefficients (lowest power first, each correctly rounded) of ``Q(x) = |D(jω)|²·h(ω)``.
+
+    x = ω²; computed exactly (see the module docstring); its positive roots are the crossing
+    frequencies squared.
+    """
+    return np.array([float(c) for c in _exact_crossing_polynomial(loop)])
+
+
+# --- exact isolation of the positive roots ------------------------------------------------
+
+def _sturm_chain(p):
+    chain = [p, _derivative(p)]
+    while chain[-1]:
+        remainder = _divmod(chain[-2], chain[-1])[1]
+        if not remainder:
+            break
+        chain.append(_scale(remainder, -1 / abs(remainder[-1])))  # positive factor: signs kept
+    return [c for c in chain if c]
+
+
+def _variations(chain, x) -> int:
+    signs = [s for s in ((_value(c, x) > 0) - (_value(c, x) < 0) for c in chain) if s]
+    return sum(1 for u, v in pairwise(signs) if u != v)
+
+
+def _geometric_mid(lo: Fraction, hi: Fraction) -> Fraction | None:
+    """A float between lo and hi, half-way in log (None when none is left strictly inside)."""
+    flo, fhi = float(lo), float(hi)
+    for mid in (math.sqrt(flo) * math.sqrt(fhi), flo / 2 + fhi / 2):
+        if lo < (exact := Fraction(mid)) < hi:
+            return exact
+    return None
+
+
+def _isolate(q):
+    """``(intervals, square-free part)``: disjoint ``(lo, hi)``, each holding exactly one
+    distinct positive root of ``q`` (bounds clipped to the float range: x = ω² beyond
+    1e±300 is no frequency)."""
+    q = q[next(i for i, c in enumerate(q) if c):]  # roots at x = 0 are not crossings
+    if len(q) <= 1:
+        return [], q
+    square_free = _divmod(q, _gcd(q, _derivative(q)))[0]
+    chain = _sturm_chain(square_free)
+    coeffs = [abs(c) for c in square_free]
+    lo = coeffs[0] / (coeffs[0] + max(coeffs[1:])) / 2
+    hi = (1 + max(c / coeffs[-1] for c in coeffs[:-1])) * 2
+    lo, hi = max(lo, Fraction(1e-300)), min(hi, Fraction(1e300))
+    stack, found = [(lo, hi, _variations(chain, lo), _variations(chain, hi))], []
+    while stack:
+        a, b, va, vb = stack.pop()
+        if va - vb == 1:
+            found.append((a, b))
+        elif va - vb > 1:
+            m = _geometric_mid(a, b)
+            while m is not None and _value(square_free, m) == 0:  # keep ends off the roots
+                m = _geometric_mid(m, b)
+            if m is None:  # roots closer than the float spacing: one crossing
+                found.append((a, b))
+                continue
+            vm = _variations(chain, m)
+            stack += [(a, m, va, vm), (m, b, vm, vb)]
+    return sorted(found), square_free
+
+
+def _narrow(square_free, lo: Fraction, hi: Fraction) -> tuple[Fraction, Fraction, Fraction]:
+    """Bisect on the exact sign of the square-free part down to one float step.
+
+    Returns ``(lo, hi, root)``: a bracket still holding only this root, and the root (exact
+    when a bisection point hits it, else the bracket's middle).
+    """
+    sign_lo = _value(square_free, lo) > 0
+    while (m := _geometric_mid(lo, hi)) is not None:
+        value = _value(square_free, m)
+        if value == 0:
+            return lo, hi, m
+        if (value > 0) == sign_lo:
+            lo = m
+        else:
+            hi = m
+    return lo, hi, (lo + hi) / 2
+
+
+# --- the crossing function on the state space ----------------------------------------------
+
+def _h(omega: float, loop: LinearLoop) -> float:
+    """``h(ω) = 1 − |G|² − 2 k_I Im G/ω`` from the state space."""
+    g = complex(loop.open_loop(1j * omega)[0])
+    return 1 - abs(g) ** 2 - 2 * loop.k_i * g.imag / omega
+
+
+def _polish(loop: LinearLoop, omega: float, lo: float, hi: float) -> float:
+    """The root of h nearest ``omega`` in (lo, hi), by brentq once h changes sign."""
+    for delta in (1e-14, 1e-12, 1e-10, 1e-8, 1e-6):
+        a, b = max(omega * (1 - delta), lo), min(omega * (1 + delta), hi)
+        if a < b and _h(a, loop) * _h(b, loop) < 0:
+            return optimize.brentq(_h, a, b, args=(loop,), xtol=1e-300, rtol=4 * _EPS)
+    return omega
+
+
+def _crossing(loop: LinearLoop, omega: float, direction: str) -> dict:
+    g = loop.open_loop(1j * omega)[0]
+    window_gain = loop.k_i / (1j * omega)
+    z = complex(-(1 - window_gain) / (window_gain - g))
+    tau = float((-np.angle(z)) % (2 * np.pi) / omega)
+    return {"omega": float(omega), "tau": tau, "direction": direction, "abs_z": abs(z)}
+
+
+def _axis_crossings(loop: LinearLoop) -> list[dict]:
+    """Every crossing s = jω, ω > 0 (module docstring, points 1-3)."""
+    q = _exact_crossing_polynomial(loop)
+    intervals, square_free = _isolate(q)
+    crossings = []
+    for lo, hi in intervals:
+        a, b, root = _narrow(square_free, lo, hi)
+        below, above = _value(q, a), _value(q, b)
+        direction = ("destabilising" if below < 0 < above else
+                     "stabilising" if below > 0 > above else "tangent")
+        omega = math.sqrt(float(root))
+        omega = _polish(loop, omega, math.sqrt(float(lo)), math.sqrt(float(hi)))
+        crossings.append(_crossing(loop, omega, direction))
+    return crossings
+
+
+def _origin_crossing(loop: LinearLoop) -> list[dict]:
+    """The real root through s = 0 at ``τ₀ = (1 − G(0))/k_I``, if ``k_I ≠ 0`` and τ₀ > 0."""
+    k_i = Fraction(float(loop.k_i))
+    d, n = _plant_polynomials(loop)
+    d0, d1 = [*d, 0, 0][:2]
+    n0, n1 = [*n, 0, 0][:2]
+    if k_i == 0 or d0 == 0:  # no window, or a plant pole at s = 0 (F infinite there)
+        return []
+    tau0 = (d0 - n0) / (k_i * d0)
+    if tau0 <= 0:
+        return []
+    # ds/dτ = −F_τ/F_s = k_I/F_s at s = 0, with F_s = τ G(0) − G′(0) + k_I τ²/2.
+    g0, g1 = n0 / d0, (n1 * d0 - n0 * d1) / d0 ** 2
+    slope = tau0 * g0 - g1 + k_i * tau0 ** 2 / 2
+    direction = ("tangent" if slope == 0 else
+                 "destabilising" if k_i / slope > 0 else "stabilising")
+    return [{"omega": 0.0, "tau": float(tau0), "direction": direction, "abs_z": 1.0}]
+
+
+def delay_margin(loop: LinearLoop) -> DelayMargin:
+    """The smallest delay at which ``loop`` loses stability (see the module docstring).
+
+    Every crossing is found, at any frequency and whatever the gains or the number of
+    plant states.
+
+    Returns
+    -------
+    DelayMargin
+        ``{"delay_margin", "crossing_frequency", "crossings", "stable_without_delay",
+        "reason"}``, every number finite or ``None`` (see :class:`DelayMargin`).
+    """
+    undelayed = np.linalg.eigvals(loop.a + np.outer(loop.b, loop.k))
+    # Real parts within rounding of zero (an undamped car: ±63.2j) are marginal, not
+    # unstable: the eigenvalue solver's own error is ~eps·‖A + bK‖ (absolute, so that a
+    # slow but clearly stable root of a badly scaled loop stays stable).
+    closed = loop.a + np.outer(loop.b, loop.k)
+    tolerance = 1e3 * np.finfo(float).eps * float(np.linalg.norm(closed, 2))
+    stable = bool(np.max(undelayed.real) < -tolerance)
+    marginal = not stable and bool(np.max(undelayed.real) <= tolerance)
+
+    def result(margin=None, omega=None, crossings=(), reason=None):
+        return DelayMargin(delay_margin=margin, crossing_frequency=omega,
+                           crossings=list(crossings), stable_without_delay=stable,
+                           reason=reason)
+
+    if loop.is_passive:  # K = 0, k_I = 0: nothing that a delay could destabilise
+        return result(reason="passive")
+    if marginal:
+        return result(reason="marginally stable without delay (roots on the imaginary "
+                      "axis: no margin to lose)")
+    if not stable:
+        return result(reason="unstable without delay")
+    crossings = sorted([*_origin_crossing(loop), *_axis_crossings(loop)],
+                       key=lambda c: c["omega"])
+    crossings = [c for c in crossings if math.isfinite(c["tau"]) and c["tau"] > 0]
+    if not crossings:
+        return result(reason="no crossing")
+    first = min(crossings, key=lambda c: c["tau"])
+    return result(first["tau"], first["omega"], crossings)
+
+
+def rightmost_roots(loop: LinearLoop, taus, pade_order: int = 12) -> np.ndarray:
+    """Largest real part of the closed-loop roots at each τ, by Padé of ``pade_order``.
+
+    For plotting the roots against τ (order 12: phase error far below 1e-6 rad up to the
+    crossing frequencies here); the margin itself comes from :func:`delay_margin`.
+    """
+    from dataclasses import replace
+    return np.array([np.max(replace(loop, tau=float(t)).poles(pade_order).real)
+                     for t in taus])
+
+
+def margin_summary(loop: ClosedLoop) -> dict:
+    """The delay margin of ``loop`` linearised at rest, for the command line and the JSON.
+
+    The margin is the τ at which a root reaches the imaginary axis, so it does not depend
+    on the loop's own delay: a loop simulated with τ = 0 has one too.
+
+    Returns
+    -------
+    dict
+        ``delay_margin`` [s] and ``crossing_frequency`` [rad/s] (finite floats, or
+        ``None`` with the ``reason``), ``stable_without_delay`` (bool) and ``reason``
+        (``None``, ``"passive"``, ``"no crossing"``, ``"unstable without delay"`` or
+        ``"marginally stable …"``; see :class:`DelayMargin`). Standard JSON.
+
+    Raises
+    ------
+    ValueError
+        For a law :func:`~workbench.lti.linear_loop.linearize` does not support (one line
+        naming the controller and why).
+    """
+    tau = loop.settings.tau if loop.settings.tau > 0 else loop.settings.control_period
+    m = delay_margin(linearize(loop, tau))
+    return {key: m[key] for key in ("delay_margin", "crossing_frequency",
+                                    "stable_without_delay", "reason")}

@@ -1,0 +1,159 @@
+"""The compiled simulation backends: ``casadi`` (casadi's virtual machine) and ``c``.
+
+Both keep the discrete-time contract of :mod:`workbench.sim.simulation` and make a whole run
+**one call**: casadi's Python call layer costs tens of µs per call, which per step would
+cost seconds per run.
+
+* ``casadi`` — :func:`workbench.sim.casadi_loop.casadi_simulator`: ``mapaccum`` over chunks of
+  control periods, evaluated by casadi's virtual machine, the delay line kept here between
+  chunks. A chunk cannot stop early, so divergence is detected on its samples (the arrays
+  then end where the reference backend's would) and the run stops after that chunk.
+* ``c`` — the Functions of :mod:`workbench.sim.casadi_loop` generated as C by casadi, with the
+  loop of ``workbench/codegen/c/simulate.c`` (ring-buffer delay line, early stop on divergence)
+  in the same translation unit, compiled once per parameter set
+  (:func:`workbench.codegen.compiler.build_library`) and called through ctypes.
+
+:func:`workbench.sim.simulation.simulate` loads this module when one of them is asked for (it
+imports nothing from the simulation module: imports point one way).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from functools import lru_cache
+
+import numpy as np
+
+from workbench.core.params import DIVERGENCE_BOUND
+from workbench.sim.casadi_loop import casadi_functions, casadi_simulator, sizes
+from workbench.sim.delay_line import DelayLine
+
+__all__ = ["prepare_c", "prepare_casadi"]
+
+
+def _bad(x: np.ndarray, bounded: np.ndarray) -> np.ndarray:
+    """Columns of an nx × n state array outside the sane region of the contract."""
+    with np.errstate(invalid="ignore"):
+        return ~(np.all(np.isfinite(x), axis=0)
+                 & np.all(np.abs(x[bounded]) <= DIVERGENCE_BOUND, axis=0))
+
+
+def _bounded(loop) -> np.ndarray:
+    return np.array([loop.plant.states.index(s) for s in loop.plant.bounded], dtype=int)
+
+
+def _result(loop, samples: np.ndarray, final_state: np.ndarray, steps: int) -> dict:
+    """The backend dict of :mod:`workbench.sim.simulation` from rows × N samples."""
+    nx, bounded = len(loop.plant.states), _bounded(loop)
+    # Sample j holds the state after step j − 1: the first bad one is where the reference
+    # loop stops (after step j − 1, keeping samples 0 … j − 1).
+    bad = np.flatnonzero(_bad(samples[:nx, 1:], bounded))
+    diverged_at = None
+    if bad.size:
+        steps = int(bad[0]) + 1
+        final_state = samples[:nx, steps]
+        diverged_at = steps * loop.settings.dt
+    elif _bad(final_state[:, None], bounded)[0]:
+        diverged_at = steps * loop.settings.dt
+    out = {name: np.ascontiguousarray(samples[i, :steps]) for i, name in enumerate(loop.rows)}
+    out.update(final_state=np.asarray(final_state, dtype=float), steps=steps,
+               diverged_at=diverged_at)
+    return out
+
+
+#: RK4 steps per casadi call (whole control periods). The virtual machine's working memory
+#: grows with the horizon of one ``mapaccum`` (~25 kB per step: a 100 s run in one call
+#: peaked at ~24 GB), so a run is a sequence of calls of about this many steps, the state
+#: carried from one to the next (~50 MB each; smaller chunks cost call overhead).
+CASADI_CHUNK_STEPS = 5000
+
+
+def prepare_casadi(loop):
+    """Backend ``casadi``: the horizon in chunks of one casadi Function call each.
+
+    A chunk of at most ``d`` periods receives the commands reaching the plant,
+    ``u_{k−d}``, all computed by earlier chunks (:meth:`DelayLine.arrivals`), and pushes
+    its own into the line.
+    """
+    settings = loop.settings
+    per = settings.steps_per_control
+    periods = -(-settings.steps // per)
+    d = loop.delay_steps
+    n = sizes(loop)
+    chunk = max(1, min(periods, CASADI_CHUNK_STEPS // per, d or periods))
+    # Built before the clock starts: the whole chunks and the last one.
+    simulators = {count: _simulator(loop, count) for count in {chunk, periods % chunk or chunk}}
+    bounded = _bounded(loop)
+
+    def run(road, reference):
+        padded = periods * per
+        roads = road.matrix  # 6 × N: q, q̇ at the start, midpoint and end of every step
+        samples = np.empty((n["rows"], padded))
+        line = DelayLine(d)
+        state = np.zeros(n["nx"] + n["nm"] + 1)
+        state[n["nx"]:n["nx"] + n["nm"]] = loop.law.initial
+        done = 0  # periods simulated
+        while done < periods:
+            count = min(chunk, periods - done)
+            first, last = done * per, (done + count) * per
+            block = roads[:, first:min(last, settings.steps)]
+            if block.shape[1] < last - first:  # a last, partial period: pad, then cut
+                block = np.hstack([block, np.zeros((6, last - first - block.shape[1]))])
+            applied = line.arrivals(count) if d else np.zeros(count)
+            states, full, u = simulators[count](state, reference[:, done:done + count],
+                                                block, applied[None, :])
+            samples[:, first:last] = np.asarray(full)
+            if d:
+                line.push(np.asarray(u).ravel())
+            state = np.asarray(states)[:, -1]
+            done += count
+            if (_bad(samples[:n["nx"], first:last], bounded).any()
+                    or _bad(state[:n["nx"], None], bounded)[0]):
+                break  # diverged: the rest would be non-finite work
+        filled = min(done * per, settings.steps)
+        if filled < settings.steps or padded == settings.steps:
+            final = state[:n["nx"]]  # the state after the last simulated step
+        else:  # the first padded sample holds the state after the last real step
+            final = samples[:n["nx"], settings.steps]
+        return _result(loop, samples[:, :filled], final, filled)
+    return run
+
+
+@lru_cache(maxsize=16)
+def _simulator(loop, periods):
+    return casadi_simulator(casadi_functions(loop), periods)
+
+
+def prepare_c(loop):
+    """Backend ``c``: generated C and the contract's loop, compiled, one ctypes call."""
+    from workbench.codegen.compiler import build_library
+
+    library = build_library(loop)
+    function = library.wb_simulate
+    settings = loop.settings
+    d = loop.delay_steps
+    per = settings.steps_per_control
+    n = sizes(loop)
+    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+    bounded = np.zeros(n["nx"], dtype=np.intc)
+    bounded[_bounded(loop)] = 1
+    memory0 = np.array([*loop.law.initial, 0.0])  # never empty: a valid pointer
+
+    def run(road, reference):
+        steps = settings.steps
+        roads = road.matrix  # 6 × N, contiguous rows: no copy
+        refs = np.ascontiguousarray(reference)  # 3 × periods (no copy: already so)
+        samples = np.empty((n["rows"], steps))  # a row per signal: views, no copies
+        ring = np.zeros(max(d, 1))
+        final = np.zeros(n["nx"])
+        done = function(steps, per, d, settings.control_period,
+                        memory0.ctypes.data_as(double_p), roads.ctypes.data_as(double_p),
+                        refs.ctypes.data_as(double_p), ring.ctypes.data_as(double_p),
+                        bounded.ctypes.data_as(int_p), samples.ctypes.data_as(double_p),
+                        final.ctypes.data_as(double_p))
+        out = {name: samples[i, :done] for i, name in enumerate(loop.rows)}
+        out.update(final_state=final, steps=int(done),
+                   diverged_at=None if done == steps and not _bad(final[:, None], _bounded(
+                       loop))[0] else done * settings.dt)
+        return out
+    return run

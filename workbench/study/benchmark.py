@@ -1,0 +1,277 @@
+"""Speed benchmarks: ``workbench bench``.
+
+The problem: the 5 s bump run of Table 3 (50,000 RK4 steps of 0.1 ms, the adaptive
+controller with compensation every step, τ = 10 ms). Measured, each the median of
+``repeat`` runs with start-up (code generation, compilation, lambdify) excluded:
+
+* the three backends of :func:`workbench.sim.simulation.simulate` (``wall_seconds``);
+* a hand-written C loop of the same simulation (``workbench/codegen/c/reference_loop.c``): the
+  yardstick for the generated code;
+* scipy's ``solve_ivp`` (RK45, rtol 1e-8) on the same problem: solve_ivp knows no delay or
+  sampled controller, so it integrates one control period at a time with the command held
+  (the delay line in Python) — measured on 0.5 s and scaled ×10 (stated in the output);
+* jitcdde, if installed (``pip install '.[bench]'``), on the same loop as a delay equation;
+* the embedded controller step (``wb_controller_step``) in ns per call, inside a C loop, in
+  double and float.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import statistics
+import string
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from workbench.codegen.compiler import find_compiler, load_shared, template
+from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.sim.simulation import RoadSamples, simulate
+
+__all__ = ["format_benchmark", "run_benchmark"]
+
+
+class _ReferenceParameters(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in (
+        "m_s", "m_u", "k_s", "delta_s", "k_u", "c_s", "c_u", "k1", "k2", "r", "theta_min",
+        "theta_max", "dt", "control_period")]
+
+
+def _handwritten(settings: SimulationSettings, repeat: int) -> tuple[float, float]:
+    """Median wall time of the hand-written C loop, and its RMS sprung acceleration."""
+    from workbench.sim.roads import Bump
+    library = load_shared(template("reference_loop.c"), "wb_reference",
+                          flags=("-O3", "-march=native", "-std=c99", "-fPIC", "-shared"))
+    function = library.wb_reference_simulate
+    function.restype = ctypes.c_int
+    v, g = Vehicle(), ControllerGains()
+    p = _ReferenceParameters(*(getattr(v, n) for n in ("m_s", "m_u", "k_s", "delta_s", "k_u",
+                                                       "c_s", "c_u")),
+                             *(getattr(g, n) for n in ("k1", "k2", "r", "theta_min",
+                                                       "theta_max")),
+                             settings.dt, settings.control_period)
+    roads = RoadSamples.from_road(Bump(), settings).matrix
+    n, d = settings.steps, delay_steps(settings)
+    double_p = ctypes.POINTER(ctypes.c_double)
+    walls, samples = [], None
+    for _ in range(repeat):
+        # Timed like the c backend's run: output arrays allocated inside.
+        start = time.perf_counter()
+        ring, samples, final = np.zeros(max(d, 1)), np.empty((11, n)), np.zeros(4)
+        function(ctypes.byref(p), n, settings.steps_per_control, d,
+                 ctypes.c_double(g.theta_hat0), roads.ctypes.data_as(double_p),
+                 ring.ctypes.data_as(double_p), samples.ctypes.data_as(double_p),
+                 final.ctypes.data_as(double_p))
+        walls.append(time.perf_counter() - start)
+    return statistics.median(walls), float(np.sqrt(np.mean(samples[9] ** 2)))
+
+
+def _solve_ivp(seconds: float = 0.5) -> tuple[float, float]:
+    """Wall time of solve_ivp on ``seconds`` of the same closed loop, one call per period."""
+    from scipy.integrate import solve_ivp
+
+    from workbench.closed_loop import ClosedLoop
+    from workbench.sim import lowering
+    from workbench.sim.delay_line import DelayLine
+    from workbench.sim.roads import Bump
+    settings = SimulationSettings(duration=seconds)
+    loop = ClosedLoop.build("adaptive", settings=settings)
+    rhs = lowering.plant_function(loop)
+    control = lowering.control_function(loop)  # -> [u, theta_hat_next, signals...]
+    bump, period = Bump(), settings.control_period
+    line, memory = DelayLine(loop.delay_steps), list(loop.law.initial)
+    nm = len(memory)
+    x = np.zeros(len(loop.plant.states))
+    start = time.perf_counter()
+    for k in range(settings.steps):
+        out = control(*x, 0.0, 0.0, 0.0, period * line.in_flight, line.oldest(), *memory)
+        applied = line.exchange(out[0])
+
+        def f(t, y, applied=applied):
+            q, qdot = bump.evaluate(np.array([t]))
+            return rhs(*y, applied, q[0], qdot[0])
+        x = solve_ivp(f, (k * period, (k + 1) * period), x, method="RK45", rtol=1e-8,
+                      atol=1e-12).y[:, -1]
+        memory = list(out[1:1 + nm])
+    return time.perf_counter() - start, seconds
+
+
+def _jitcdde(samples_every: int = 10) -> dict | None:
+    """jitcdde (if installed) on the same closed loop as a continuous-time delay equation.
+
+    States x, the compensation integral (İ = u(t) − u(t − τ)) and θ̂ (the projection never
+    acts on this run: θ̂ stays inside its bounds); the control law and the plant are the
+    model's sympy expressions, converted to symengine. The bump is given to jitcdde with
+    its ``conditional`` (its smooth switch): the one place a formula is restated here, for
+    a foreign tool. Adaptive Bogacki-Shampine, rtol 1e-8, output every
+    ``samples_every`` steps of 0.1 ms. Returns None if jitcdde is not installed.
+    """
+    try:
+        import symengine as se
+        from jitcdde import jitcdde, t, y
+        from jitcxde_common.symbolic import conditional
+    except ImportError:
+        return None
+    import sympy as sp
+
+    from workbench.closed_loop import ClosedLoop
+    from workbench.controllers import backstepping
+    from workbench.controllers.controller import I, x1r, x1r_ddot, x1r_dot
+    from workbench.models import quarter_car as model
+    from workbench.sim.lowering import exact_values
+    from workbench.sim.roads import Bump
+
+    g, settings = ControllerGains(), SimulationSettings()
+    tau = settings.tau
+    values = exact_values(ClosedLoop.build("adaptive", settings=settings).values)
+    exprs = backstepping.control_expressions(True, True, "estimate")
+    placeholders = [sp.Symbol(f"Y{i}") for i in range(6)]
+    signals = {**dict(zip(model.STATES, placeholders[:4], strict=True)),
+               I: placeholders[4], backstepping.theta_hat: placeholders[5],
+               x1r: 0, x1r_dot: 0, x1r_ddot: 0}
+
+    def lower(expr, delayed=False, extra=None):
+        e = sp.sympify(expr).xreplace(values).xreplace(signals)
+        converted = se.sympify(e)
+        mapping = {se.Symbol(f"Y{i}"): (y(i, t - tau) if delayed else y(i)) for i in range(6)}
+        mapping.update(extra or {})
+        return converted.subs(mapping)
+
+    bump = Bump()
+    omega = np.pi / bump.length
+
+    def inside(value):
+        return conditional(t, bump.start, 0, conditional(t, bump.start + bump.length, value, 0))
+    q = inside(bump.height * se.sin(omega * (t - bump.start)))
+    qdot = inside(bump.height * omega * se.cos(omega * (t - bump.start)))
+    arriving = conditional(t, tau, 0, lower(exprs.u, delayed=True))  # nothing before t = τ
+    road = {se.Symbol("Q"): q, se.Symbol("QD"): qdot, se.Symbol("UA"): arriving}
+    plant = [lower(sp.sympify(e).subs({model.q: sp.Symbol("Q"), model.qdot: sp.Symbol("QD"),
+                                       model.u_delayed: sp.Symbol("UA")}), extra=road)
+             for e in model.plant_rhs()]
+    rate = lower(backstepping.adaptive_rate_raw(exprs.e2, exprs.u))
+    f = [*plant, lower(exprs.u) - arriving, rate]
+    start = time.perf_counter()
+    dde = jitcdde(f, max_delay=tau, verbose=False)
+    dde.constant_past([0, 0, 0, 0, 0, g.theta_hat0])
+    dde.compile_C(simplify=False, do_cse=True, verbose=False)
+    compile_seconds = time.perf_counter() - start
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dde.set_integration_parameters(rtol=1e-8, atol=1e-10, max_step=1e-3)
+        dde.adjust_diff()
+    times = np.arange(1, settings.steps + 1)[samples_every - 1::samples_every] * settings.dt
+    start = time.perf_counter()
+    z_s = np.array([dde.integrate(time_)[0] for time_ in times])
+    seconds = time.perf_counter() - start
+    reference = simulate("adaptive", "bump", settings=settings)
+    ours = np.append(reference.z_s, reference.final_state[0])[samples_every::samples_every]
+    return {"seconds": seconds, "compile_seconds": compile_seconds,
+            "z_s_gap": float(np.max(np.abs(z_s - ours)) / np.max(np.abs(ours)))}
+
+
+def _controller_step_ns(calls: int = 10_000_000) -> dict[str, float]:
+    """ns per ``wb_controller_step`` call inside a C loop, double and float."""
+    from workbench.closed_loop import ClosedLoop
+    from workbench.codegen.package import write_package
+    out = {}
+    compiler = find_compiler()
+    with tempfile.TemporaryDirectory() as tmp:
+        package = write_package(Path(tmp) / "pkg", ClosedLoop.build("adaptive"))
+        bench = package / "bench.c"
+        bench.write_text(string.Template(template("bench_controller.c"))
+                         .substitute(CALLS=str(calls)))
+        for real in ("double", "float"):
+            exe = package / f"bench_{real}"
+            subprocess.run([compiler, "-O3", "-march=native", "-std=c99",
+                            f"-Dwb_ctrl_real={real}", "-o", str(exe), str(bench),
+                            str(package / "wb_controller.c"),
+                            str(package / "wb_control_gen.c"), "-lm"],
+                           check=True, capture_output=True)
+            text = subprocess.run([str(exe)], check=True, capture_output=True,
+                                  text=True).stdout
+            out[real] = float(text.split("ns_per_call=")[1].split()[0])
+    return out
+
+
+def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: float = 0.5,
+                  progress: bool = False) -> dict:
+    """Run every benchmark; returns the JSON document of ``workbench bench --json``."""
+    from tqdm import tqdm
+    settings = SimulationSettings()
+    stages = tqdm(total=6, desc="bench", disable=not progress, leave=False)
+    runs, rms = {}, {}
+    for backend, count in (("python", python_repeat), ("casadi", max(3, repeat // 4)),
+                           ("c", repeat)):
+        stages.set_postfix_str(backend)
+        results = [simulate("adaptive", "bump", settings=settings, backend=backend)
+                   for _ in range(count + 1)][1:]  # the first run may include warm-up
+        runs[backend] = statistics.median(r.wall_seconds for r in results)
+        rms[backend] = results[-1].metrics()["rms_sprung_acc"]
+        stages.update()
+    stages.set_postfix_str("hand-written C")
+    runs["handwritten_c"], rms["handwritten_c"] = _handwritten(settings, repeat)
+    stages.update()
+    stages.set_postfix_str("solve_ivp")
+    wall, seconds = _solve_ivp(solve_ivp_seconds)
+    runs["solve_ivp"] = wall * settings.duration / seconds
+    stages.update()
+    stages.set_postfix_str("jitcdde")
+    jit = _jitcdde()
+    if jit is not None:
+        runs["jitcdde"] = jit["seconds"]
+    stages.update()
+    stages.set_postfix_str("controller step")
+    step_ns = _controller_step_ns()
+    stages.update()
+    stages.close()
+    return {
+        "problem": "adaptive controller with compensation, bump (Eq. 20), 5 s, dt 1e-4 s, "
+                   "tau 0.01 s: 50,000 RK4 steps",
+        "seconds_per_run": runs,
+        "rms_sprung_acc": rms,
+        "speedup_vs_python": {k: runs["python"] / v for k, v in runs.items()},
+        "c_over_handwritten": runs["c"] / runs["handwritten_c"],
+        "controller_step_ns": step_ns,
+        "notes": {
+            "solve_ivp": f"RK45 rtol 1e-8, one solve_ivp call per 0.1 ms control period "
+                         f"(it knows no delay); measured on {solve_ivp_seconds:g} s, "
+                         f"scaled to 5 s",
+            "repeat": f"median of {repeat} runs (python {python_repeat}), start-up excluded",
+            "jitcdde": ("not installed (pip install '.[bench]')" if jit is None else
+                        f"continuous-time delay equation (no zero-order hold), adaptive "
+                        f"Bogacki-Shampine rtol 1e-8, one run (compiled in "
+                        f"{jit['compile_seconds']:.1f} s, excluded); its z_s differs from "
+                        f"the contract's by {100 * jit['z_s_gap']:.1f} % of max |z_s|"),
+        },
+    }
+
+
+def format_benchmark(doc: dict) -> str:
+    """The benchmark as a Markdown table."""
+    runs = doc["seconds_per_run"]
+    labels = {"python": "python backend (reference loop)",
+              "casadi": "casadi backend (virtual machine, chunked calls)",
+              "c": "c backend (generated C, one call)",
+              "handwritten_c": "hand-written C loop (yardstick)",
+              "solve_ivp": "scipy solve_ivp (see note)",
+              "jitcdde": "jitcdde 1.8 (see note)"}
+    lines = [f"Problem: {doc['problem']}.", "",
+             "| implementation | ms per 5 s run | ns per step | speed-up vs python |",
+             "|---|---:|---:|---:|"]
+    for key, label in labels.items():
+        if key not in runs:
+            continue
+        lines.append(f"| {label} | {1e3 * runs[key]:.3f} | {1e9 * runs[key] / 50_000:.0f} | "
+                     f"{doc['speedup_vs_python'][key]:.1f}× |")
+    step = doc["controller_step_ns"]
+    lines += ["", f"c backend / hand-written C: {doc['c_over_handwritten']:.2f}×. "
+              f"Controller step (wb_controller_step) in a C loop: {step['double']:.1f} ns "
+              f"(double), {step['float']:.1f} ns (float).", "",
+              f"Notes: solve_ivp: {doc['notes']['solve_ivp']}; jitcdde: "
+              f"{doc['notes']['jitcdde']}; {doc['notes']['repeat']}."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,181 @@
+"""Table 3 of the paper recomputed: RMS sprung acceleration, three cases, two roads.
+
+The workbench's values are simulated (:func:`workbench.sim.simulation.simulate`); the paper's
+(:data:`workbench.study.paper.TABLE3`) appear only as the reference they are compared with.
+Reductions against passive are computed as the paper states them,
+``100·(passive − controlled)/passive``, and the paper's claimed ordering
+(with compensation < without < passive) is checked per road and reported as a finding.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass, field
+
+from workbench.controllers.registry import CONTROLLERS
+from workbench.core.json_output import dumps
+from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.sim.roads import DEFAULT_ISO_DURATION, Bump, IsoRoad, Road
+from workbench.sim.simulation import SimulationResult, simulate
+from workbench.study.paper import TABLE3, TABLE3_REDUCTIONS_PERCENT
+
+__all__ = ["ROAD_LABELS", "Table3", "Table3Cell", "compute_table3", "table3_scenarios"]
+
+#: Table 3's road columns, by road name.
+ROAD_LABELS = {"bump": "Bump road", "iso-c": "C level road"}
+
+
+def table3_scenarios(iso_duration: float = DEFAULT_ISO_DURATION, bump_duration: float = 5.0,
+                     ) -> dict[str, tuple[Road, SimulationSettings]]:
+    """The two roads of Table 3 with their settings (bump 5 s; C road at the default
+    speed and seed for :data:`workbench.sim.roads.DEFAULT_ISO_DURATION`)."""
+    return {"bump": (Bump(), SimulationSettings(duration=bump_duration)),
+            "iso-c": (IsoRoad("C"), SimulationSettings(duration=iso_duration))}
+
+
+@dataclass(frozen=True)
+class Table3Cell:
+    """One cell: a road and a controller, the paper's value and the workbench's."""
+
+    road: str
+    controller: str
+    paper: float
+    workbench: float | None
+
+    @property
+    def gap_percent(self) -> float | None:
+        """``100·(workbench − paper)/paper``; None if the run diverged."""
+        if self.workbench is None:
+            return None
+        return 100.0 * (self.workbench - self.paper) / self.paper
+
+
+@dataclass
+class Table3:
+    """The recomputed table, the reductions, the ordering findings and the runs."""
+
+    cells: list[Table3Cell]
+    results: dict[tuple[str, str], SimulationResult] = field(repr=False)
+
+    def cell(self, road: str, controller: str) -> Table3Cell:
+        return next(c for c in self.cells if c.road == road and c.controller == controller)
+
+    def reductions(self) -> list[dict]:
+        """Reduction against passive [%] of each controller, paper and workbench."""
+        rows = []
+        for road in ROAD_LABELS:
+            passive = self.cell(road, "passive").workbench
+            for controller in ("adaptive", "adaptive-nocomp"):
+                value = self.cell(road, controller).workbench
+                ours = (None if not passive or value is None  # diverged, or no motion
+                        else 100.0 * (passive - value) / passive)
+                rows.append({"road": road, "controller": controller,
+                             "paper_percent": TABLE3_REDUCTIONS_PERCENT[road][controller],
+                             "workbench_percent": ours})
+        return rows
+
+    def findings(self) -> list[str]:
+        """The paper's ordering claim per road, checked on the workbench's values."""
+        out = []
+        for road, label in ROAD_LABELS.items():
+            a, b, p = (self.cell(road, c).workbench
+                       for c in ("adaptive", "adaptive-nocomp", "passive"))
+            if None in (a, b, p):
+                out.append(f"{label}: a run diverged; the ordering cannot be checked.")
+            elif a < b < p:
+                out.append(f"{label}: the paper's ordering holds (with compensation "
+                           f"{a:.4f} < without {b:.4f} < passive {p:.4f} m/s²).")
+            else:
+                broken = []
+                if not a < b:
+                    broken.append(f"with compensation ({a:.4f}) is not below without ({b:.4f})")
+                if not b < p:
+                    broken.append(f"without compensation ({b:.4f}) is not below passive "
+                                  f"({p:.4f})")
+                if not a < p:
+                    broken.append(f"with compensation ({a:.4f}) is not below passive ({p:.4f})")
+                out.append(f"{label}: the paper's ordering does NOT hold: "
+                           + "; ".join(broken) + " m/s².")
+        return out
+
+    # --- output formats -------------------------------------------------------------------
+
+    def as_dict(self) -> dict:
+        return {
+            "cells": [{"road": c.road, "controller": c.controller, "paper": c.paper,
+                       "workbench": c.workbench, "gap_percent": c.gap_percent}
+                      for c in self.cells],
+            "reductions": self.reductions(),
+            "findings": self.findings(),
+            "scenarios": {road: {"road": res.road.as_dict(),
+                                 "parameters": res.parameters()}
+                          for (road, c), res in self.results.items() if c == "passive"},
+        }
+
+    def to_json(self) -> str:
+        return dumps(self.as_dict(), indent=2)
+
+    def to_csv(self) -> str:
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(["road", "controller", "paper_rms_sprung_acc",
+                         "workbench_rms_sprung_acc", "gap_percent"])
+        for c in self.cells:
+            writer.writerow([c.road, c.controller, c.paper,
+                             "" if c.workbench is None else f"{c.workbench:.6g}",
+                             "" if c.gap_percent is None else f"{c.gap_percent:.3f}"])
+        return buffer.getvalue()
+
+    def to_markdown(self) -> str:
+        def num(value, fmt, missing="diverged"):
+            return missing if value is None else format(value, fmt)
+
+        lines = ["RMS sprung-mass acceleration [m/s²]: the paper's Table 3 (reference) "
+                 "beside the workbench's.", "",
+                 "| Controller | Road | Paper | Workbench | Gap |",
+                 "|---|---|---:|---:|---:|"]
+        for c in self.cells:
+            lines.append(f"| {CONTROLLERS[c.controller].label} | {ROAD_LABELS[c.road]} | "
+                         f"{c.paper:.4f} | {num(c.workbench, '.4f')} | "
+                         f"{num(c.gap_percent, '+.1f')} % |")
+        lines += ["", "Reduction against passive, 100·(passive − controlled)/passive:", "",
+                  "| Controller | Road | Paper | Workbench |", "|---|---|---:|---:|"]
+        for row in self.reductions():
+            lines.append(f"| {CONTROLLERS[row['controller']].label} | "
+                         f"{ROAD_LABELS[row['road']]} | {row['paper_percent']:.2f} % | "
+                         f"{num(row['workbench_percent'], '.2f', 'n/a')} % |")
+        lines += ["", "Findings:", ""] + [f"- {f}" for f in self.findings()]
+        return "\n".join(lines) + "\n"
+
+
+def compute_table3(vehicle: Vehicle | None = None, gains: ControllerGains | None = None,
+                   backend: str = "python", iso_duration: float = DEFAULT_ISO_DURATION,
+                   bump_duration: float = 5.0, progress: bool = False) -> Table3:
+    """Run the six simulations of Table 3 and compare them with the paper.
+
+    Parameters
+    ----------
+    vehicle, gains
+        Parameters (defaults: :mod:`workbench.core.params`).
+    backend : str
+        Simulation backend.
+    iso_duration, bump_duration : float
+        Durations [s] of the C-road and bump runs (Table 3: defaults).
+    progress : bool
+        Show a progress bar on stderr.
+    """
+    scenarios = table3_scenarios(iso_duration, bump_duration)
+    jobs = [(road, c) for road in scenarios for c in ("passive", "adaptive", "adaptive-nocomp")]
+    iterator = jobs
+    if progress:
+        from tqdm import tqdm
+        iterator = tqdm(jobs, desc="Table 3", unit="run", leave=False)
+    results, cells = {}, []
+    for road_name, controller in iterator:
+        road, settings = scenarios[road_name]
+        result = simulate(controller, road, vehicle, gains, settings, backend=backend)
+        results[(road_name, controller)] = result
+        cells.append(Table3Cell(road_name, controller, TABLE3[road_name][controller],
+                                result.metrics()["rms_sprung_acc"]))
+    return Table3(cells, results)
