@@ -269,7 +269,6 @@ def test_predictor_memory_is_the_sum_and_the_prediction_is_exact(plant_name, con
     settings = SimulationSettings(dt=control_period, tau=tau)
     d = round(tau / control_period)
     law = LQR_PREDICTOR.law(plant, settings=settings)
-    assert not law.frozen_memory
     command, update = law_functions(law, plant)
     a, b, _, _ = typed(vehicle())
     a_d, b_d = zoh(a, b, control_period)
@@ -371,36 +370,36 @@ def _envelopes(result, early=(3.0, 6.0), late_length=3.0):
 @pytest.mark.parametrize("controller", ["skyhook", "lqr"])
 def test_delay_margin_is_confirmed_by_simulation(controller):
     """τ* from the exact margin computation; the simulated loop (bump, the nonlinear car,
-    sampled law with T_c = 0.1 ms) decays with τ 5 % below it and grows with τ 5 % above
+    sampled law with T_c = 0.1 ms) decays with τ 2 % below it and grows with τ 2 % above
     (τ a whole number of control periods on both sides)."""
     from workbench.closed_loop import ClosedLoop
     from workbench.lti.margins import margin_summary
     from workbench.sim.roads import Bump
     from workbench.sim.simulation import simulate
 
-    # 20 s: ≈ 14 s between the two windows; at ±5 % the rightmost roots move by
-    # ≈ ±0.7 /s (skyhook) and ±0.25 /s (lqr) at the defaults: e^3.5 at the least.
-    base = SimulationSettings(dt=1e-4, duration=20.0)
+    # 30 s: ≈ 24 s between the two windows; at ±2 % the rightmost roots move by
+    # ≈ ±0.28 /s (skyhook) and ±0.1 /s (lqr) at the defaults: e^2.4 at the least.
+    base = SimulationSettings(dt=1e-4, duration=30.0)
     margin = margin_summary(ClosedLoop.build(controller, settings=base))
     tau_star = margin["delay_margin"]
     assert margin["stable_without_delay"] and tau_star is not None
     assert tau_star > 0.01  # the paper's delay is inside the margin
     period = base.control_period
-    below = math.floor(0.95 * tau_star / period) * period
-    above = math.ceil(1.05 * tau_star / period) * period
+    below = math.floor(0.98 * tau_star / period) * period
+    above = math.ceil(1.02 * tau_star / period) * period
 
     runs = {}
     for name, tau in (("below", below), ("above", above)):
         loop = ClosedLoop.build(controller, settings=base.replace(tau=tau))
-        runs[name] = simulate(loop, Bump(), backend="python")
+        runs[name] = simulate(loop, Bump(), backend="c")
     stable = runs["below"]
     assert not stable.diverged
     early, late = _envelopes(stable)
-    assert late < early / 3.0  # decaying
+    assert late < early / 2.0  # decaying
     unstable = runs["above"]
     if not unstable.diverged:
         early, late = _envelopes(unstable)
-        assert late > 3.0 * early  # growing
+        assert late > 2.0 * early  # growing
 
 
 # --- the defaults: the criterion re-checked at them --------------------------------------

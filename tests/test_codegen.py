@@ -15,7 +15,6 @@ from workbench.codegen.compiler import (
     CompilerNotFoundError,
     build_library,
     find_compiler,
-    verify_generated_c,
 )
 from workbench.codegen.package import (
     MAX_PACKAGE_DELAY_STEPS,
@@ -25,6 +24,7 @@ from workbench.codegen.package import (
     run_demo,
     write_package,
 )
+from workbench.codegen.verification import verify_generated_c
 from workbench.controllers.controller import Controller, Law
 from workbench.core.params import ControllerGains, SimulationSettings
 from workbench.sim.delay_line import DelayLine
@@ -59,15 +59,16 @@ def test_generated_c_matches_sympy_at_random_points(controller, plant):
     assert max(worst.values()) < 1e-12, worst
 
 
-def test_verify_generated_c_defaults_to_the_adaptive_law_and_can_fail(monkeypatch):
-    worst = verify_generated_c(points=50)
+def test_verify_generated_c_can_fail(monkeypatch):
+    loop = ClosedLoop.build("adaptive", params=ControllerGains(r=1e-3))
+    worst = verify_generated_c(loop, points=50)
     assert max(worst.values()) < 1e-12, worst
     # A wrong reference shows: the law's command off by one part in a million.
     from workbench.sim import lowering
     real = lowering.law_expressions
     monkeypatch.setattr(lowering, "law_expressions",
                         lambda loop: [real(loop)[0] * (1 + sp.Float(1e-6)), *real(loop)[1:]])
-    assert verify_generated_c(points=20)["wb_control"] > 1e-7
+    assert verify_generated_c(loop, points=20)["wb_control"] > 1e-7
 
 
 def test_compiled_library_is_cached(monkeypatch):

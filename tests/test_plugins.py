@@ -252,3 +252,212 @@ def test_reference_runs_unchanged_since_controllers_became_plugins():
                                    atol=1e-15)
         assert math.isclose(float(result.theta_hat[-1]), recorded["theta_hat_end"],
                             rel_tol=1e-12)
+
+
+# --- nothing downstream of the controllers asks which controller it runs ---------------------
+
+MACHINERY = ["closed_loop.py", "models", "sim", "lti", "codegen"]
+
+
+def _code_strings(path: Path) -> list[tuple[int, str]]:
+    """String constants of a module that are not docstrings, with their line."""
+    import ast
+    tree = ast.parse(path.read_text())
+    docstrings = {id(node.body[0].value) for node in ast.walk(tree)
+                  if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef)
+                  and node.body and isinstance(node.body[0], ast.Expr)
+                  and isinstance(node.body[0].value, ast.Constant)}
+    return [(node.lineno, node.value) for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str)
+            and id(node) not in docstrings]
+
+
+def test_no_machinery_module_names_a_controller():
+    root = Path(__file__).resolve().parents[1] / "workbench"
+    names = set(CONTROLLERS)
+    found = []
+    for entry in MACHINERY:
+        for path in ([root / entry] if entry.endswith(".py") else (root / entry).rglob("*.py")):
+            found += [f"{path.relative_to(root)}:{line}: {text!r}"
+                      for line, text in _code_strings(path) if text in names
+                      # the margin's reason for a law with no feedback, not a name
+                      and not (path.name == "margins.py" and text == "passive")]
+    assert found == []
+
+
+# --- the command line, for every controller -------------------------------------------------
+
+def _json(capsys, argv):
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("controller", ["skyhook", "lqr", "lqr-predictor"])
+def test_simulate_json_agrees_across_backends_and_reports_parameters(controller, capsys):
+    docs = {b: _json(capsys, ["simulate", "--controller", controller, "--duration", "1.6",
+                              "--backend", b, "--json"]) for b in ("python", "casadi", "c")}
+    reference = docs["python"]["metrics"]
+    for doc in docs.values():
+        assert doc["controller"] == controller and doc["plant"] == "quarter-car"
+        for key, value in reference.items():
+            if value is not None:
+                assert doc["metrics"][key] == pytest.approx(value, rel=1e-9), key
+    parameters = docs["python"]["parameters"]
+    declared = get_controller(controller).parameter_names()
+    assert set(declared) <= set(parameters) and "k1" not in parameters
+    if controller.startswith("lqr"):
+        assert len(parameters["gain"]) == 4 and all(isinstance(g, float)
+                                                     for g in parameters["gain"])
+
+
+def test_actuator_plant_from_the_command_line(capsys):
+    docs = [_json(capsys, ["simulate", "--controller", "skyhook", "--plant",
+                           "quarter-car-actuator", "--omega-a", "60", "--duration", "1.6",
+                           "--backend", b, "--json"]) for b in ("python", "casadi", "c")]
+    for doc in docs:
+        assert doc["plant"] == "quarter-car-actuator" and doc["parameters"]["omega_a"] == 60
+        assert doc["metrics"]["rms_sprung_acc"] == pytest.approx(
+            docs[0]["metrics"]["rms_sprung_acc"], rel=1e-9)
+    assert main(["simulate", "--controller", "skyhook", "--omega-a", "60"]) == 2
+    assert "--omega-a: not a parameter" in capsys.readouterr().err
+
+
+def test_margin_and_freq_for_any_supported_controller(capsys):
+    from workbench.lti.margins import margin_summary
+    for controller in ("skyhook", "lqr"):
+        doc = _json(capsys, ["margin", "--controller", controller, "--json"])
+        expected = margin_summary(ClosedLoop.build(controller))
+        assert doc["margins"][controller]["delay_margin"] == expected["delay_margin"]
+        assert 0.01 < expected["delay_margin"] < 1.0
+    assert main(["margin", "--controller", "lqr-predictor"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: controller lqr-predictor") and "\n" not in err
+    doc = _json(capsys, ["freq", "--controller", "lqr", "--points", "20", "--json"])
+    assert set(doc["exact"]) == set(PLANTS["quarter-car"].outputs)
+    assert len(doc["exact"]["sprung_acc"]) == 20 and doc["parameters"]["gain"]
+
+
+@pytest.mark.slow
+def test_compare_command(tmp_path, capsys):
+    figure = tmp_path / "compare.png"
+    doc = _json(capsys, ["compare", "--controller", f"passive,skyhook,{EXAMPLE}:groundhook",
+                         "--out", str(figure), "--json"])
+    assert [c["controller"] for c in doc["controllers"]] == [
+        "passive", "skyhook", f"{EXAMPLE}:groundhook"]
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = {c["controller"]: c for c in doc["controllers"]}
+    bump = simulate("skyhook", "bump").metrics()
+    assert rows["skyhook"]["roads"]["bump"]["metrics"]["rms_sprung_acc"] == pytest.approx(
+        bump["rms_sprung_acc"], rel=1e-9)
+    assert rows["passive"]["delay_margin"]["reason"] == "passive"
+    assert rows["skyhook"]["delay_margin"]["method"].startswith("exact")
+
+
+# --- hostile plug-ins: every mistake is one error line, nothing silently wrong --------------
+
+HEADER = '''
+from dataclasses import dataclass
+from typing import ClassVar
+import sympy as sp
+from workbench.controllers.controller import I, T_c, Controller, Law, u
+from workbench.core.params import Interval, Parameters
+'''
+
+
+def _write(tmp_path, body: str, name: str = "hostile.py") -> Path:
+    path = tmp_path / name
+    path.write_text(HEADER + textwrap.dedent(body))
+    return path
+
+
+HOSTILE = {
+    "build raises": ('''
+        def build(plant, plant_params, params, settings):
+            raise RuntimeError("my bug")
+        c = Controller("c", "C", build)
+        ''', "controller c: building its law raised RuntimeError: my bug"),
+    "field without a range": ('''
+        @dataclass(frozen=True)
+        class P(Parameters):
+            gain: float = 1.0
+        c = Controller("c", "C", lambda *a: Law(command=0), P)
+        ''', "P.gain declares no range"),
+    "parameter named like an option": ('''
+        @dataclass(frozen=True)
+        class P(Parameters):
+            road: float = 1.0
+            ranges: ClassVar[dict] = {"road": Interval(0.0, 2.0, "")}
+        c = Controller("c", "C", lambda *a: Law(command=0), P)
+        ''', "parameter 'road' clashes with the command's option --road"),
+    "parameter named like the plant's": ('''
+        @dataclass(frozen=True)
+        class P(Parameters):
+            m_s: float = 1.0
+            ranges: ClassVar[dict] = {"m_s": Interval(0.0, 2.0, "kg")}
+        c = Controller("c", "C", lambda *a: Law(command=0), P)
+        ''', "parameter 'm_s' of the controller clashes with the plant's"),
+    "exit in the file": ('''
+        raise SystemExit(3)
+        ''', "running it raised SystemExit: 3"),
+    "nan constant": ('''
+        def build(plant, plant_params, params, settings):
+            return Law(command=sp.nan * plant.states[1])
+        c = Controller("c", "C", build)
+        ''', "its command has a non-finite constant"),
+    "nan value": ('''
+        k = sp.Symbol("k", real=True)
+        def build(plant, plant_params, params, settings):
+            return Law(command=-k * plant.states[1], values={k: float("nan")})
+        c = Controller("c", "C", build)
+        ''', "numbers must be finite (got k = nan)"),
+    "memory named like an input": ('''
+        def build(plant, plant_params, params, settings):
+            z = plant.states[0]
+            return Law(command=-1000 * z, memory=(z,), initial=(0.0,), update=(z,))
+        c = Controller("c", "C", build)
+        ''', "memory symbols z_s are also inputs"),
+    "symbol without assumptions": ('''
+        def build(plant, plant_params, params, settings):
+            return Law(command=-1000 * sp.Symbol("zdot_s"))
+        c = Controller("c", "C", build)
+        ''', "a symbol of that name exists with other assumptions"),
+}
+
+
+@pytest.mark.parametrize("case", HOSTILE)
+def test_hostile_plugin_is_one_error_line(case, tmp_path, capsys):
+    body, words = HOSTILE[case]
+    path = _write(tmp_path, body)
+    status = main(["simulate", "--controller", f"{path}:c", "--duration", "0.01"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.startswith("error: ") and "\n" not in err, err
+    assert words in err, err
+
+
+def test_a_filtered_law_is_not_linearised_as_if_its_memory_were_frozen(tmp_path, capsys):
+    # u = −c·v_f with v_f a low-pass filter of ż_s: the memory moves, the loop is not
+    # skyhook's; the linearisation refuses it instead of freezing v_f at 0 (u ≡ 0).
+    path = _write(tmp_path, '''
+        def build(plant, plant_params, params, settings):
+            vf = sp.Symbol("vf", real=True)
+            v = plant.states[1]
+            return Law(command=-15000.0 * vf, memory=(vf,), initial=(0.0,),
+                       update=(vf + T_c * 50.0 * (v - vf),))
+        c = Controller("c", "C", build)
+        ''')
+    assert main(["margin", "--controller", f"{path}:c"]) == 2
+    assert "is a dynamic state of the loop" in capsys.readouterr().err
+    from workbench.study.compare import compare
+    comparison = compare([f"{path}:c"], short=True)
+    assert comparison.margins[f"{path}:c"]["method"].startswith("simulated")
+
+
+def test_plot_of_any_controller(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from workbench.study.figures import plot_result
+    for controller in ("skyhook", "lqr-predictor"):
+        fig = plot_result(simulate(controller, "bump", settings=SimulationSettings(
+            duration=1.2)))
+        assert len(fig.axes) == 4 and fig.axes[1].lines
+        plt.close(fig)

@@ -170,7 +170,8 @@ def test_bad_arguments():
 
 def test_result_plot():
     result = simulate("adaptive", "bump", settings=SimulationSettings(duration=1.5))
-    fig = result.plot()
+    from workbench.study.figures import plot_result
+    fig = plot_result(result)
     assert len(fig.axes) == 4
 
 

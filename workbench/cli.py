@@ -69,6 +69,9 @@ def _add_parameter_options(parser: argparse.ArgumentParser, extra_controllers=()
         default = next(f.default for f in fields(cls) if f.name == name)
         where = ", ".join(dict.fromkeys(users.get(name, [])))
         flag = f"--{name.replace('_', '-')}"
+        if flag in parser._option_string_actions:  # a plug-in's parameter named like an option
+            raise ValueError(f"controller {where}: parameter {name!r} clashes with the "
+                             f"command's option {flag}: name it apart")
         if name in cls.choices:
             group.add_argument(flag, dest=name, choices=cls.choices[name],
                                help=f"[{where}] (default {default})".replace("%", "%%"))
@@ -109,10 +112,11 @@ def _plugins_named(argv) -> list:
     found = []
     for i, arg in enumerate(argv):
         value = None
-        if arg == "--controller" and i + 1 < len(argv):
-            value = argv[i + 1]
-        elif arg.startswith("--controller="):
-            value = arg.split("=", 1)[1]
+        # --controller or an unambiguous prefix of it (argparse accepts those too;
+        # "--control" could also be --control-period)
+        option, _, inline = arg.partition("=")
+        if len(option) > len("--control") and "--controller".startswith(option):
+            value = inline if "=" in arg else (argv[i + 1] if i + 1 < len(argv) else None)
         if value:
             for name in value.split(","):
                 if ".py:" in name:
@@ -464,9 +468,32 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_baselines(args) -> int:
+    from workbench.study.baselines import CRITERION, baseline_study
+    from workbench.study.compare import default_backend
+    backend = args.backend or default_backend()
+    print(f"searching the baselines' defaults ({CRITERION}); about 80 simulations with the "
+          f"{backend} backend", file=sys.stderr)
+    doc = baseline_study(backend=backend)
+    if args.json:
+        print(dumps(doc, indent=2))
+        return 0
+    print(f"Criterion: {doc['criterion']}.")
+    for name in ("skyhook", "lqr"):
+        found = doc[name]
+        print(f"  {name}: {found['parameter']} = {found['value']:g} (optimum before rounding "
+              f"{found['optimum']:.6g}; comfort monotone: {found['comfort_monotone']}, "
+              f"travel binding: {found['travel_binding']})")
+    for c, m in doc["margins"].items():
+        print(f"  delay margin {c}: {m['delay_margin']:.4g} s")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from workbench.study.benchmark import format_benchmark, run_benchmark
-    doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty())
+    loop = _loop(args)
+    doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty(),
+                        loop=loop)
     print(dumps(doc, indent=2) if args.json else format_benchmark(doc), end="")
     if args.json:
         print()
@@ -583,11 +610,20 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=_cmd_compare)
 
+    p = sub.add_parser("baselines", help="search the baselines' defaults again by their "
+                       "criterion (minutes; the defaults in the code came from this)")
+    p.add_argument("--backend", default=None, choices=["python", "casadi", "c"],
+                   help="simulation backend (default c if a C compiler is installed)")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.set_defaults(func=_cmd_baselines)
+
     p = sub.add_parser("bench", help="speed of the backends, a hand-written C loop, "
                        "solve_ivp and the embedded controller step")
     p.add_argument("--repeat", type=_repeat, default=20,
                    help="runs per compiled backend (median; python: 5)")
+    _add_controller_options(p)
     p.add_argument("--json", action="store_true", help="JSON on stdout")
+    _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("reproduce", help="run every study and write the report")

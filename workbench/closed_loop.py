@@ -68,7 +68,21 @@ class ClosedLoop:
             raise ValueError(f"plant {self.plant.name}: parameters must be a "
                              f"{self.plant.parameters.__name__} "
                              f"(got {type(self.plant_params).__name__})")
+        groups = {"plant": self.plant_params.as_dict(), "settings": self.settings.as_dict(),
+                  "controller": self.params.as_dict(), "road": {"speed": 0, "seed": 0}}
+        seen: dict[str, str] = {}
+        for group, names in groups.items():
+            for name in names:
+                if name in seen:
+                    raise ValueError(f"controller {self.controller.name}: parameter {name!r} "
+                                     f"of the {group} clashes with the {seen[name]}'s: name "
+                                     "it apart (one flag, one JSON key per number)")
+                seen[name] = group
         law = self.controller.law(self.plant, self.plant_params, self.params, self.settings)
+        clash = sorted(set(law.reported) & set(seen))
+        if clash:
+            raise ValueError(f"controller {self.controller.name}: reported numbers "
+                             f"{', '.join(clash)} clash with parameters of the loop")
         object.__setattr__(self, "law", law)
         names = self.rows
         duplicates = sorted({n for n in names if names.count(n) > 1})
@@ -78,16 +92,15 @@ class ClosedLoop:
                              "outputs or u/u_applied")
 
     @classmethod
-    def build(cls, controller: str | Controller = "adaptive",
-              plant: str | Plant = "quarter-car", plant_params: Parameters | None = None,
-              params: Parameters | None = None,
+    def build(cls, controller: str | Controller, plant: str | Plant = "quarter-car",
+              plant_params: Parameters | None = None, params: Parameters | None = None,
               settings: SimulationSettings | None = None) -> ClosedLoop:
         """A loop from names (or objects), defaults for everything not given."""
         plant = get_plant(plant)
         controller = get_controller(controller)
         return cls(plant, controller,
                    plant_params if plant_params is not None else plant.parameters(),
-                   params if params is not None else controller.parameters(),
+                   params if params is not None else controller.default_parameters(),
                    settings if settings is not None else SimulationSettings())
 
     def replace(self, **changes) -> ClosedLoop:

@@ -28,6 +28,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 
@@ -74,10 +75,6 @@ class Law:
         Numbers of the law's own parameter symbols (substituted by every backend).
     reported : Mapping[str, object]
         Numbers computed when the law was built (e.g. an LQR gain), for the JSON.
-    frozen_memory : bool
-        The linearisation at rest may freeze the memory at ``initial`` (a slowly adapted
-        parameter estimate); ``False`` when the memory is a dynamic state of the loop (a
-        predictor), which the linearisation then refuses.
     warnings : tuple of str
         What makes this law doubtful on this plant (an assumption it is built on that
         the plant's numbers violate), one sentence each; every run repeats them.
@@ -90,7 +87,6 @@ class Law:
     signals: Mapping[str, sp.Expr] = field(default_factory=dict)
     values: Mapping[sp.Symbol, float] = field(default_factory=dict)
     reported: Mapping[str, object] = field(default_factory=dict)
-    frozen_memory: bool = True
     warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -105,6 +101,15 @@ class Law:
                              f"initial values and {len(self.update)} updates must agree")
         if u in self.command.free_symbols:
             raise ValueError("law: the command cannot depend on itself (the symbol u)")
+        bad = [f"{s} = {v!r}" for s, v in self.values.items() if not math.isfinite(float(v))]
+        bad += [f"initial {s} = {v!r}" for s, v in zip(self.memory, self.initial, strict=True)
+                if not math.isfinite(v)]
+        if bad:
+            raise ValueError(f"law: numbers must be finite (got {', '.join(bad)})")
+        for what, exprs in (("command", [self.command]), ("update", self.update),
+                            ("signals", list(self.signals.values()))):
+            if any(e.has(sp.nan, sp.zoo, sp.oo, -sp.oo) for e in exprs):
+                raise ValueError(f"law: its {what} has a non-finite constant (nan or oo)")
 
     @property
     def is_passive(self) -> bool:
@@ -122,17 +127,32 @@ class Law:
         Besides its inputs a law may use its own parameter symbols and the plant's (the
         nominal numbers a model-based law is designed with, e.g. the spring of Eq. 12).
         """
+        inputs = {*plant.states, *REFERENCE, I, plant.actuator}
+        parameters = {T_c, u, *self.values, *plant.values(plant_params)}
+        memory = list(self.memory)
+        if not all(isinstance(m, sp.Symbol) for m in memory) or len(set(memory)) < len(memory):
+            raise ValueError(f"controller {name}: its memory must be distinct sympy Symbols "
+                             f"(got {memory})")
+        clash = sorted(str(m) for m in memory if m in inputs | parameters)
+        if clash:
+            raise ValueError(f"controller {name}: its memory symbols {', '.join(clash)} are "
+                             "also inputs or parameters of the loop: name them apart")
         allowed = {*self.readable(plant), T_c, *self.values, *plant.values(plant_params)}
+        known = {str(s): s for s in allowed}
         for what, exprs in (("command", [self.command]), ("update", self.update),
                             ("signals", list(self.signals.values()))):
             extra = set().union(*(e.free_symbols for e in exprs)) - allowed
             if what != "command":
                 extra -= {u}
             if extra:
+                twins = sorted(str(s) for s in extra if str(s) in known)
+                hint = (f" ({', '.join(twins)}: a symbol of that name exists with other "
+                        "assumptions — use the plant's own symbol, or sympy.Symbol(name, "
+                        "real=True))" if twins else "")
                 raise ValueError(f"controller {name}: its {what} reads "
                                  f"{', '.join(sorted(map(str, extra)))}, which is neither "
                                  "a readable signal of the plant nor a parameter with a "
-                                 "value")
+                                 f"value{hint}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,17 +188,36 @@ class Controller:
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(f.name for f in fields(self.parameters))
 
+    def default_parameters(self) -> Parameters:
+        """Its parameters at their defaults (``ValueError`` if the dataclass is unusable:
+        a field without a default or a range)."""
+        try:
+            return self.parameters()
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"controller {self.name}: its parameters "
+                             f"{self.parameters.__name__} cannot be built with their "
+                             f"defaults ({exc})") from exc
+
     def law(self, plant, plant_params: Parameters | None = None,
             params: Parameters | None = None,
             settings: SimulationSettings | None = None) -> Law:
         """The law on ``plant`` (defaults for everything not given), checked."""
         plant_params = plant_params if plant_params is not None else plant.parameters()
-        params = params if params is not None else self.parameters()
+        params = params if params is not None else self.default_parameters()
         settings = settings if settings is not None else SimulationSettings()
         if not isinstance(params, self.parameters):
             raise ValueError(f"controller {self.name}: parameters must be a "
                              f"{self.parameters.__name__} (got {type(params).__name__})")
-        law = self.build(plant, plant_params, params, settings)
+        try:
+            law = self.build(plant, plant_params, params, settings)
+        except ValueError as exc:
+            message = str(exc)
+            raise ValueError(message if self.name in message else
+                             f"controller {self.name}: {message}") from exc
+        except Exception as exc:  # a plug-in's own bug: say whose, in one line
+            first = (str(exc).splitlines() or [""])[0]
+            raise ValueError(f"controller {self.name}: building its law raised "
+                             f"{type(exc).__name__}: {first}") from exc
         if not isinstance(law, Law):
             raise ValueError(f"controller {self.name}: build must return a Law "
                              f"(got {type(law).__name__})")

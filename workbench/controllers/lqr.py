@@ -174,7 +174,7 @@ def _build_predictor(plant, plant_params, params, settings) -> Law:
     update = (_matrix(a_d) * s - sp.Matrix(_floats(a_dd @ b_d)) * plant.actuator
               + sp.Matrix(_floats(b_d)) * u)
     return Law(command=command, memory=memory, initial=(0.0,) * n, update=tuple(update),
-               reported={"gain": [float(v) for v in k]}, frozen_memory=False)
+               reported={"gain": [float(v) for v in k]})
 
 
 LQR = Controller("lqr", "LQR", _build_lqr, LqrParameters,

@@ -63,7 +63,7 @@ def load_plugin(spec: str) -> Controller:
     sys.modules[module_name] = module  # dataclasses of the file look their module up
     try:
         loader_spec.loader.exec_module(module)
-    except Exception as exc:  # the user's file failed: say where, in one line
+    except (Exception, SystemExit) as exc:  # the user's file failed: say where, in one line
         del sys.modules[module_name]
         first = (str(exc).splitlines() or [""])[0]
         raise ValueError(f"controller plug-in {path_text}: running it raised "
@@ -77,6 +77,10 @@ def load_plugin(spec: str) -> Controller:
         raise ValueError(f"controller plug-in {path_text}: {name} is a "
                          f"{type(controller).__name__}, not a "
                          "workbench.controllers.controller.Controller")
+    try:
+        controller.default_parameters()
+    except ValueError as exc:
+        raise ValueError(f"controller plug-in {path_text}: {exc}") from exc
     _plugins[key] = controller
     return controller
 

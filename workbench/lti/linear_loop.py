@@ -11,8 +11,9 @@ controller it holds:
   reference 0, u_{k−d} = 0 and **the memory frozen at its initial value** — for the
   paper's adaptive laws (Eqs. 5-12) θ̂ frozen at θ̂(0) with the adaptation off: the
   adaptive law (Eq. 11) is a product of small signals, so it has no first-order term.
-  A law whose memory is a dynamic state of the loop (``Law.frozen_memory = False``, e.g.
-  a state predictor) is refused, and so is one whose command reads the arriving command
+  Freezing is checked, not assumed: the memory update must be ``m_{k+1} = m_k`` to first
+  order at rest (for θ̂ it is); a law whose memory is a dynamic state of the loop (a
+  filter, a state predictor) is refused, and so is one whose command reads the arriving command
   ``u_{k−d}`` to first order (it would be a second delay path the model below lacks).
 
 The control period is treated as continuous (the sample-and-hold is not modelled: its
@@ -387,7 +388,7 @@ def linearize(loop: ClosedLoop, tau: float | None = None) -> LinearLoop:
     Raises
     ------
     ValueError
-        τ not > 0; a law whose memory is a dynamic state (``frozen_memory=False``); a
+        τ not > 0; a law whose memory is a dynamic state (it moves to first order at rest); a
         command that reads ``u_{k−d}`` to first order, that is not zero at rest (rest is
         then no equilibrium) or that has no derivative there.
     """
@@ -401,18 +402,43 @@ def linearize(loop: ClosedLoop, tau: float | None = None) -> LinearLoop:
     return LinearLoop(loop, value, **_at_rest(loop))
 
 
+def _check_memory_is_constant(loop: ClosedLoop, values: dict, rest: dict) -> None:
+    """``ValueError`` unless the law's memory stays at its initial value to first order.
+
+    Freezing the memory is exact for the linearisation when the memory update, with the
+    command substituted, is ``m_{k+1} = m_k`` to first order at rest: its Jacobian is the
+    identity in the memory and zero in the states, the reference, ``I`` and ``u_{k−d}``
+    (the paper's adaptive law: a product of small signals, Eq. 11). A memory that moves
+    to first order (a filter, a predictor) is a dynamic state of the loop, which this
+    model has no place for: refused, never silently frozen.
+    """
+    law, plant, name = loop.law, loop.plant, loop.controller.name
+    updates = [loop.substituted(e) for e in law.update]
+    inputs = (*plant.states, *REFERENCE, I, plant.actuator)
+    memory = ", ".join(map(str, law.memory))
+    try:
+        moved = _numbers(updates, inputs, values, rest, f"controller {name}: its memory")
+        kept = _numbers(updates, law.memory, values, rest, f"controller {name}: its memory")
+    except ValueError as exc:
+        raise ValueError(f"controller {name}: its memory ({memory}) cannot be linearised "
+                         f"at rest ({exc})") from None
+    at_rest = [complex(sp.sympify(e).xreplace(values).subs(rest).evalf()) for e in updates]
+    if (np.any(moved != 0) or not np.array_equal(kept, np.eye(len(law.memory)))
+            or not np.allclose(at_rest, law.initial, rtol=1e-12, atol=1e-15)):
+        raise ValueError(f"controller {name}: its memory ({memory}) is a dynamic state of "
+                         "the loop (its update moves it to first order at rest), which the "
+                         "linearisation at rest (memory frozen) cannot represent")
+
+
 @lru_cache(maxsize=64)
 def _at_rest(loop: ClosedLoop) -> dict:
     """The matrices of ``loop`` at rest (the sympy work, once per loop; τ-independent)."""
     law, plant, name = loop.law, loop.plant, loop.controller.name
-    if not law.frozen_memory:
-        memory = ", ".join(map(str, law.memory))
-        raise ValueError(f"controller {name}: its memory ({memory}) is a dynamic state of "
-                         "the loop, which the linearisation at rest (memory frozen) cannot "
-                         "represent")
     values = loop.values
     rest = {**dict.fromkeys((*plant.states, *REFERENCE, I, plant.actuator), 0),
             **dict(zip(law.memory, law.initial, strict=True))}
+    if law.memory:
+        _check_memory_is_constant(loop, values, rest)
     at_rest = law.command.xreplace(values).subs(rest).evalf()
     if not (at_rest.is_number and at_rest == 0):
         raise ValueError(f"controller {name}: its command at rest is {at_rest} N, not 0 "

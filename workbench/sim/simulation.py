@@ -335,11 +335,6 @@ class SimulationResult:
         return {**self.loop.parameters(), "speed": speed,
                 "seed": None if seed is None else int(seed)}
 
-    def plot(self, axes=None):
-        """Sprung acceleration, tracking error, suspension travel and force against time."""
-        from workbench.study.figures import plot_result
-        return plot_result(self, axes)
-
 
 def _prepare_python(loop: ClosedLoop) -> Callable[..., dict]:
     """Reference backend: a plain Python loop over the lambdified loop."""
@@ -432,9 +427,9 @@ def bytes_per_step(loop: ClosedLoop) -> int:
     return BYTES_PER_STEP + 16 * (len(loop.rows) - 13)
 
 
-def simulate(controller: str | Controller | ClosedLoop = "adaptive",
-             road: str | Road = "bump", vehicle: Parameters | None = None,
-             gains: Parameters | None = None, settings: SimulationSettings | None = None,
+def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump",
+             vehicle: Parameters | None = None, gains: Parameters | None = None,
+             settings: SimulationSettings | None = None,
              *, backend: str = "python", reference: Reference | str | None = None,
              plant: str | Plant = "quarter-car") -> SimulationResult:
     """Simulate one closed loop on one road.

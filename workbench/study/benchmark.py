@@ -30,6 +30,7 @@ import numpy as np
 from workbench.codegen.compiler import find_compiler, load_shared, template
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 from workbench.sim.simulation import RoadSamples, simulate
+from workbench.study.paper import PROPOSED
 
 __all__ = ["format_benchmark", "run_benchmark"]
 
@@ -78,7 +79,7 @@ def _solve_ivp(seconds: float = 0.5) -> tuple[float, float]:
     from workbench.sim.delay_line import DelayLine
     from workbench.sim.roads import Bump
     settings = SimulationSettings(duration=seconds)
-    loop = ClosedLoop.build("adaptive", settings=settings)
+    loop = ClosedLoop.build(PROPOSED, settings=settings)
     rhs = lowering.plant_function(loop)
     control = lowering.control_function(loop)  # -> [u, theta_hat_next, signals...]
     bump, period = Bump(), settings.control_period
@@ -126,7 +127,7 @@ def _jitcdde(samples_every: int = 10) -> dict | None:
 
     g, settings = ControllerGains(), SimulationSettings()
     tau = settings.tau
-    values = exact_values(ClosedLoop.build("adaptive", settings=settings).values)
+    values = exact_values(ClosedLoop.build(PROPOSED, settings=settings).values)
     exprs = backstepping.control_expressions(True, True, "estimate")
     placeholders = [sp.Symbol(f"Y{i}") for i in range(6)]
     signals = {**dict(zip(model.STATES, placeholders[:4], strict=True)),
@@ -168,20 +169,20 @@ def _jitcdde(samples_every: int = 10) -> dict | None:
     start = time.perf_counter()
     z_s = np.array([dde.integrate(time_)[0] for time_ in times])
     seconds = time.perf_counter() - start
-    reference = simulate("adaptive", "bump", settings=settings)
+    reference = simulate(PROPOSED, "bump", settings=settings)
     ours = np.append(reference.z_s, reference.final_state[0])[samples_every::samples_every]
     return {"seconds": seconds, "compile_seconds": compile_seconds,
             "z_s_gap": float(np.max(np.abs(z_s - ours)) / np.max(np.abs(ours)))}
 
 
-def _controller_step_ns(calls: int = 10_000_000) -> dict[str, float]:
-    """ns per ``wb_controller_step`` call inside a C loop, double and float."""
-    from workbench.closed_loop import ClosedLoop
+def _controller_step_ns(loop, calls: int = 10_000_000) -> dict[str, float]:
+    """ns per ``wb_controller_step`` call of ``loop``'s package inside a C loop, double
+    and float."""
     from workbench.codegen.package import write_package
     out = {}
     compiler = find_compiler()
     with tempfile.TemporaryDirectory() as tmp:
-        package = write_package(Path(tmp) / "pkg", ClosedLoop.build("adaptive"))
+        package = write_package(Path(tmp) / "pkg", loop)
         bench = package / "bench.c"
         bench.write_text(string.Template(template("bench_controller.c"))
                          .substitute(CALLS=str(calls)))
@@ -199,16 +200,27 @@ def _controller_step_ns(calls: int = 10_000_000) -> dict[str, float]:
 
 
 def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: float = 0.5,
-                  progress: bool = False) -> dict:
-    """Run every benchmark; returns the JSON document of ``workbench bench --json``."""
+                  progress: bool = False, loop=None) -> dict:
+    """Run every benchmark; returns the JSON document of ``workbench bench --json``.
+
+    ``loop`` (default: the paper's proposed controller on its car, 5 s) is the loop the
+    three backends and the embedded controller step are timed on. The yardsticks (the
+    hand-written C loop, solve_ivp, jitcdde) are always the paper's problem: typed by
+    hand, they exist for that loop only, and the ratio c / hand-written is only
+    meaningful when ``loop`` is that problem.
+    """
     from tqdm import tqdm
+
+    from workbench.closed_loop import ClosedLoop
     settings = SimulationSettings()
+    paper = ClosedLoop.build(PROPOSED, settings=settings)
+    loop = paper if loop is None else loop.replace(settings=settings)
     stages = tqdm(total=6, desc="bench", disable=not progress, leave=False)
     runs, rms = {}, {}
     for backend, count in (("python", python_repeat), ("casadi", max(3, repeat // 4)),
                            ("c", repeat)):
         stages.set_postfix_str(backend)
-        results = [simulate("adaptive", "bump", settings=settings, backend=backend)
+        results = [simulate(loop, "bump", backend=backend)
                    for _ in range(count + 1)][1:]  # the first run may include warm-up
         runs[backend] = statistics.median(r.wall_seconds for r in results)
         rms[backend] = results[-1].metrics()["rms_sprung_acc"]
@@ -226,12 +238,16 @@ def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: f
         runs["jitcdde"] = jit["seconds"]
     stages.update()
     stages.set_postfix_str("controller step")
-    step_ns = _controller_step_ns()
+    step_ns = (_controller_step_ns(loop) if not loop.law.is_passive
+               else {"double": None, "float": None})
     stages.update()
     stages.close()
     return {
-        "problem": "adaptive controller with compensation, bump (Eq. 20), 5 s, dt 1e-4 s, "
-                   "tau 0.01 s: 50,000 RK4 steps",
+        "problem": f"{loop.controller.label} on the {loop.plant.label.lower()}, bump "
+                   "(Eq. 20), 5 s, dt 1e-4 s, tau 0.01 s: 50,000 RK4 steps",
+        "controller": loop.controller.name, "plant": loop.plant.name,
+        "yardsticks": f"{paper.controller.label} on the {paper.plant.label.lower()} "
+                      "(hand-written C, solve_ivp, jitcdde)",
         "seconds_per_run": runs,
         "rms_sprung_acc": rms,
         "speedup_vs_python": {k: runs["python"] / v for k, v in runs.items()},
@@ -269,9 +285,11 @@ def format_benchmark(doc: dict) -> str:
         lines.append(f"| {label} | {1e3 * runs[key]:.3f} | {1e9 * runs[key] / 50_000:.0f} | "
                      f"{doc['speedup_vs_python'][key]:.1f}× |")
     step = doc["controller_step_ns"]
-    lines += ["", f"c backend / hand-written C: {doc['c_over_handwritten']:.2f}×. "
-              f"Controller step (wb_controller_step) in a C loop: {step['double']:.1f} ns "
-              f"(double), {step['float']:.1f} ns (float).", "",
+    stepped = (f"Controller step (wb_controller_step) in a C loop: {step['double']:.1f} ns "
+               f"(double), {step['float']:.1f} ns (float)." if step["double"] is not None
+               else "No controller step: the law commands no force.")
+    lines += ["", f"c backend / hand-written C ({doc['yardsticks']}): "
+              f"{doc['c_over_handwritten']:.2f}×. {stepped}", "",
               f"Notes: solve_ivp: {doc['notes']['solve_ivp']}; jitcdde: "
               f"{doc['notes']['jitcdde']}; {doc['notes']['repeat']}."]
     return "\n".join(lines) + "\n"

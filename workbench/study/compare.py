@@ -15,6 +15,11 @@ the delay margin:
   the smallest delay, in whole control periods, at which the bump response no longer
   decays (:func:`simulated_delay_margin`), by bisection — an estimate, labelled as one.
 
+Both are margins of a controller that knows the delay: the exact one varies τ as the
+actuator delay *and* the compensation window of Eq. 6, the simulated one rebuilds the law
+for each τ (the predictor predicts over it). Neither measures robustness to a delay the
+controller was not designed for.
+
 Nothing here branches on a controller's name: every controller is run and measured alike.
 """
 
@@ -45,11 +50,12 @@ _SCALE = {"mm": 1e3}
 
 
 def _grows(result, window: float) -> bool:
-    """Whether a run's body motion has not decayed: diverged, or max|z_s| over the last
-    ``window`` seconds at least that over the ``window`` before (and above rounding)."""
+    """Whether a run's motion has not decayed: diverged, or the largest magnitude of the
+    plant's bounded states (the positions) over the last ``window`` seconds at least that
+    over the ``window`` before (and above rounding)."""
     if result.diverged:
         return True
-    z = np.abs(result.z_s)
+    z = np.max([np.abs(result.series[str(s)]) for s in result.plant.bounded], axis=0)
     n = round(window / result.settings.dt)
     late, before = float(np.max(z[-n:])), float(np.max(z[-2 * n:-n]))
     return late > 1e-9 and late >= before
@@ -163,11 +169,13 @@ class Comparison:
             value = ("none" + (f" ({m['reason']})" if m.get("reason") else "")
                      if m["delay_margin"] is None else f"{m['delay_margin']:.4g}")
             lines.append(f"| {self.labels[c]} | {value} | {m['method']} |")
+        lines += ["", "(Margins of a controller that knows the delay: the law is designed for "
+                  "each τ — the compensation window of Eq. 6, the predictor's horizon.)"]
         return "\n".join(lines) + "\n"
 
     def findings(self) -> list[str]:
-        """One sentence per road: the best comfort within the passive travel, if the
-        passive car is among the controllers, and the controllers beyond their margin."""
+        """One sentence per road ranking the controllers by RMS sprung acceleration, and
+        one per controller run beyond its delay margin."""
         out = []
         for r in self.roads:
             acc = {c: self.rows[(c, r)]["metrics"]["rms_sprung_acc"] for c in self.controllers}

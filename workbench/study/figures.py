@@ -73,11 +73,15 @@ def plot_result(result, axes=None):
         fig = axes[0].figure
     axes[0].plot(result.t, result.sprung_acc)
     axes[0].set_ylabel("z̈_s [m/s²]")
-    axes[1].plot(result.t, result.e1)
-    axes[1].set_ylabel("e1 [m]")
+    tracking = result.tracking_error()
+    if tracking is not None:
+        axes[1].plot(result.t, tracking)
+    axes[1].set_ylabel("z_s − x1r [m]")
     axes[2].plot(result.t, result.suspension_travel)
-    axes[2].axhline(result.vehicle.z_max, color="0.6", ls="--", lw=0.8)
-    axes[2].axhline(-result.vehicle.z_max, color="0.6", ls="--", lw=0.8)
+    limit = result.plant.travel_limit
+    if limit is not None:
+        for sign in (1, -1):
+            axes[2].axhline(sign * limit(result.vehicle), color="0.6", ls="--", lw=0.8)
     axes[2].set_ylabel("z_s − z_u [m]")
     axes[3].plot(result.t, result.u, label="u(t)")
     axes[3].plot(result.t, result.u_applied, label="u(t − τ)", ls="--")

@@ -10,7 +10,7 @@ Examples
 
 from __future__ import annotations
 
-__all__ = ["CITATION", "PAPER_CONTROLLERS", "TABLE3", "TABLE3_REDUCTIONS_PERCENT"]
+__all__ = ["CITATION", "PAPER_CONTROLLERS", "PROPOSED", "TABLE3", "TABLE3_REDUCTIONS_PERCENT"]
 
 CITATION = ("Yao J., Zhang M., Zhao Z., Li X., 'Adaptive control of a nonlinear suspension "
             "with time-delay compensation', Journal of Vibroengineering 21(3), 2019, "
@@ -19,6 +19,8 @@ CITATION = ("Yao J., Zhang M., Zhao Z., Li X., 'Adaptive control of a nonlinear 
 #: The paper's three cases, as controller names, in the order of its figures: (c) passive,
 #: (b) adaptive without and (a) with the delay compensation of Eq. 6.
 PAPER_CONTROLLERS: tuple[str, ...] = ("passive", "adaptive-nocomp", "adaptive")
+#: The controller the paper proposes, case (a): the benchmark's yardstick problem.
+PROPOSED = "adaptive"
 
 #: Table 3 of the paper: RMS sprung-mass acceleration [m/s²], by road and controller.
 TABLE3: dict[str, dict[str, float]] = {
