@@ -21,6 +21,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import sympy as sp
 
@@ -78,7 +79,8 @@ class ClosedLoop:
                                      f"of the {group} clashes with the {seen[name]}'s: name "
                                      "it apart (one flag, one JSON key per number)")
                 seen[name] = group
-        law = self.controller.law(self.plant, self.plant_params, self.params, self.settings)
+        law = _law(self.controller, self.plant, self.plant_params, self.params,
+                   _one_step(self.settings))
         clash = sorted(set(law.reported) & set(seen))
         if clash:
             raise ValueError(f"controller {self.controller.name}: reported numbers "
@@ -126,6 +128,18 @@ class ClosedLoop:
     # --- what every backend needs --------------------------------------------------------
 
     @property
+    def core(self) -> ClosedLoop:
+        """This loop with a one-step duration: every compiled form depends on ``dt``, the
+        control period and the delay but not on the duration, so it is cached by
+        ``loop.core`` and shared by runs of any length."""
+        core = self.__dict__.get("_core")
+        if core is None:
+            core = self if self.settings.duration == self.settings.dt else \
+                self.replace(settings=_one_step(self.settings))
+            object.__setattr__(self, "_core", core)
+        return core
+
+    @property
     def delay_steps(self) -> int:
         """``d = τ / T_c``."""
         return delay_steps(self.settings)
@@ -159,3 +173,17 @@ class ClosedLoop:
     @property
     def label(self) -> str:
         return self.controller.label
+
+
+def _one_step(settings: SimulationSettings) -> SimulationSettings:
+    return settings if settings.duration == settings.dt else SimulationSettings(
+        dt=settings.dt, control_period=settings.control_period, tau=settings.tau,
+        duration=settings.dt)
+
+
+@lru_cache(maxsize=256)
+def _law(controller: Controller, plant: Plant, plant_params: Parameters, params: Parameters,
+         settings: SimulationSettings) -> Law:
+    """The law, built once per plant, controller and numbers (laws may depend on ``dt``, the
+    control period and the delay, never on the duration: ``settings`` has one step)."""
+    return controller.law(plant, plant_params, params, settings)

@@ -82,7 +82,8 @@ def prepare_casadi(loop):
     n = sizes(loop)
     chunk = max(1, min(periods, CASADI_CHUNK_STEPS // per, d or periods))
     # Built before the clock starts: the whole chunks and the last one.
-    simulators = {count: _simulator(loop, count) for count in {chunk, periods % chunk or chunk}}
+    simulators = {count: _simulator(loop.core, count)
+                  for count in {chunk, periods % chunk or chunk}}
     bounded = _bounded(loop)
 
     def run(road, reference):
@@ -128,7 +129,7 @@ def prepare_c(loop):
     """Backend ``c``: generated C and the contract's loop, compiled, one ctypes call."""
     from workbench.codegen.compiler import build_library
 
-    library = build_library(loop)
+    library = build_library(loop.core)  # the library does not depend on the duration
     function = library.wb_simulate
     settings = loop.settings
     d = loop.delay_steps

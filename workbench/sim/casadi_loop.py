@@ -36,7 +36,6 @@ from functools import lru_cache
 
 import casadi as ca
 
-from workbench.core.params import SimulationSettings
 from workbench.sim.lowering import law_arguments, law_expressions, plant_arguments, to_casadi
 
 __all__ = ["casadi_functions", "casadi_simulator", "sizes"]
@@ -49,19 +48,9 @@ def sizes(loop) -> dict[str, int]:
     return {"nx": nx, "nm": nm, "ns": ns, "ny": ny, "rows": nx + 2 + ns + ny}
 
 
-def _period_settings(loop):
-    """The loop with a one-step duration: the Functions depend on dt, the control period
-    and the delay only, so runs of any length share them."""
-    s = loop.settings
-    if s.duration == s.dt:
-        return loop
-    return loop.replace(settings=SimulationSettings(dt=s.dt, control_period=s.control_period,
-                                                    tau=s.tau, duration=s.dt))
-
-
 def casadi_functions(loop) -> dict[str, ca.Function]:
     """The casadi Functions of one closed loop (see the module docstring)."""
-    return _functions(_period_settings(loop))
+    return _functions(loop.core)
 
 
 @lru_cache(maxsize=32)

@@ -11,8 +11,8 @@ Argument orders (every backend):
 * plant ``(x…, u_d, q, q̇) -> ẋ`` and outputs ``(x…, u_d, q, q̇) -> y`` (the plant's
   outputs, in order);
 * the reference backend's whole RK4 step ``(x…, u_d, road…) -> [x_next…, y…]``
-  (:func:`step_function`: the classical RK4 of the contract, composed from the plant's
-  expressions and lambdified as one function, the outputs at the step's start);
+  (:func:`step_function`: the classical RK4 of the contract around the plant function,
+  the outputs at the step's start);
 * law ``(x…, x1r, ẋ1r, ẍ1r, I, u_d, m…) -> [u, m_next…, signals…]``: the memory update
   and the signals with the command substituted for the symbol ``u`` (computed once).
 
@@ -76,56 +76,84 @@ def law_expressions(loop) -> list[sp.Expr]:
             *(loop.substituted(e) for e in law.signals.values())]
 
 
-@lru_cache(maxsize=64)
 def plant_function(loop) -> Callable[..., list[float]]:
     """``(x…, u_d, q, q̇) -> ẋ`` of the loop's plant."""
+    return _plant_function(loop.core)
+
+
+@lru_cache(maxsize=64)
+def _plant_function(loop) -> Callable[..., list[float]]:
     return _lambdify(plant_arguments(loop), list(loop.plant.rhs), loop.values)
 
 
-@lru_cache(maxsize=64)
 def output_function(loop) -> Callable[..., list[float]]:
     """``(x…, u_d, q, q̇) -> [outputs…]`` (the plant's named outputs, in order)."""
+    return _output_function(loop.core)
+
+
+@lru_cache(maxsize=64)
+def _output_function(loop) -> Callable[..., list[float]]:
     return _lambdify(plant_arguments(loop), list(loop.plant.outputs.values()), loop.values)
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=8)
+def _rk4_maker(nx: int) -> Callable:
+    """``make(rhs, outputs, dt) -> step``: one classical RK4 step for ``nx`` states.
+
+    The step's Python source is generated from the number of states alone (never from
+    any user's text) and compiled once per ``nx``: scalar arguments and no per-state loop,
+    the arithmetic that of a hand-written step, ``x + h/2·k`` per stage and
+    ``x + dt/6·(k1 + 2k2 + 2k3 + k4)``.
+    """
+    xs = [f"x{i}" for i in range(nx)]
+
+    def stage(k: str, h: str) -> str:
+        return ", ".join(f"x{i} + {h} * {k}{i}" for i in range(nx))
+
+    def names(k: str) -> str:
+        return "".join(f"{k}{i}, " for i in range(nx))
+
+    args = ", ".join(xs)
+    update = ", ".join(f"x{i} + dt / 6 * (a{i} + 2 * b{i} + 2 * c{i} + e{i})"
+                       for i in range(nx))
+    source = "\n".join([
+        "def make(rhs, outputs, dt):",
+        "    half = dt / 2",
+        f"    def step({args}, u, q0, qd0, q1, qd1, q2, qd2):",
+        f"        {names('a')}= rhs({args}, u, q0, qd0)",
+        f"        {names('b')}= rhs({stage('a', 'half')}, u, q1, qd1)",
+        f"        {names('c')}= rhs({stage('b', 'half')}, u, q1, qd1)",
+        f"        {names('e')}= rhs({stage('c', 'dt')}, u, q2, qd2)",
+        f"        return [{update}, *outputs({args}, u, q0, qd0)]",
+        "    return step",
+    ])
+    namespace: dict = {}
+    exec(compile(source, f"<rk4 step, {nx} states>", "exec"), namespace)
+    return namespace["make"]
+
+
 def step_function(loop) -> Callable[..., list[float]]:
     """``(x…, u_d, q₀, q̇₀, q½, q̇½, q₁, q̇₁) -> [x_next…, y…]``: one classical RK4 step of
     the plant with the force ``u_d`` held and the road at the stage times (start,
-    midpoint, end), and the plant's outputs at the start of the step.
-
-    The four stages are composed from the plant's expressions in sympy and lambdified
-    as one function with common subexpressions eliminated (the first stage is shared
-    with the outputs): one call per step instead of five, no per-state Python loop.
-    """
-    plant = loop.plant
-    states, (q, qdot) = list(plant.states), plant.road
-    road = sp.symbols("q_start qdot_start q_mid qdot_mid q_end qdot_end", real=True)
-    values = exact_values(loop.values)
-    rhs = [sp.sympify(e).xreplace(values) for e in plant.rhs]
-    dt = loop.settings.dt
-    half, whole, sixth = (sp.Float(v, 17) for v in (dt / 2, dt, dt / 6))
-
-    def f(x, q_value, qdot_value):
-        at = {**dict(zip(states, x, strict=True)), q: q_value, qdot: qdot_value}
-        return [e.xreplace(at) for e in rhs]
-
-    k1 = f(states, road[0], road[1])
-    k2 = f([s + half * a for s, a in zip(states, k1, strict=True)], road[2], road[3])
-    k3 = f([s + half * b for s, b in zip(states, k2, strict=True)], road[2], road[3])
-    k4 = f([s + whole * c for s, c in zip(states, k3, strict=True)], road[4], road[5])
-    x_next = [s + sixth * (a + 2 * b + 2 * c + d)
-              for s, a, b, c, d in zip(states, k1, k2, k3, k4, strict=True)]
-    start = {q: road[0], qdot: road[1]}
-    outputs = [sp.sympify(e).xreplace(values).xreplace(start)
-               for e in plant.outputs.values()]
-    return sp.lambdify([*states, plant.actuator, *road], [*x_next, *outputs],
-                       modules="math", cse=True)
+    midpoint, end), and the plant's outputs at the start of the step — the reference
+    backend's integrator (:func:`plant_function` and :func:`output_function` inside the
+    step of :func:`_rk4_maker`)."""
+    return _step_function(loop.core)
 
 
 @lru_cache(maxsize=64)
+def _step_function(loop) -> Callable[..., list[float]]:
+    return _rk4_maker(len(loop.plant.states))(plant_function(loop), output_function(loop),
+                                              loop.settings.dt)
+
+
 def control_function(loop) -> Callable[..., list[float]]:
     """``(x…, x1r, ẋ1r, ẍ1r, I, u_d, m…) -> [u, m_next…, signals…]`` of the loop's law."""
+    return _control_function(loop.core)
+
+
+@lru_cache(maxsize=64)
+def _control_function(loop) -> Callable[..., list[float]]:
     return _lambdify(law_arguments(loop), law_expressions(loop), loop.values)
 
 
