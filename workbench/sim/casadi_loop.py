@@ -98,8 +98,11 @@ def _functions(loop) -> dict[str, ca.Function]:
     x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     rk4 = ca.Function("wb_rk4", [x, u_applied, road], [x_next],
                       ["x", "u_applied", "road"], ["x_next"])
-    step = ca.Function("wb_step", [x, u_applied, road],
-                       [x_next, outputs(x, u_applied, road[0], road[1])],
+    # The step and the outputs at its start in one Function, common subexpressions merged
+    # (ca.cse): an output that is a state derivative (z̈_s) is then the first stage's,
+    # not a fifth evaluation of the plant.
+    merged = ca.cse([x_next, outputs(x, u_applied, road[0], road[1])])
+    step = ca.Function("wb_step", [x, u_applied, road], merged,
                        ["x", "u_applied", "road"], ["x_next", "y"])
 
     # The whole loop over one control period (per RK4 steps), outputs of every sample.
