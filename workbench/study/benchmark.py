@@ -220,10 +220,14 @@ def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: f
     for backend, count in (("python", python_repeat), ("casadi", max(3, repeat // 4)),
                            ("c", repeat)):
         stages.set_postfix_str(backend)
-        results = [simulate(loop, "bump", backend=backend)
-                   for _ in range(count + 1)][1:]  # the first run may include warm-up
-        runs[backend] = statistics.median(r.wall_seconds for r in results)
-        rms[backend] = results[-1].metrics()["rms_sprung_acc"]
+        walls = []
+        for _ in range(count + 1):  # the first run may include warm-up
+            # One result alive at a time: keeping every run's arrays would make each new
+            # run write to fresh pages (page faults timed), which is not the cost of a run.
+            result = simulate(loop, "bump", backend=backend)
+            walls.append(result.wall_seconds)
+        runs[backend] = statistics.median(walls[1:])
+        rms[backend] = result.metrics()["rms_sprung_acc"]
         stages.update()
     stages.set_postfix_str("hand-written C")
     runs["handwritten_c"], rms["handwritten_c"] = _handwritten(settings, repeat)
