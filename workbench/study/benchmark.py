@@ -250,8 +250,7 @@ def run_benchmark(repeat: int = 20, python_repeat: int = 5, solve_ivp_seconds: f
         "problem": f"{loop.controller.label} on the {loop.plant.label.lower()}, bump "
                    "(Eq. 20), 5 s, dt 1e-4 s, tau 0.01 s: 50,000 RK4 steps",
         "controller": loop.controller.name, "plant": loop.plant.name,
-        "yardsticks": f"{paper.controller.label} on the {paper.plant.label.lower()} "
-                      "(hand-written C, solve_ivp, jitcdde)",
+        "yardsticks": f"{paper.controller.label} on the {paper.plant.label.lower()}",
         "seconds_per_run": runs,
         "rms_sprung_acc": rms,
         "speedup_vs_python": {k: runs["python"] / v for k, v in runs.items()},
@@ -292,8 +291,9 @@ def format_benchmark(doc: dict) -> str:
     stepped = (f"Controller step (wb_controller_step) in a C loop: {step['double']:.1f} ns "
                f"(double), {step['float']:.1f} ns (float)." if step["double"] is not None
                else "No controller step: the law commands no force.")
-    lines += ["", f"c backend / hand-written C ({doc['yardsticks']}): "
-              f"{doc['c_over_handwritten']:.2f}×. {stepped}", "",
+    lines += ["", f"c backend / hand-written C: {doc['c_over_handwritten']:.2f}× (the "
+              f"yardsticks — hand-written C, solve_ivp, jitcdde — solve the paper's problem: "
+              f"{doc['yardsticks']}). {stepped}", "",
               f"Notes: solve_ivp: {doc['notes']['solve_ivp']}; jitcdde: "
               f"{doc['notes']['jitcdde']}; {doc['notes']['repeat']}."]
     return "\n".join(lines) + "\n"
