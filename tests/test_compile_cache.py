@@ -28,6 +28,7 @@ from workbench.codegen.compiler import (
     load_shared,
 )
 from workbench.core.params import ControllerGains, SimulationSettings, delay_steps
+from workbench.sim.casadi_loop import parameter_vector
 from workbench.sim.roads import Bump
 from workbench.sim.simulation import RoadSamples, simulate
 
@@ -36,7 +37,9 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
 
 SETTINGS = SimulationSettings(duration=0.1)
 ROAD = Bump(start=0.01)  # a bump within the short horizon: runs that are not all zeros
-OTHER_GAINS = ControllerGains(k1=11.0)  # another parameter set: another library
+OTHER_GAINS = ControllerGains(k1=11.0)  # another parameter set: the same library
+#: Another structure (the true θ in e2: other expressions, one more parameter): another library.
+OTHER_STRUCTURE = ControllerGains(e2_theta="true")
 
 
 @pytest.fixture(autouse=True)
@@ -270,9 +273,9 @@ def test_damaged_library_is_rebuilt_once(damage, cache, monkeypatch):
 
 @pytest.mark.parametrize("forgery", ["library only", "library and record",
                                      "library, record rewritten to match"])
-def test_library_of_another_parameter_set_is_detected(forgery, cache, tmp_path, monkeypatch):
+def test_library_of_another_structure_is_detected(forgery, cache, tmp_path, monkeypatch):
     ours = compile_shared(source_for(), "wb_loop")
-    theirs = compile_shared(source_for(OTHER_GAINS), "wb_loop")
+    theirs = compile_shared(source_for(OTHER_STRUCTURE), "wb_loop")
     assert ours != theirs
     key = ours.stem.split("-", 1)[1]
     replace_file(ours, theirs.read_bytes())
@@ -289,7 +292,7 @@ def test_library_of_another_parameter_set_is_detected(forgery, cache, tmp_path, 
     build_library.cache_clear()
     monkeypatch.setenv("WORKBENCH_CACHE", str(tmp_path / "fresh"))
     assert_same_run(run_c(), result)
-    other = run_c(OTHER_GAINS)
+    other = run_c(OTHER_STRUCTURE)
     assert np.max(np.abs(other.sprung_acc - result.sprung_acc)) > 1e-6
 
 
@@ -389,6 +392,19 @@ def test_library_source_is_what_build_library_compiles(cache, monkeypatch):
     assert "int wb_simulate(int n, int per, int d" in sources[0]
 
 
+def test_one_compilation_serves_every_parameter_set_of_a_structure(cache, monkeypatch):
+    calls = compile_calls(monkeypatch)
+    first = run_c()
+    second = run_c(OTHER_GAINS)  # another k1: the same library, other numbers
+    assert len(calls) == 1
+    assert np.max(np.abs(second.sprung_acc - first.sprung_acc)) > 1e-6  # p is used
+    build_library.cache_clear()
+    assert_same_run(first, run_c())  # from the disk cache: no compilation either
+    assert len(calls) == 1 and len(list(cache.glob("wb_loop-*.so"))) == 1
+    run_c(OTHER_STRUCTURE)  # the control: another structure compiles
+    assert len(calls) == 2
+
+
 # --- the backend library under AddressSanitizer and UndefinedBehaviorSanitizer --------------
 
 SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all",
@@ -400,9 +416,9 @@ DRIVER = r"""
 #include <stdio.h>
 #include <stdlib.h>
 
-int wb_simulate(int n, int per, int d, double control_period, const double* m0,
-                const double* roads, const double* refs, double* ring, const int* bounded,
-                double* samples, double* final_state);
+int wb_simulate(int n, int per, int d, double control_period, const double* p,
+                const double* m0, const double* roads, const double* refs, double* ring,
+                const int* bounded, double* samples, double* final_state);
 
 static double* read_doubles(const char* name, long count) {
   double* data = malloc((size_t)count * sizeof *data);
@@ -415,22 +431,24 @@ static double* read_doubles(const char* name, long count) {
   return data;
 }
 
-/* driver n per d control_period theta_hat0 roads.bin refs.bin out.bin: the paper's loop,
- * 4 states (the positions bounded), one memory value, 13 rows */
+/* driver n per d control_period theta_hat0 roads.bin refs.bin out.bin np p.bin: the
+ * paper's loop, 4 states (the positions bounded), one memory value, 13 rows, np
+ * parameters (exactly that many: overruns are caught) */
 #define NX 4
 #define ROWS 13
 int main(int argc, char** argv) {
   int n, per, d, steps, ring_size;
   const int bounded[NX] = {1, 0, 1, 0};
   long periods;
-  double *roads, *refs, *ring, *samples, final_state[NX], m0[1];
+  double *roads, *refs, *ring, *samples, *p, final_state[NX], m0[1];
   FILE* out;
-  if (argc != 9) return 2;
+  if (argc != 11) return 2;
   m0[0] = strtod(argv[5], 0);
   n = atoi(argv[1]); per = atoi(argv[2]); d = atoi(argv[3]);
   periods = (n + per - 1) / per;
   roads = read_doubles(argv[6], 6L * n);
   refs = read_doubles(argv[7], 3L * periods);
+  p = read_doubles(argv[10], atol(argv[9]));
   ring_size = d > 0 ? d : 1;
   ring = calloc((size_t)ring_size, sizeof *ring);
 #ifndef WB_DRIVER_SHORT
@@ -438,14 +456,14 @@ int main(int argc, char** argv) {
 #endif
   /* exactly the size (WB_DRIVER_SHORT: one too few, the control): overruns are caught */
   samples = malloc((ROWS * (size_t)n - WB_DRIVER_SHORT) * sizeof *samples);
-  steps = wb_simulate(n, per, d, strtod(argv[4], 0), m0, roads, refs, ring, bounded,
+  steps = wb_simulate(n, per, d, strtod(argv[4], 0), p, m0, roads, refs, ring, bounded,
                       samples, final_state);
   out = fopen(argv[8], "wb");
   fwrite(&steps, sizeof steps, 1, out);
   fwrite(final_state, sizeof *final_state, NX, out);
   fwrite(samples, sizeof *samples, ROWS * (size_t)n, out);
   fclose(out);
-  free(roads); free(refs); free(ring); free(samples);
+  free(roads); free(refs); free(ring); free(samples); free(p);
   return 0;
 }
 """
@@ -488,6 +506,8 @@ def sanitized_run(cc, tmp_path, name, gains, settings, *defines):
     RoadSamples.from_road(Bump(), settings).matrix.astype(np.float64).tofile(
         tmp_path / "roads.bin")
     np.zeros((3, -(-n // per))).tofile(tmp_path / "refs.bin")  # the zero reference
+    parameters = parameter_vector(loop)
+    parameters.astype(np.float64).tofile(tmp_path / "p.bin")
     exe = tmp_path / "driver"
     done = subprocess.run([cc, "-std=c99", *SANITIZE, *defines, str(tmp_path / "lib.c"),
                            str(tmp_path / "driver.c"), "-o", str(exe), "-lm"],
@@ -495,7 +515,8 @@ def sanitized_run(cc, tmp_path, name, gains, settings, *defines):
     assert done.returncode == 0, done.stderr[-4000:]
     run = subprocess.run([str(exe), str(n), str(per), str(d), repr(settings.control_period),
                           repr(gains.theta_hat0), str(tmp_path / "roads.bin"),
-                          str(tmp_path / "refs.bin"), str(tmp_path / "out.bin")],
+                          str(tmp_path / "refs.bin"), str(tmp_path / "out.bin"),
+                          str(parameters.size), str(tmp_path / "p.bin")],
                          capture_output=True, text=True, env={**os.environ, **SANITIZER_ENV})
     if run.returncode != 0:
         return run, None, None, None

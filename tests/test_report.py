@@ -25,7 +25,8 @@ def test_reproduce_short_writes_complete_report(tmp_path, capsys):
     assert names == {"index.html", "table3.md", "table3.csv", "table3.json",
                      "fig4a.png", "fig4b.png", "fig4c.png", "fig4d.png",
                      "01_time_domain.html", "02_derivations.html", "03_frequency.html",
-                     "04_codegen.html", "05_compare.html", "fig3.png", "fig5.png",
+                     "04_codegen.html", "05_compare.html", "06_sweeps.html", "fig3.png",
+                     "fig5.png",
                      "frequency.json", "derive.json", "compare.png", "compare.md",
                      "compare.json"}
     index = (out / "index.html").read_text()

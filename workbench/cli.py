@@ -468,6 +468,52 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from workbench.core.params import SimulationSettings
+    from workbench.sim.roads import ROAD_NAMES
+    from workbench.study.sweep import SweepSpec, parse_axis, parse_random, parse_seeds, run_sweep
+    from workbench.study.sweep import validate as validate_sweep
+    names = tuple(n for n in args.controller.split(",") if n)
+    for name in names:
+        get_controller(name)  # a bad name: one error line before any work
+    if args.road not in ROAD_NAMES:
+        raise ValueError(f"road must be one of {', '.join(ROAD_NAMES)} (got {args.road!r})")
+    fixed = {f.name: getattr(args, f.name) for f in fields(SimulationSettings)
+             if getattr(args, f.name, None) is not None}
+    for name in _parameter_owners(_plugins_named(args.argv)):
+        if getattr(args, name, None) is not None:
+            fixed[name] = getattr(args, name)
+    if args.speed is not None:
+        fixed["speed"] = args.speed
+    axes = tuple(parse_axis("grid", g) for g in args.grid or ()) + \
+        tuple(parse_axis("values", v) for v in args.values or ())
+    random = tuple(parse_random(r) for r in args.random or ())
+    if random and args.samples is None:
+        raise ValueError("samples: --random needs --samples N (an integer >= 1)")
+    spec = SweepSpec(controllers=names, plant=args.plant, road=args.road,
+                     backend=args.backend, axes=axes, random=random,
+                     samples=args.samples or 0, sampler=args.sampler,
+                     sample_seed=args.seed or 0,
+                     seeds=parse_seeds(args.seeds) if args.seeds else (), fixed=fixed)
+    count = validate_sweep(spec)
+    print(f"sweep: {count} runs ({' × '.join(f'{k} {len(v)}' for k, v in spec.dims().items())}"
+          f"), backend {args.backend}", file=sys.stderr)
+    dataset = run_sweep(spec, Path(args.out), csv=Path(args.csv) if args.csv else None,
+                        resume=args.resume, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.json and sys.stderr.isatty(),
+                        command="workbench " + " ".join(args.argv))
+    summary = {"out": str(args.out), "csv": args.csv, "runs": count,
+               "dims": {k: int(v) for k, v in dataset.sizes.items()},
+               "diverged": int(dataset["diverged"].sum()),
+               "seconds": float(dataset.attrs["seconds"])}
+    if args.json:
+        print(dumps(summary, indent=2))
+        return 0
+    print(f"wrote {args.out}: {count} runs, dims {summary['dims']}, {summary['diverged']} "
+          f"diverged, {summary['seconds']:.1f} s")
+    return 0
+
+
 def _cmd_baselines(args) -> int:
     from workbench.study.baselines import CRITERION, baseline_study
     from workbench.study.compare import default_backend
@@ -491,6 +537,13 @@ def _cmd_baselines(args) -> int:
 
 def _cmd_bench(args) -> int:
     from workbench.study.benchmark import format_benchmark, run_benchmark
+    if args.sweep:
+        from workbench.study.benchmark import format_sweep_benchmark, sweep_benchmark
+        doc = sweep_benchmark(progress=not args.json and sys.stderr.isatty())
+        print(dumps(doc, indent=2) if args.json else format_sweep_benchmark(doc), end="")
+        if args.json:
+            print()
+        return 0
     loop = _loop(args)
     doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty(),
                         loop=loop)
@@ -610,6 +663,44 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=_cmd_compare)
 
+    p = sub.add_parser("sweep", help="many runs over a grid of any parameters: an xarray "
+                       "Dataset in a NetCDF file (dask: local, or --scheduler)")
+    p.add_argument("--controller", default="adaptive", help="controllers, comma-separated "
+                   "(built-in names or PATH.py:NAME; a dimension)")
+    p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
+    p.add_argument("--road", default="bump", help="road (bump, iso-a … iso-h)")
+    p.add_argument("--speed", type=_real, help="vehicle speed on iso-* roads [m/s]")
+    p.add_argument("--backend", default="c", choices=["python", "casadi", "c"],
+                   help="simulation backend (default c)")
+    p.add_argument("--grid", action="append", metavar="NAME=START:STOP:NUM",
+                   help="an axis of NUM values from START to STOP (NAME=log:START:STOP:NUM "
+                   "for log spacing); repeatable")
+    p.add_argument("--values", action="append", metavar="NAME=X,Y,…",
+                   help="an axis of the values given; repeatable")
+    p.add_argument("--random", action="append", metavar="NAME=LO:HI",
+                   help="a parameter sampled in [LO, HI] along the dimension 'sample'; "
+                   "repeatable")
+    p.add_argument("--samples", type=_positive_int, help="number of random samples")
+    p.add_argument("--sampler", default="sobol", choices=["sobol", "lhs"],
+                   help="scipy.stats.qmc sampler (default sobol)")
+    p.add_argument("--seed", type=_seed, help="seed of the sampler (default 0)")
+    p.add_argument("--seeds", help="road seeds A:B (A <= seed < B) or A,B,…: a dimension")
+    p.add_argument("--tau", type=_real, help="actuator delay [s] (default 0.01)")
+    p.add_argument("--dt", type=_real, help="RK4 step [s] (default 1e-4)")
+    p.add_argument("--control-period", type=_real, help="controller period [s] (default dt)")
+    p.add_argument("--duration", type=_real, help="horizon [s] (default 5 for the bump, "
+                   f"{DEFAULT_ISO_DURATION:g} for iso-* roads)")
+    p.add_argument("--out", required=True, help="NetCDF file to write (whole, at the end)")
+    p.add_argument("--csv", help="also write the long table (one row per run) as CSV")
+    p.add_argument("--resume", action="store_true", help="finish an interrupted sweep with "
+                   "the same arguments (its OUT.partial/ directory)")
+    p.add_argument("--scheduler", help="address of an existing dask.distributed scheduler, "
+                   "tcp://HOST:PORT (default: a local cluster, no server)")
+    p.add_argument("--workers", type=_positive_int, help="local workers (default: cores)")
+    p.add_argument("--json", action="store_true", help="a JSON summary on stdout")
+    _add_parameter_options(p, plugins)
+    p.set_defaults(func=_cmd_sweep)
+
     p = sub.add_parser("baselines", help="search the baselines' defaults again by their "
                        "criterion (minutes; the defaults in the code came from this)")
     p.add_argument("--backend", default=None, choices=["python", "casadi", "c"],
@@ -621,6 +712,8 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
                        "solve_ivp and the embedded controller step")
     p.add_argument("--repeat", type=_repeat, default=20,
                    help="runs per compiled backend (median; python: 5)")
+    p.add_argument("--sweep", action="store_true", help="instead: sweeps of 1,000 and 10,000 "
+                   "bump runs against as many single compiled runs")
     _add_controller_options(p)
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p, plugins)
@@ -647,6 +740,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             parser = build_parser(_plugins_named(argv))
             args = parser.parse_args(argv)
+            args.argv = argv
             status = args.func(args)
             checkpoint()  # an interrupt some library swallowed still ends the command
             return status

@@ -4,11 +4,14 @@
   :func:`workbench.sim.casadi_loop.casadi_functions` (math.h only, no allocation).
 * :func:`find_compiler` — ``$CC``, else ``cc``, ``gcc``, ``clang``; a clear error if none.
 * :func:`library_source` — the full C source of the ``c`` backend's library for one
-  parameter set: the generated functions and the loop template ``workbench/codegen/c/simulate.c``
-  in one translation unit.
+  structure of loop: the generated functions, which take the parameters at run time, and
+  the loop template ``workbench/codegen/c/simulate.c`` in one translation unit. It does not
+  depend on the numbers, so loops that differ only in them share it.
 * :func:`build_library` — that source compiled with :data:`SPEED_FLAGS` and loaded
-  (:func:`load_shared`), cached in :func:`cache_dir` under a hash of the source, the flags
-  and the compiler, so that repeated runs do not recompile.
+  (:func:`load_shared`), cached in memory per structure
+  (:func:`workbench.sim.casadi_loop.structure`) and in :func:`cache_dir` under a hash of
+  the source, the flags and the compiler, so that repeated runs, and runs of other
+  parameter sets, do not recompile.
 
 The compile cache heals itself. Next to every library ``<stem>-<key>.so`` a JSON record
 ``<stem>-<key>.json`` (written after the library, atomically) holds the build key and the
@@ -389,40 +392,56 @@ def load_shared(source: str, stem: str, flags=SPEED_FLAGS) -> ctypes.CDLL:
 
 
 def library_source(loop) -> str:
-    """Full C source of the ``c`` backend's library for one closed loop.
+    """Full C source of the ``c`` backend's library for one closed loop's structure.
 
-    The sizes (``WB_NX``, ``WB_NM``, ``WB_NS``, ``WB_NY``), the casadi-generated
-    ``wb_control`` and ``wb_step`` (header first: it carries the work-size macros), the
-    delay line of ``workbench/codegen/c/wb_delay_line.h`` and the loop of
-    ``workbench/codegen/c/simulate.c``, which defines ``wb_simulate``: what
+    The sizes (``WB_NX``, ``WB_NM``, ``WB_NS``, ``WB_NY``, ``WB_NP_ALL``: the parameters and
+    the numbers derived from them), the casadi-generated ``wb_parameters``, ``wb_control``
+    and ``wb_step`` of the runtime-parameter form (header first: it carries the work-size
+    macros), the delay line of ``workbench/codegen/c/wb_delay_line.h`` and
+    the loop of ``workbench/codegen/c/simulate.c``, which defines ``wb_simulate`` (its
+    ``p`` in the order of :func:`workbench.sim.casadi_loop.parameter_symbols`): what
     :func:`build_library` compiles (plus the build key that :func:`compile_shared`
-    appends).
+    appends). No number of the loop's parameters is in it.
     """
     from workbench.sim.casadi_loop import casadi_functions, sizes  # casadi: when needed
-    functions = casadi_functions(loop)
+    functions = casadi_functions(loop, runtime_parameters=True)
     n = sizes(loop)
     with tempfile.TemporaryDirectory() as tmp:
-        path = generate_c([functions[name] for name in ("wb_control", "wb_step")],
-                          "wb_loop", Path(tmp))
+        path = generate_c([functions[name] for name in
+                           ("wb_parameters", "wb_control", "wb_step")], "wb_loop", Path(tmp))
         # The header carries the work-size macros (…_SZ_ARG, …) the loop needs.
         generated = path.with_suffix(".h").read_text() + "\n" + path.read_text()
-    defines = "".join(f"#define WB_{k.upper()} {n[k]}\n" for k in ("nx", "nm", "ns", "ny"))
+    n["np_all"] = functions["wb_parameters"].numel_out(0)
+    defines = "".join(f"#define WB_{k.upper()} {n[k]}\n"
+                      for k in ("nx", "nm", "ns", "ny", "np_all"))
     loop_c = template("simulate.c").replace('#include "wb_delay_line.h"',
                                             template("wb_delay_line.h"))
     return defines + generated + "\n" + loop_c
 
 
-@lru_cache(maxsize=32)
 def build_library(loop) -> ctypes.CDLL:
     """The ``c`` backend's compiled library for one closed loop (``wb_simulate``).
 
-    Raises :class:`CompilerError` if it cannot be built or loaded.
+    Shared by every loop of the same structure (the numbers are ``wb_simulate``'s ``p``):
+    cached in memory per :func:`workbench.sim.casadi_loop.structure` (without the control
+    period and the delay, which ``wb_simulate`` takes as arguments) and on disk per
+    source. ``build_library.cache_clear()`` empties the memory cache. Raises
+    :class:`CompilerError` if it cannot be built or loaded.
     """
-    source = library_source(loop)
-    library = load_shared(source, "wb_loop")
+    from workbench.sim.casadi_loop import structure  # casadi: when needed
+    return _library(structure(loop, period=False))
+
+
+@lru_cache(maxsize=32)
+def _library(key) -> ctypes.CDLL:
+    library = load_shared(library_source(key.loop), "wb_loop")
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     library.wb_simulate.restype = ctypes.c_int
     library.wb_simulate.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
-                                    double_p, double_p, double_p, double_p, int_p, double_p,
-                                    double_p]
+                                    double_p, double_p, double_p, double_p, double_p, int_p,
+                                    double_p, double_p]
     return library
+
+
+# The memory cache is per structure, not per loop: its cache_clear is build_library's.
+build_library.cache_clear = _library.cache_clear

@@ -23,6 +23,7 @@ k1*x1r_dot - k1*zdot_s + x1r_ddot
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import sympy as sp
 
@@ -182,9 +183,14 @@ class ControlExpressions:
     theta_hat_rate: sp.Expr
 
 
+@lru_cache(maxsize=16)
 def control_expressions(active: bool, compensation: bool,
                         e2_theta: str = "estimate") -> ControlExpressions:
     """The expressions of one of the paper's three cases.
+
+    Pure sympy in the gains' symbols (the numbers are the law's ``values``), so they are
+    built once per case and shared (cached: ~30 ms each, at every law built for a new
+    parameter set otherwise); sympy expressions are immutable.
 
     Parameters
     ----------
@@ -226,12 +232,18 @@ def _build(active: bool, compensation: bool):
         if not active:  # nothing adapts: θ̂ stays at θ̂(0)
             return Law(command=exprs.u, memory=(theta_hat,), initial=(gains.theta_hat0,),
                        update=(theta_hat,), signals=signals, values=values)
-        # The rate of Eq. 11 at the period's command (the symbol u: computed once).
-        update = discrete_adaptive_update().xreplace(
-            {theta_hat_rate: adaptive_law(exprs.e2, u)})
         return Law(command=exprs.u, memory=(theta_hat,), initial=(gains.theta_hat0,),
-                   update=(update,), signals=signals, values=values, warnings=warnings)
+                   update=(_update(compensation, gains.e2_theta),), signals=signals,
+                   values=values, warnings=warnings)
     return build
+
+
+@lru_cache(maxsize=16)
+def _update(compensation: bool, e2_theta: str) -> sp.Expr:
+    """The discrete update of θ̂ with the rate of Eq. 11 at the period's command (the symbol
+    u: computed once), per case (cached, as :func:`control_expressions`)."""
+    exprs = control_expressions(True, compensation, e2_theta)
+    return discrete_adaptive_update().xreplace({theta_hat_rate: adaptive_law(exprs.e2, u)})
 
 
 PASSIVE = Controller("passive", "Passive", _build(False, False), ControllerGains,

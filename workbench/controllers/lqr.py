@@ -23,7 +23,9 @@
   every k, with n memory values instead of a buffer of d commands. The recursion only
   realises the finite sum; its rounding errors are propagated by ``A_d``, whose
   eigenvalues lie inside the unit circle because the passive car is damped, so they do
-  not accumulate. With ``d = 0`` it is ``lqr``.
+  not accumulate. With ``d = 0`` it is ``lqr``. Its numbers (``K``, ``K·A_d^d``, ``A_d``,
+  ``A_d^d B_d``, ``B_d``) are symbols with values, so its expressions are the same for
+  every parameter set (built once per plant; one compiled library for all).
 
   The prediction is exact for the linear plant with no road. The road is not predicted
   (the law cannot read it): over the horizon the model sees ``q = 0``, so a wheel at
@@ -45,6 +47,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import ClassVar
 
 import numpy as np
@@ -108,7 +111,11 @@ class LqrParameters(Parameters):
 
 def lqr_gain(plant, plant_params, params: LqrParameters) -> np.ndarray:
     """``K`` (n) of ``u = −K x`` for the plant linearised at rest (module docstring)."""
-    lin = plant.linearization(plant_params)
+    return _gain(plant, plant.linearization(plant_params), params)
+
+
+def _gain(plant, lin: dict, params: LqrParameters) -> np.ndarray:
+    """:func:`lqr_gain` from the plant's linearisation ``lin`` (computed once per law)."""
     a, b = lin["a"], lin["b"][:, None]
     rows = [list(plant.outputs).index(name) for name in COST_OUTPUTS]
     c, d = lin["c"][rows], lin["d_u"][rows][:, None]
@@ -145,36 +152,68 @@ def _floats(values) -> list[sp.Float]:
     return [sp.Float(float(v), 17) for v in values]
 
 
-def _matrix(values: np.ndarray) -> sp.Matrix:
-    return sp.Matrix(values.tolist()).applyfunc(lambda v: sp.Float(float(v), 17))
-
-
 def _build_lqr(plant, plant_params, params, settings) -> Law:
+    # The gain as literal Floats: u = −K x reads as numbers (the compiled backends lift
+    # them into their runtime parameters, workbench.sim.casadi_loop.lifted_law, so a new
+    # gain does not recompile).
     k = lqr_gain(plant, plant_params, params)
     command = -sum((g * x for g, x in zip(_floats(k), plant.states, strict=True)),
                    sp.Integer(0))
     return Law(command=command, reported={"gain": [float(v) for v in k]})
 
 
+@dataclass(frozen=True)
+class _PredictorSymbols:
+    """The symbols of the predictor's numbers for ``n`` states (its ``values``' keys)."""
+
+    gain: tuple[sp.Symbol, ...]       # K
+    ahead: tuple[sp.Symbol, ...]      # K·A_d^d, the gain on the sampled state
+    a_d: tuple[tuple[sp.Symbol, ...], ...]
+    leaving: tuple[sp.Symbol, ...]    # A_d^d B_d, the weight of the command leaving
+    b_d: tuple[sp.Symbol, ...]
+
+
+@lru_cache(maxsize=16)
+def _predictor_expressions(states: tuple, actuator: sp.Symbol):
+    """``(symbols, memory, command, update)`` of the predictor on a plant with ``states``:
+    its numbers are symbols (:class:`_PredictorSymbols`), so the expressions are the same
+    for every parameter set (built once per plant, one compiled library per structure)."""
+    n = len(states)
+
+    def row(name):  # "predictor_" apart from a plant's symbols (loop.values merges them)
+        return tuple(sp.Symbol(f"predictor_{name}_{i}", real=True) for i in range(n))
+
+    symbols = _PredictorSymbols(row("K"), row("KA"), tuple(row(f"A_d_{i}") for i in range(n)),
+                                row("AB"), row("B_d"))
+    memory = tuple(sp.Symbol(f"prediction_{i}", real=True) for i in range(n))
+    s = sp.Matrix(memory)
+    # u = −K x̂_{k+d} = −(K A_d^d) x_k − K S_k.
+    command = -(sp.Matrix([symbols.ahead]) * sp.Matrix(states)
+                + sp.Matrix([symbols.gain]) * s)[0]
+    # S_{k+1} = A_d S_k − A_d^d B_d u_{k−d} + B_d u_k: the oldest command leaves the
+    # window, this period's enters it (u_{k−d} is the plant's actuator symbol).
+    update = (sp.Matrix(symbols.a_d) * s - sp.Matrix(symbols.leaving) * actuator
+              + sp.Matrix(symbols.b_d) * u)
+    return symbols, memory, command, tuple(update)
+
+
 def _build_predictor(plant, plant_params, params, settings) -> Law:
     d = delay_steps(settings)
     if d == 0:  # nothing to predict
         return _build_lqr(plant, plant_params, params, settings)
-    k = lqr_gain(plant, plant_params, params)
     lin = plant.linearization(plant_params)
+    k = _gain(plant, lin, params)
     a_d, b_d = zoh(lin["a"], lin["b"], settings.control_period)
     a_dd = np.linalg.matrix_power(a_d, d)
-    n = len(plant.states)
-    memory = tuple(sp.Symbol(f"prediction_{i}", real=True) for i in range(n))
-    s = sp.Matrix(memory)
-    predicted = _matrix(a_dd) * sp.Matrix(plant.states) + s  # x̂_{k+d}
-    command = -(sp.Matrix([_floats(k)]) * predicted)[0]
-    # S_{k+1} = A_d S_k − A_d^d B_d u_{k−d} + B_d u_k: the oldest command leaves the
-    # window, this period's enters it (u_{k−d} is the plant's actuator symbol).
-    update = (_matrix(a_d) * s - sp.Matrix(_floats(a_dd @ b_d)) * plant.actuator
-              + sp.Matrix(_floats(b_d)) * u)
-    return Law(command=command, memory=memory, initial=(0.0,) * n, update=tuple(update),
-               reported={"gain": [float(v) for v in k]})
+    symbols, memory, command, update = _predictor_expressions(tuple(plant.states),
+                                                              plant.actuator)
+    pairs = [(symbols.gain, k), (symbols.ahead, k @ a_dd),
+             (sum(symbols.a_d, ()), a_d.ravel()),  # row by row
+             (symbols.leaving, a_dd @ b_d), (symbols.b_d, b_d)]
+    values = {s: float(v) for names, numbers in pairs
+              for s, v in zip(names, numbers, strict=True)}
+    return Law(command=command, memory=memory, initial=(0.0,) * len(memory), update=update,
+               values=values, reported={"gain": [float(v) for v in k]})
 
 
 LQR = Controller("lqr", "LQR", _build_lqr, LqrParameters,

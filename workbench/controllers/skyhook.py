@@ -58,6 +58,9 @@ def _build(plant, plant_params, params: SkyhookParameters, settings) -> Law:
     if velocity is None:
         raise ValueError(f"skyhook reads the body velocity zdot_s; plant {plant.name} has "
                          "no state of that name")
+    # c_sky as a literal Float: the command reads as a number (c_sky = 0 is the passive
+    # law); the compiled backends lift it into their runtime parameters
+    # (workbench.sim.casadi_loop.lifted_law), so a new c_sky does not recompile.
     return Law(command=-sp.Float(params.c_sky, 17) * velocity)
 
 

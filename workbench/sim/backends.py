@@ -7,11 +7,17 @@ cost seconds per run.
 * ``casadi`` — :func:`workbench.sim.casadi_loop.casadi_simulator`: ``mapaccum`` over chunks of
   control periods, evaluated by casadi's virtual machine, the delay line kept here between
   chunks. A chunk cannot stop early, so divergence is detected on its samples (the arrays
-  then end where the reference backend's would) and the run stops after that chunk.
+  then end where the reference backend's would) and the run stops after that chunk. The
+  Functions take the parameters at run time too (built once per structure): building the
+  constant form for a new parameter set costs ~45 ms (a 5 s run of the paper's loop is
+  ~170 ms), its constants save ~5 % of the virtual machine's time, and the results are the
+  same (what depends on the parameters alone is computed once per call, as the constant
+  form folds it).
 * ``c`` — the Functions of :mod:`workbench.sim.casadi_loop` generated as C by casadi, with the
   loop of ``workbench/codegen/c/simulate.c`` (ring-buffer delay line, early stop on divergence)
-  in the same translation unit, compiled once per parameter set
-  (:func:`workbench.codegen.compiler.build_library`) and called through ctypes.
+  in the same translation unit, compiled once per structure of loop with the parameters
+  an argument (:func:`workbench.codegen.compiler.build_library`; the numbers of
+  :func:`workbench.sim.casadi_loop.parameter_vector`) and called through ctypes.
 
 :func:`workbench.sim.simulation.simulate` loads this module when one of them is asked for (it
 imports nothing from the simulation module: imports point one way).
@@ -25,7 +31,13 @@ from functools import lru_cache
 import numpy as np
 
 from workbench.core.params import DIVERGENCE_BOUND
-from workbench.sim.casadi_loop import casadi_functions, casadi_simulator, sizes
+from workbench.sim.casadi_loop import (
+    casadi_functions,
+    casadi_simulator,
+    parameter_vector,
+    sizes,
+    structure,
+)
 from workbench.sim.delay_line import DelayLine
 
 __all__ = ["prepare_c", "prepare_casadi"]
@@ -81,9 +93,10 @@ def prepare_casadi(loop):
     d = loop.delay_steps
     n = sizes(loop)
     chunk = max(1, min(periods, CASADI_CHUNK_STEPS // per, d or periods))
-    # Built before the clock starts: the whole chunks and the last one.
-    simulators = {count: _simulator(loop.core, count)
-                  for count in {chunk, periods % chunk or chunk}}
+    # Built before the clock starts: the whole chunks and the last one (one per structure).
+    key = structure(loop)
+    simulators = {count: _simulator(key, count) for count in {chunk, periods % chunk or chunk}}
+    parameters = parameter_vector(loop)
     bounded = _bounded(loop)
 
     def run(road, reference):
@@ -102,7 +115,7 @@ def prepare_casadi(loop):
                 block = np.hstack([block, np.zeros((6, last - first - block.shape[1]))])
             applied = line.arrivals(count) if d else np.zeros(count)
             states, full, u = simulators[count](state, reference[:, done:done + count],
-                                                block, applied[None, :])
+                                                block, applied[None, :], parameters)
             samples[:, first:last] = np.asarray(full)
             if d:
                 line.push(np.asarray(u).ravel())
@@ -121,16 +134,18 @@ def prepare_casadi(loop):
 
 
 @lru_cache(maxsize=16)
-def _simulator(loop, periods):
-    return casadi_simulator(casadi_functions(loop), periods)
+def _simulator(key, periods):
+    return casadi_simulator(casadi_functions(key.loop, runtime_parameters=True), periods)
 
 
 def prepare_c(loop):
     """Backend ``c``: generated C and the contract's loop, compiled, one ctypes call."""
     from workbench.codegen.compiler import build_library
 
-    library = build_library(loop.core)  # the library does not depend on the duration
+    # One library per structure (not per parameter set, nor duration): the numbers are p.
+    library = build_library(loop)
     function = library.wb_simulate
+    parameters = parameter_vector(loop)
     settings = loop.settings
     d = loop.delay_steps
     per = settings.steps_per_control
@@ -148,6 +163,7 @@ def prepare_c(loop):
         ring = np.zeros(max(d, 1))
         final = np.zeros(n["nx"])
         done = function(steps, per, d, settings.control_period,
+                        parameters.ctypes.data_as(double_p),
                         memory0.ctypes.data_as(double_p), roads.ctypes.data_as(double_p),
                         refs.ctypes.data_as(double_p), ring.ctypes.data_as(double_p),
                         bounded.ctypes.data_as(int_p), samples.ctypes.data_as(double_p),

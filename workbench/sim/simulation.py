@@ -112,6 +112,8 @@ class Reference:
         (``sign`` at 0 is 0) and the Dirac impulses of the second derivative are dropped:
         they have no value on a time grid.
         """
+        if self.is_zero:  # the default: no lambdify for three arrays of zeros
+            return tuple(np.zeros(np.shape(t)) for _ in range(3))
         first = sp.diff(self.expression, time_symbol)
         second = sp.diff(first, time_symbol).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
         out = []
@@ -411,6 +413,29 @@ def _run_python(loop, step, control, road: RoadSamples, reference: np.ndarray) -
     return arrays
 
 
+def _road_samples(road: Road, settings: SimulationSettings) -> RoadSamples:
+    """The road at the stage times, reused by consecutive runs on the same road and grid
+    (a sweep: the samples of a 5 s bump cost more than its compiled run). Read-only, so
+    that sharing them is safe; unhashable roads and long runs are sampled every time."""
+    if settings.steps > _CACHED_ROAD_STEPS:
+        return RoadSamples.from_road(road, settings)
+    try:
+        return _cached_road_samples(road, settings.dt, settings.steps)
+    except TypeError:  # a road that cannot be a cache key
+        return RoadSamples.from_road(road, settings)
+
+
+#: Longest run whose road samples are cached (6 rows of 8 bytes: 48 MB).
+_CACHED_ROAD_STEPS = 1_000_000
+
+
+@functools.lru_cache(maxsize=2)
+def _cached_road_samples(road: Road, dt: float, steps: int) -> RoadSamples:
+    samples = RoadSamples.from_road(road, SimulationSettings(dt=dt, duration=steps * dt))
+    samples.matrix.flags.writeable = False
+    return samples
+
+
 #: Backends by name. ``prepare(loop)`` does the start-up work (code generation,
 #: compilation) and returns ``run(road_samples, reference) -> dict`` of the sample arrays
 #: (by :attr:`ClosedLoop.rows`), ``final_state``, ``steps``, ``diverged_at``. Only ``run``
@@ -480,7 +505,7 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
     if not isinstance(reference, Reference):
         reference = Reference(0 if reference is None else reference)
 
-    samples = RoadSamples.from_road(road, settings)
+    samples = _road_samples(road, settings)
     per = settings.steps_per_control
     control_times = np.arange(-(-settings.steps // per)) * settings.control_period
     ref = np.vstack(reference.evaluate(control_times))  # 3 × periods, before the clock

@@ -297,3 +297,51 @@ def format_benchmark(doc: dict) -> str:
               f"Notes: solve_ivp: {doc['notes']['solve_ivp']}; jitcdde: "
               f"{doc['notes']['jitcdde']}; {doc['notes']['repeat']}."]
     return "\n".join(lines) + "\n"
+
+
+def sweep_benchmark(counts=(1_000, 10_000), singles: int = 20, workers: int | None = None,
+                    progress: bool = False) -> dict:
+    """Wall time of sweeps of ``counts`` five-second bump runs of the paper's loop (the c
+    backend, m_s spread over 250–450 kg) against as many single compiled runs.
+
+    A single compiled run is one ``simulate(..., backend="c")`` call for a new parameter
+    set, timed whole (building the loop, the compiled library from the cache, the run),
+    the median of ``singles``; "as many single runs" is that times the count. The sweep is
+    the whole :func:`workbench.study.sweep.run_sweep` (validation, the local cluster, the
+    runs, the Dataset), no file written.
+    """
+    from workbench.core.params import Vehicle
+    from workbench.study.sweep import Axis, SweepSpec, run_sweep
+    rng = np.random.default_rng(0)
+    walls = []
+    for m_s in rng.uniform(250, 450, singles + 1):
+        start = time.perf_counter()
+        simulate(PROPOSED, "bump", Vehicle(m_s=float(m_s)), backend="c")
+        walls.append(time.perf_counter() - start)
+    single = statistics.median(walls[1:])  # the first may compile
+    rows = []
+    for count in counts:
+        spec = SweepSpec(controllers=(PROPOSED,), road="bump", backend="c",
+                         axes=(Axis("m_s", tuple(float(v) for v in
+                                                 np.linspace(250, 450, count))),))
+        start = time.perf_counter()
+        run_sweep(spec, workers=workers, progress=progress)
+        wall = time.perf_counter() - start
+        rows.append({"runs": count, "sweep_seconds": wall, "singles_seconds": single * count,
+                     "ratio": wall / (single * count),
+                     "ns_per_run_step": 1e9 * wall / (count * SimulationSettings().steps)})
+    return {"single_run_seconds": single, "sweeps": rows,
+            "problem": "the paper's loop on the bump, 5 s, m_s over 250-450 kg, c backend"}
+
+
+def format_sweep_benchmark(doc: dict) -> str:
+    """The sweep benchmark as a Markdown table."""
+    lines = [f"Problem: {doc['problem']}; a single compiled run (whole simulate call, new "
+             f"parameters) {1e3 * doc['single_run_seconds']:.2f} ms.", "",
+             "| runs | sweep [s] | as many single runs [s] | ratio | ns per run-step |",
+             "|---:|---:|---:|---:|---:|"]
+    for row in doc["sweeps"]:
+        lines.append(f"| {row['runs']} | {row['sweep_seconds']:.2f} | "
+                     f"{row['singles_seconds']:.2f} | {row['ratio']:.2f} | "
+                     f"{row['ns_per_run_step']:.1f} |")
+    return "\n".join(lines) + "\n"

@@ -35,7 +35,9 @@ NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
              "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19",
              "03_frequency.ipynb": "Frequency domain: Fig. 3, Padé, delay margins, Fig. 5",
              "04_codegen.ipynb": "C code generation: verification and speed",
-             "05_compare.ipynb": "Baselines: every controller compared"}
+             "05_compare.ipynb": "Baselines: every controller compared",
+             "06_sweeps.ipynb": "Sweeps: load × delay robustness maps, Monte Carlo over "
+                                "road seeds"}
 #: Environment variable that puts notebooks in short mode (short horizons, for tests).
 SHORT_ENV = "WORKBENCH_SHORT"
 

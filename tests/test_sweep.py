@@ -1,0 +1,143 @@
+"""Sweeps (workbench.study.sweep): every point equals simulate, the engine does not change
+the numbers, an interrupted sweep resumes to the same file, bad grids are one error line."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from workbench.cli import main
+from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.sim.simulation import simulate
+from workbench.study import sweep as sweep_module
+from workbench.study.sweep import SweepSpec, parse_axis, parse_random, run_sweep
+
+SHORT = {"duration": 1.5}  # the bump (from 1 s) is in
+
+
+def spec(**changes):
+    base = dict(controllers=("adaptive", "skyhook"), road="bump", backend="c",
+                axes=(parse_axis("values", "m_s=250,450"), parse_axis("grid", "tau=0.005:0.02:2")),
+                fixed=dict(SHORT))
+    base.update(changes)
+    return SweepSpec(**base)
+
+
+def assert_same(a: xr.Dataset, b: xr.Dataset, rtol=0.0):
+    assert a.sizes == b.sizes
+    for name in a.data_vars:
+        np.testing.assert_allclose(a[name].values.astype(float), b[name].values.astype(float),
+                                   rtol=rtol, atol=0, equal_nan=True, err_msg=name)
+
+
+def test_every_point_equals_simulate(tmp_path):
+    ds = run_sweep(spec(), tmp_path / "s.nc", workers=2)
+    assert dict(ds.sizes) == {"controller": 2, "m_s": 2, "tau": 2}
+    for controller in ("adaptive", "skyhook"):
+        for m_s in (250.0, 450.0):
+            for tau in (0.005, 0.02):
+                direct = simulate(controller, "bump", Vehicle(m_s=m_s), settings=
+                                  SimulationSettings(tau=tau, **SHORT), backend="c").metrics()
+                cell = ds.sel(controller=controller, m_s=m_s, tau=tau)
+                for key, value in direct.items():
+                    got = float(cell[key])
+                    assert (np.isnan(got) if value is None
+                            else got == pytest.approx(value, rel=1e-12, abs=0)), key
+    on_disk = xr.open_dataset(tmp_path / "s.nc")  # the default engine reads it
+    assert_same(ds, on_disk)
+    assert json.loads(on_disk.attrs["fixed_parameters"]) == SHORT
+    assert not (tmp_path / "s.nc.partial").exists()
+
+
+def test_backends_and_random_samples_and_csv(tmp_path):
+    s = spec(controllers=("adaptive",), axes=(), random=(parse_random("k1=5:20"),
+             parse_random("m_s=250:450")), samples=4, sample_seed=3, backend="python")
+    python = run_sweep(s, tmp_path / "p.nc", csv=tmp_path / "p.csv", workers=2)
+    c = run_sweep(SweepSpec(**{**s.__dict__, "backend": "c"}), tmp_path / "c.nc")
+    assert_same(python, c, rtol=1e-9)
+    assert python["k1"].dims == ("sample",) and python.sizes["sample"] == 4
+    assert 5 <= float(python["k1"].min()) and float(python["k1"].max()) <= 20
+    k1, m_s = float(python["k1"][2]), float(python["m_s"][2])
+    direct = simulate("adaptive", "bump", Vehicle(m_s=m_s), ControllerGains(k1=k1),
+                      SimulationSettings(**SHORT)).metrics()["rms_sprung_acc"]
+    assert float(python["rms_sprung_acc"][0, 2]) == pytest.approx(direct, rel=1e-12)
+    lines = (tmp_path / "p.csv").read_text().splitlines()
+    assert len(lines) == 1 + 4 and "rms_sprung_acc" in lines[0]
+
+
+def test_a_cluster_gives_the_same_numbers(tmp_path):
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster:
+        remote = run_sweep(spec(), tmp_path / "r.nc", scheduler=cluster.scheduler_address)
+    local = run_sweep(spec(), tmp_path / "l.nc")
+    assert_same(remote, local)
+
+
+def test_an_interrupted_sweep_resumes_to_the_same_result(tmp_path, monkeypatch):
+    s = spec(axes=(parse_axis("values", "m_s=250,300,350,400,450"),), backend="python")
+    whole = run_sweep(s, tmp_path / "whole.nc", workers=2)
+    out = tmp_path / "s.nc"
+    real, saved = sweep_module._save_chunk, []
+
+    def interrupt_after_two(partial, index, rows):
+        if len(saved) == 2:
+            raise KeyboardInterrupt  # as a Ctrl-C between two chunks would
+        real(partial, index, rows)
+        saved.append(index)
+    monkeypatch.setattr(sweep_module, "_save_chunk", interrupt_after_two)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(s, out, workers=2)
+    monkeypatch.setattr(sweep_module, "_save_chunk", real)
+    partial = tmp_path / "s.nc.partial"
+    assert not out.exists() and len(list(partial.glob("chunk-*.json"))) == 2
+    with pytest.raises(ValueError, match="holds an unfinished sweep: add --resume"):
+        run_sweep(s, out)
+    other = spec(axes=(parse_axis("values", "m_s=250,300"),), backend="python")
+    with pytest.raises(ValueError, match="belongs to a sweep with other arguments"):
+        run_sweep(other, out, resume=True)
+    resumed = run_sweep(s, out, resume=True, workers=2)
+    assert_same(resumed, whole)
+    assert out.is_file() and not partial.exists()
+
+
+def test_the_command(tmp_path, capsys):
+    out = tmp_path / "s.nc"
+    assert main(["sweep", "--controller", "adaptive", "--values", "m_s=250,450",
+                 "--values", "tau=0.005,0.02", "--duration", "1.5", "--k1", "12",
+                 "--out", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["runs"] == 4 and doc["dims"] == {"controller": 1, "m_s": 2, "tau": 2}
+    ds = xr.open_dataset(out)
+    direct = simulate("adaptive", "bump", Vehicle(m_s=450), ControllerGains(k1=12),
+                      SimulationSettings(tau=0.02, duration=1.5), backend="c")
+    assert float(ds.rms_sprung_acc.sel(controller="adaptive", m_s=450, tau=0.02)) == \
+        pytest.approx(direct.metrics()["rms_sprung_acc"], rel=1e-12)
+    assert "--k1 12" in ds.attrs["command"]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--grid", "m_s=250:450"], "expected start:stop:num"),
+    (["--grid", "m_s=250:450:0"], "num must be an integer in [1, 100000]"),
+    (["--grid", "k1=log:0:10:3"], "log spacing needs start > 0"),
+    (["--values", "m_s=250,abc"], "'abc' is not a number"),
+    (["--values", "m_s=250,250"], "values must be distinct"),
+    (["--values", "m_s=-5,300"], "m_s must be in [0.001, 1e+06] kg (got -5.0)"),
+    (["--values", "tau=0.01,0.00015"], "tau must be >= 0 and a whole multiple"),
+    (["--values", "c_sky=1,2"], "c_sky is not a parameter of controller 'adaptive'"),
+    (["--values", "nonsense=1,2"], "nonsense is not a parameter"),
+    (["--random", "k1=5:20"], "--random needs --samples"),
+    (["--random", "k1=20:5", "--samples", "4"], "lo must be < hi"),
+    (["--seeds", "1:4"], "seeds apply to iso-* roads only"),
+    (["--grid", "m_s=250:450:1000", "--grid", "k1=1:20:1001"], "more than 1000000"),
+    (["--values", "m_s=250,450", "--grid", "m_s=250:450:3"], "one axis only"),
+])
+def test_bad_grids_are_one_error_line_before_any_run(argv, words, tmp_path, capsys,
+                                                     monkeypatch):
+    monkeypatch.setattr(sweep_module, "_compute", lambda *a: pytest.fail("ran"))
+    status = main(["sweep", "--controller", "adaptive", *argv, "--out",
+                   str(tmp_path / "s.nc")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and err[-1].startswith("error: ") and words in err[-1], err
+    assert not (tmp_path / "s.nc").exists() and not (tmp_path / "s.nc.partial").exists()
