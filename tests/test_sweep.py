@@ -141,3 +141,64 @@ def test_bad_grids_are_one_error_line_before_any_run(argv, words, tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and err[-1].startswith("error: ") and words in err[-1], err
     assert not (tmp_path / "s.nc").exists() and not (tmp_path / "s.nc.partial").exists()
+
+
+def test_resume_with_other_workers_and_same_file(tmp_path, monkeypatch):
+    # Chunks come from the spec alone: a resumed sweep on another number of workers finds
+    # the same chunks, and the file is byte for byte the uninterrupted one.
+    s = spec(axes=(parse_axis("values", "m_s=250,275,300,325,350,375,400,425,450"),),
+             controllers=("skyhook",), backend="python")
+    run_sweep(s, tmp_path / "whole.nc", workers=2, command="workbench sweep …")
+    real, saved = sweep_module._save_chunk, []
+
+    def interrupt_after_three(partial, index, rows):
+        if len(saved) == 3:
+            raise KeyboardInterrupt
+        real(partial, index, rows)
+        saved.append(index)
+    monkeypatch.setattr(sweep_module, "_save_chunk", interrupt_after_three)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(s, tmp_path / "s.nc", workers=2, command="workbench sweep …")
+    monkeypatch.setattr(sweep_module, "_save_chunk", real)
+    run_sweep(s, tmp_path / "s.nc", resume=True, workers=1, command="workbench sweep …")
+    assert (tmp_path / "s.nc").read_bytes() == (tmp_path / "whole.nc").read_bytes()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--values", "m_s=300,400", "--m-s", "350"], "m_s: given both as a fixed value"),
+    (["--controller", "adaptive,adaptive", "--values", "m_s=300,400"], "each controller once"),
+    (["--samples", "3"], "samples: only with --random"),
+    (["--road", "iso-c", "--seeds", "1:1000000000"], "seeds: at most 100000"),
+    (["--road", "iso-c", "--seed", "2", "--seeds", "1:3"], "not both"),
+])
+def test_more_bad_sweeps_are_one_error_line(argv, words, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(sweep_module, "_compute", lambda *a: pytest.fail("ran"))
+    full = ["sweep", *([] if "--controller" in argv else ["--controller", "adaptive"]), *argv,
+            "--out", str(tmp_path / "s.nc")]
+    assert main(full) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and words in err[-1], err
+
+
+def test_outputs_in_missing_directories_are_refused_before_any_run(tmp_path, capsys,
+                                                                  monkeypatch):
+    monkeypatch.setattr(sweep_module, "_compute", lambda *a: pytest.fail("ran"))
+    for argv in (["--out", str(tmp_path / "no" / "s.nc")],
+                 ["--out", str(tmp_path / "s.nc"), "--csv", str(tmp_path / "no" / "s.csv")]):
+        assert main(["sweep", "--values", "m_s=300,400", *argv]) == 2
+        assert "does not exist or is not writable" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+    foreign = tmp_path / "s.nc.partial"
+    foreign.mkdir()
+    assert main(["sweep", "--values", "m_s=300,400", "--out", str(tmp_path / "s.nc")]) == 2
+    assert "is not a sweep's partial directory" in capsys.readouterr().err
+
+
+def test_road_seed_is_simulates(tmp_path):
+    from workbench.sim.roads import IsoRoad
+    s = SweepSpec(controllers=("passive",), road="iso-c", backend="c", seeds=(2,),
+                  fixed={"duration": 1.0})
+    ds = run_sweep(s)
+    direct = simulate("passive", IsoRoad("C", seed=2), settings=SimulationSettings(
+        duration=1.0), backend="c").metrics()["rms_sprung_acc"]
+    assert float(ds["rms_sprung_acc"].sel(controller="passive", seed=2)) == direct

@@ -490,18 +490,33 @@ def _cmd_sweep(args) -> int:
     random = tuple(parse_random(r) for r in args.random or ())
     if random and args.samples is None:
         raise ValueError("samples: --random needs --samples N (an integer >= 1)")
+    if args.seed is not None and args.seeds:
+        raise ValueError("seed: give a road seed (--seed) or a seed axis (--seeds), not both")
+    seeds = parse_seeds(args.seeds) if args.seeds else (
+        (args.seed,) if args.seed is not None else ())
     spec = SweepSpec(controllers=names, plant=args.plant, road=args.road,
                      backend=args.backend, axes=axes, random=random,
                      samples=args.samples or 0, sampler=args.sampler,
-                     sample_seed=args.seed or 0,
-                     seeds=parse_seeds(args.seeds) if args.seeds else (), fixed=fixed)
+                     sample_seed=args.sample_seed or 0, seeds=seeds, fixed=fixed)
     count = validate_sweep(spec)
     print(f"sweep: {count} runs ({' × '.join(f'{k} {len(v)}' for k, v in spec.dims().items())}"
           f"), backend {args.backend}", file=sys.stderr)
+    # The command as it defines the results: how it is run (resumed, on which workers or
+    # cluster) is left out, so a resumed sweep writes the file an uninterrupted one would.
+    how = {"--resume": 0, "--workers": 1, "--scheduler": 1}
+    shown, skip = [], 0
+    for word in args.argv:
+        option = word.split("=", 1)[0]
+        if skip:
+            skip -= 1
+        elif option in how:
+            skip = how[option] if "=" not in word else 0
+        else:
+            shown.append(word)
     dataset = run_sweep(spec, Path(args.out), csv=Path(args.csv) if args.csv else None,
                         resume=args.resume, scheduler=args.scheduler, workers=args.workers,
                         progress=not args.json and sys.stderr.isatty(),
-                        command="workbench " + " ".join(args.argv))
+                        command="workbench " + " ".join(shown))
     summary = {"out": str(args.out), "csv": args.csv, "runs": count,
                "dims": {k: int(v) for k, v in dataset.sizes.items()},
                "diverged": int(dataset["diverged"].sum()),
@@ -683,7 +698,9 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--samples", type=_positive_int, help="number of random samples")
     p.add_argument("--sampler", default="sobol", choices=["sobol", "lhs"],
                    help="scipy.stats.qmc sampler (default sobol)")
-    p.add_argument("--seed", type=_seed, help="seed of the sampler (default 0)")
+    p.add_argument("--sample-seed", type=_seed, help="seed of the sampler (default 0)")
+    p.add_argument("--seed", type=_seed, help="seed of an iso-* road, as in simulate (a "
+                   "dimension 'seed' of one value)")
     p.add_argument("--seeds", help="road seeds A:B (A <= seed < B) or A,B,…: a dimension")
     p.add_argument("--tau", type=_real, help="actuator delay [s] (default 0.01)")
     p.add_argument("--dt", type=_real, help="RK4 step [s] (default 1e-4)")

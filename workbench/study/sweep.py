@@ -146,10 +146,16 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     try:
         if ":" in text:
             a, b = (int(v) for v in text.split(":"))
+            if b - a > MAX_AXIS:  # before building it: 1:1000000000 would fill the memory
+                raise ValueError(f"seeds: at most {MAX_AXIS} (got {b - a})")
             seeds = tuple(range(a, b))
         else:
-            seeds = tuple(int(v) for v in text.split(","))
-    except ValueError:
+            seeds = tuple(int(v) for v in text.split(",")[:MAX_AXIS + 1])
+            if len(seeds) > MAX_AXIS:
+                raise ValueError(f"seeds: at most {MAX_AXIS}")
+    except ValueError as exc:
+        if str(exc).startswith("seeds:"):
+            raise
         raise ValueError(f"seeds must be a:b or a,b,… of integers >= 0 (got {text!r})"
                          ) from None
     if not seeds or min(seeds) < 0 or len(set(seeds)) < len(seeds):
@@ -194,8 +200,20 @@ class SweepSpec:
     fixed: dict = field(default_factory=dict)
 
     def key(self) -> str:
-        """A hash of the spec: a partial sweep resumes only into the same spec."""
-        text = json.dumps(asdict(self), sort_keys=True, default=str)
+        """A hash of the spec, the plug-in files it names and the workbench's version: a
+        partial sweep resumes only into the same sweep (an edited plug-in is another)."""
+        from importlib.metadata import PackageNotFoundError, version
+        files = {}
+        for name in self.controllers:
+            path = name.rpartition(":")[0] if ".py:" in name else ""
+            if path and Path(path).is_file():
+                files[name] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        try:
+            release = version("suspension-workbench")
+        except PackageNotFoundError:
+            release = "?"
+        text = json.dumps({"spec": asdict(self), "plug-ins": files, "version": release},
+                          sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def dims(self) -> dict[str, list]:
@@ -322,6 +340,13 @@ def validate(spec: SweepSpec) -> int:
     names = [a.name for a in spec.axes] + [r.name for r in spec.random]
     if len(set(names)) < len(names):
         raise ValueError("each parameter may be swept by one axis only")
+    both = sorted(set(names) & set(spec.fixed))
+    if both:
+        raise ValueError(f"{', '.join(both)}: given both as a fixed value and as an axis")
+    if len(set(spec.controllers)) < len(spec.controllers):
+        raise ValueError("controller: each controller once (the names label a dimension)")
+    if spec.samples and not spec.random:
+        raise ValueError("samples: only with --random")
     for index, controller, params, seed in sweep_points(spec):
         try:
             if all(i == 0 for i in index[1:]):
@@ -356,7 +381,7 @@ def _partial_dir(out: Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
-def _dataset(spec: SweepSpec, rows: list[dict], command: str, seconds: float):
+def _dataset(spec: SweepSpec, rows: list[dict], command: str):
     import xarray as xr
 
     import workbench
@@ -378,7 +403,7 @@ def _dataset(spec: SweepSpec, rows: list[dict], command: str, seconds: float):
     import scipy
     attrs = {"plant": spec.plant, "road": spec.road, "backend": spec.backend,
              "fixed_parameters": json.dumps(spec.fixed, sort_keys=True),
-             "command": command, "seconds": seconds,
+             "command": command,
              "versions": json.dumps({"workbench": getattr(workbench, "__version__", "?"),
                                      "numpy": np.__version__, "xarray": xr.__version__,
                                      "dask": dask.__version__, "scipy": scipy.__version__}),
@@ -411,12 +436,17 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     from workbench.core.output_file import check_writable_target, write_file
     started = time.perf_counter()
     count = validate(spec)
-    if out is not None:
-        check_writable_target(Path(out))
-    if csv is not None:
-        check_writable_target(Path(csv), "csv")
+    for path, name in ((out, "out"), (csv, "csv")):
+        if path is not None:
+            check_writable_target(Path(path), name)
+            parent = Path(path).parent
+            if not (parent.is_dir() and os.access(parent, os.W_OK | os.X_OK)):
+                raise ValueError(f"{name}: cannot write {path} (its directory {parent} does "
+                                 "not exist or is not writable)")
     workers = workers or os.cpu_count() or 1
-    size = max(1, min(256, count // (4 * workers) or 1))
+    # Chunks from the spec alone (about 64, at most 256 points each): a resumed sweep finds
+    # the same chunks whatever its number of workers or its cluster.
+    size = max(1, min(256, math.ceil(count / 64)))
     chunks = _chunks(spec, size)
     partial = _partial_dir(Path(out)) if out is not None else None
     done: dict[int, list] = {}
@@ -424,32 +454,52 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
         done = _open_partial(partial, spec, resume)
     todo = [i for i in range(len(chunks)) if i not in done]
     if todo:
-        _compute(spec, chunks, todo, done, partial, scheduler, workers, progress, count)
+        try:
+            _compute(spec, chunks, todo, done, partial, scheduler, workers, progress, count)
+        except Exception as exc:
+            # A failed sweep that finished nothing leaves nothing behind (an interrupt,
+            # not an Exception, keeps the directory for --resume; so do finished chunks).
+            if partial is not None and not any(partial.glob("chunk-*.json")):
+                shutil.rmtree(partial, ignore_errors=True)
+            elif partial is not None and isinstance(exc, ValueError):
+                raise ValueError(f"{exc} (the finished chunks are kept in {partial})"
+                                 ) from exc
+            raise
     checkpoint()
     rows = [row for i in range(len(chunks)) for row in done[i]]
-    dataset = _dataset(spec, rows, command, time.perf_counter() - started)
+    expected = {tuple(index) for index, *_ in sweep_points(spec)}
+    if {tuple(row["index"]) for row in rows} != expected or len(rows) != len(expected):
+        raise ValueError(f"out: the finished chunks in {partial} do not cover the sweep's "
+                         "points exactly: remove that directory and run the sweep again")
+    dataset = _dataset(spec, rows, command)
+    dataset.attrs["seconds"] = time.perf_counter() - started  # not written: see below
     if out is not None:
-        payload = dataset.to_netcdf(engine="scipy")  # bytes: written whole below
+        # The file holds no timing: a resumed sweep writes the same file as a whole one.
+        written = dataset.copy()
+        del written.attrs["seconds"]
+        payload = written.to_netcdf(engine="scipy")
         write_file(out, lambda handle: handle.write(bytes(payload)), binary=True)
+        shutil.rmtree(partial, ignore_errors=True)
     if csv is not None:
         frame = dataset.to_dataframe().reset_index()
         write_file(csv, lambda handle: frame.to_csv(handle, index=False), name="csv")
-    if partial is not None:
-        shutil.rmtree(partial, ignore_errors=True)
     return dataset
 
 
 def _open_partial(partial: Path, spec: SweepSpec, resume: bool) -> dict[int, list]:
     """The finished chunks of an interrupted sweep (``resume``), or a fresh directory."""
     marker = partial / "sweep.json"
-    if partial.exists():
+    if partial.exists() or partial.is_symlink():
+        try:
+            if partial.is_symlink() or not partial.is_dir():
+                raise ValueError
+            key = json.loads(marker.read_text())["key"]
+        except (OSError, ValueError, KeyError, TypeError):
+            raise ValueError(f"out: {partial} exists and is not a sweep's partial directory "
+                             "(not ours: move it away)") from None
         if not resume:
             raise ValueError(f"out: {partial} holds an unfinished sweep: add --resume to "
                              "finish it (same arguments), or remove that directory")
-        try:
-            key = json.loads(marker.read_text())["key"]
-        except (OSError, ValueError, KeyError):
-            raise ValueError(f"out: {partial} is not a sweep's partial directory") from None
         if key != spec.key():
             raise ValueError(f"out: {partial} belongs to a sweep with other arguments: "
                              "resume with the same ones, or remove that directory")
@@ -459,7 +509,7 @@ def _open_partial(partial: Path, spec: SweepSpec, resume: bool) -> dict[int, lis
         return done
     if resume:
         raise ValueError(f"out: nothing to resume ({partial} does not exist)")
-    partial.mkdir(parents=True)
+    partial.mkdir()
     marker.write_text(json.dumps({"key": spec.key(), "spec": asdict(spec)}, default=str))
     return {}
 
@@ -482,10 +532,11 @@ def _compute(spec, chunks, todo, done, partial, scheduler, workers, progress, co
         # keeps one set of compiled forms warm: measured, processes were 2× slower on a
         # 200-run sweep, each paying its own start-up), processes for the python backend
         # (pure Python holds the GIL).
+        import logging
         own_cluster = LocalCluster(n_workers=workers if spec.backend == "python" else 1,
                                    threads_per_worker=1 if spec.backend == "python"
                                    else workers, processes=spec.backend == "python",
-                                   dashboard_address=None)
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(own_cluster)
     else:
         try:
