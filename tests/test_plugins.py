@@ -416,6 +416,11 @@ HOSTILE = {
             return Law(command=-1000 * z, memory=(z,), initial=(0.0,), update=(z,))
         c = Controller("c", "C", build)
         ''', "memory symbols z_s are also inputs"),
+    "text as the command": ('''
+        def build(plant, plant_params, params, settings):
+            return Law(command="__import__('os').system('touch pwned')")
+        c = Controller("c", "C", build)
+        ''', "command must be a sympy expression or a number (got the str"),
     "symbol without assumptions": ('''
         def build(plant, plant_params, params, settings):
             return Law(command=-1000 * sp.Symbol("zdot_s"))

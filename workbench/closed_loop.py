@@ -27,6 +27,7 @@ import sympy as sp
 
 from workbench.controllers.controller import Controller, Law, T_c, u
 from workbench.controllers.registry import get_controller
+from workbench.core.expression import as_expression
 from workbench.core.params import Parameters, SimulationSettings, delay_steps
 from workbench.models.plant import Plant
 from workbench.models.registry import get_plant
@@ -161,7 +162,7 @@ class ClosedLoop:
     def substituted(self, expr) -> sp.Expr:
         """``expr`` with the command symbol ``u`` replaced by the law's command (for
         memory updates and signals, which may use the period's command)."""
-        return sp.sympify(expr).xreplace({u: self.law.command})
+        return as_expression(expr, "expression").xreplace({u: self.law.command})
 
     def parameters(self) -> dict:
         """Every number of the plant, the settings and the controller, flat, with the

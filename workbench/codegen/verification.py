@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 
 from workbench.codegen.compiler import compile_shared, generate_c
+from workbench.core.expression import as_expression
 
 __all__ = ["verify_generated_c"]
 
@@ -73,7 +74,7 @@ def verify_generated_c(loop, points: int = 1000, seed: int = 8) -> dict[str, flo
     values = exact_values(loop.values)
 
     def reference(exprs, args):
-        numeric = [sp.sympify(e).xreplace(values) for e in exprs]
+        numeric = [as_expression(e, "expression").xreplace(values) for e in exprs]
         return sp.lambdify(args, numeric, modules="mpmath")
 
     refs = {"wb_plant": reference(loop.plant.rhs, plant_arguments(loop)),

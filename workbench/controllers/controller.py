@@ -34,6 +34,7 @@ from dataclasses import dataclass, field, fields
 
 import sympy as sp
 
+from workbench.core.expression import as_expression
 from workbench.core.params import Parameters, SimulationSettings
 
 __all__ = ["REFERENCE", "Controller", "I", "Law", "NoParameters", "T_c", "u", "x1r",
@@ -99,11 +100,13 @@ class Law:
     warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "command", sp.sympify(self.command))
+        object.__setattr__(self, "command", as_expression(self.command, "law: command"))
         object.__setattr__(self, "memory", tuple(self.memory))
         object.__setattr__(self, "initial", tuple(float(v) for v in self.initial))
-        object.__setattr__(self, "update", tuple(sp.sympify(e) for e in self.update))
-        object.__setattr__(self, "signals", {k: sp.sympify(v) for k, v in self.signals.items()})
+        object.__setattr__(self, "update", tuple(as_expression(e, "law: update")
+                                                 for e in self.update))
+        object.__setattr__(self, "signals", {k: as_expression(v, f"law: signal {k}")
+                                             for k, v in self.signals.items()})
         object.__setattr__(self, "values", dict(self.values))
         if not (len(self.memory) == len(self.initial) == len(self.update)):
             raise ValueError(f"law: {len(self.memory)} memory symbols, {len(self.initial)} "

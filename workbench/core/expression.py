@@ -87,6 +87,7 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_LENGTH",
     "MAX_LITERAL",
+    "as_expression",
     "parse_expression",
 ]
 
@@ -134,6 +135,31 @@ _FLOAT_FUNCTIONS: dict[type, Callable[..., float]] = {
     sp.log: math.log, sp.tanh: math.tanh, sp.Abs: abs, sp.Min: min, sp.Max: max,
 }
 _NOT_FINITE = (sp.S.NaN, sp.S.ComplexInfinity, sp.S.Infinity, sp.S.NegativeInfinity)
+
+
+def as_expression(value, what: str) -> sp.Basic:
+    """``value`` as a sympy object — a sympy expression (from trusted code) as is, an int or
+    a float as a sympy number — and ``ValueError`` for anything else, a string above all:
+    text is parsed by :func:`parse_expression`, never handed to ``sympify`` (whose
+    parser runs ``eval``).
+
+    >>> as_expression(2.5, "command")
+    2.5000000000000000
+    >>> as_expression("x + 1", "command")
+    Traceback (most recent call last):
+    ...
+    ValueError: command must be a sympy expression or a number (got the str 'x + 1'; parse text with workbench.core.expression.parse_expression)
+    """  # noqa: E501
+    if isinstance(value, sp.Basic):
+        return value
+    if isinstance(value, int) and not isinstance(value, bool):
+        return sp.Integer(value)
+    if isinstance(value, float):
+        return sp.Float(value, 17)
+    hint = ("; parse text with workbench.core.expression.parse_expression"
+            if isinstance(value, str) else "")
+    raise ValueError(f"{what} must be a sympy expression or a number (got the "
+                     f"{type(value).__name__} {value!r}{hint})")
 
 
 def parse_expression(text: str, name: str = "reference",

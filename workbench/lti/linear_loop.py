@@ -422,7 +422,7 @@ def _check_memory_is_constant(loop: ClosedLoop, values: dict, rest: dict) -> Non
     except ValueError as exc:
         raise ValueError(f"controller {name}: its memory ({memory}) cannot be linearised "
                          f"at rest ({exc})") from None
-    at_rest = [complex(sp.sympify(e).xreplace(values).subs(rest).evalf()) for e in updates]
+    at_rest = [complex(e.xreplace(values).subs(rest).evalf()) for e in updates]
     if (np.any(moved != 0) or not np.array_equal(kept, np.eye(len(law.memory)))
             or not np.allclose(at_rest, law.initial, rtol=1e-12, atol=1e-15)):
         raise ValueError(f"controller {name}: its memory ({memory}) is a dynamic state of "

@@ -62,7 +62,7 @@ def with_actuator_lag(plant: Plant, name: str, label: str, parameters: type) -> 
         name=name, label=label, states=(*plant.states, f_a), actuator=plant.actuator,
         road=plant.road,
         rhs=(*(e.xreplace(force) for e in plant.rhs), omega_a * (plant.actuator - f_a)),
-        outputs={k: sp.sympify(e).xreplace(force) for k, e in plant.outputs.items()},
+        outputs={k: e.xreplace(force) for k, e in plant.outputs.items()},
         parameters=parameters, values=values, bounded=plant.bounded,
         static_load=plant.static_load, tracked=plant.tracked,
         travel_limit=plant.travel_limit,

@@ -25,6 +25,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import sympy as sp
 
+from workbench.core.expression import as_expression
 from workbench.core.params import Parameters
 
 __all__ = ["REQUIRED_OUTPUTS", "Plant"]
@@ -96,14 +97,18 @@ class Plant:
             raise ValueError(f"plant {self.name}: missing outputs {', '.join(missing)}")
         if not issubclass(self.parameters, Parameters):
             raise ValueError(f"plant {self.name}: parameters must be a Parameters dataclass")
+        object.__setattr__(self, "rhs", tuple(as_expression(e, f"plant {self.name}: rhs")
+                                              for e in self.rhs))
+        object.__setattr__(self, "outputs", {k: as_expression(e, f"plant {self.name}: "
+                                                                  f"output {k}")
+                                             for k, e in self.outputs.items()})
         known = {*self.states, self.actuator, *self.road}
         for what, exprs in (("rhs", self.rhs), ("outputs", tuple(self.outputs.values()))):
-            free = set().union(*(sp.sympify(e).free_symbols for e in exprs)) - known
+            free = set().union(*(e.free_symbols for e in exprs)) - known
             numbers = set(self.values(self.parameters()))
             if free - numbers:
                 raise ValueError(f"plant {self.name}: {what} has symbols without a value: "
                                  f"{sorted(map(str, free - numbers))}")
-        object.__setattr__(self, "outputs", dict(self.outputs))
 
     @property
     def state_names(self) -> tuple[str, ...]:

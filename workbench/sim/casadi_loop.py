@@ -65,6 +65,7 @@ import numpy as np
 import sympy as sp
 
 from workbench.controllers.controller import u
+from workbench.core.expression import as_expression
 from workbench.sim.lowering import law_arguments, law_expressions, plant_arguments, to_casadi
 
 __all__ = ["LiftedLaw", "Structure", "casadi_functions", "casadi_simulator", "lifted_law",
@@ -282,7 +283,7 @@ def _parameter_subexpressions(exprs, symbols: set) -> list[sp.Expr]:
             walk(a)
 
     for e in exprs:
-        walk(sp.sympify(e))
+        walk(as_expression(e, "expression"))
     return list(found)
 
 

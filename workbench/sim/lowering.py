@@ -31,6 +31,8 @@ from functools import lru_cache
 
 import sympy as sp
 
+from workbench.core.expression import as_expression
+
 __all__ = [
     "control_function",
     "exact_values",
@@ -55,7 +57,7 @@ def exact_values(values: dict) -> dict:
 
 def _lambdify(arguments, expressions, values) -> Callable:
     exact = exact_values(values)
-    numeric = [sp.sympify(e).xreplace(exact) for e in expressions]
+    numeric = [as_expression(e, "expression").xreplace(exact) for e in expressions]
     return sp.lambdify(arguments, numeric, modules="math", cse=True)
 
 
@@ -238,7 +240,7 @@ def to_casadi(expr: sp.Expr, inputs: dict):
         memo[e] = out
         return out
 
-    return walk(sp.sympify(expr))
+    return walk(as_expression(expr, "expression"))
 
 
 def _balanced(terms: list, combine):

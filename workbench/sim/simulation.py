@@ -90,12 +90,9 @@ class Reference:
                                  f"and {MAX_REFERENCE_MIN_MAX} min/max arguments in all "
                                  f"(got {functions} and {arguments}): its two derivatives "
                                  "grow with the square of their number")
-        elif isinstance(value, sp.Expr) or (isinstance(value, int | float)
-                                             and not isinstance(value, bool)):
-            expr = value if isinstance(value, sp.Expr) else (
-                sp.Integer(value) if isinstance(value, int) else sp.Float(value, 17))
         else:
-            raise ValueError(f"reference must be an expression in t (got {value!r})")
+            from workbench.core.expression import as_expression
+            expr = as_expression(value, "reference")
         extra = expr.free_symbols - {time_symbol}
         if extra:
             raise ValueError(f"reference may depend on t only (got symbols {extra})")

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.codegen.compiler import find_compiler, load_shared, template
+from workbench.core.expression import as_expression
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 from workbench.sim.simulation import RoadSamples, simulate
 from workbench.study.paper import PROPOSED
@@ -135,7 +136,7 @@ def _jitcdde(samples_every: int = 10) -> dict | None:
                x1r: 0, x1r_dot: 0, x1r_ddot: 0}
 
     def lower(expr, delayed=False, extra=None):
-        e = sp.sympify(expr).xreplace(values).xreplace(signals)
+        e = as_expression(expr, "expression").xreplace(values).xreplace(signals)
         converted = se.sympify(e)
         mapping = {se.Symbol(f"Y{i}"): (y(i, t - tau) if delayed else y(i)) for i in range(6)}
         mapping.update(extra or {})
@@ -150,7 +151,7 @@ def _jitcdde(samples_every: int = 10) -> dict | None:
     qdot = inside(bump.height * omega * se.cos(omega * (t - bump.start)))
     arriving = conditional(t, tau, 0, lower(exprs.u, delayed=True))  # nothing before t = τ
     road = {se.Symbol("Q"): q, se.Symbol("QD"): qdot, se.Symbol("UA"): arriving}
-    plant = [lower(sp.sympify(e).subs({model.q: sp.Symbol("Q"), model.qdot: sp.Symbol("QD"),
+    plant = [lower(e.subs({model.q: sp.Symbol("Q"), model.qdot: sp.Symbol("QD"),
                                        model.u_delayed: sp.Symbol("UA")}), extra=road)
              for e in model.plant_rhs()]
     rate = lower(backstepping.adaptive_rate_raw(exprs.e2, exprs.u))
