@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 import zlib
 from dataclasses import dataclass, field
 
@@ -13,6 +14,10 @@ import pytest
 from workbench.sim.roads import Road
 
 matplotlib.use("Agg")
+
+#: Skips a test (or, as ``pytestmark``, a module) on a machine without a C compiler.
+needs_compiler = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                    reason="no C compiler")
 
 
 @dataclass(frozen=True)

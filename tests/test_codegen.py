@@ -9,6 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import needs_compiler
 
 from workbench.closed_loop import ClosedLoop
 from workbench.codegen.compiler import (
@@ -31,8 +32,7 @@ from workbench.sim.delay_line import DelayLine
 from workbench.sim.lowering import control_function
 from workbench.sim.simulation import simulate
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                                reason="no C compiler")
+pytestmark = needs_compiler
 
 #: (controller, plant) of the package tests: every active built-in law on the paper's car,
 #: and laws without memory and with a 5-value memory on the 5-state car.

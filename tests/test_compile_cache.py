@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import needs_compiler
 
 from workbench.closed_loop import ClosedLoop
 from workbench.codegen import compiler as codegen
@@ -32,8 +33,7 @@ from workbench.sim.casadi_loop import parameter_vector
 from workbench.sim.roads import Bump
 from workbench.sim.simulation import RoadSamples, simulate
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                                reason="no C compiler")
+pytestmark = needs_compiler
 
 SETTINGS = SimulationSettings(duration=0.1)
 ROAD = Bump(start=0.01)  # a bump within the short horizon: runs that are not all zeros

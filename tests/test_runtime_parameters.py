@@ -9,7 +9,6 @@
 * the lifting of literal numbers and the order of ``p``.
 """
 
-import shutil
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import needs_compiler
 
 from workbench.closed_loop import ClosedLoop
 from workbench.codegen.compiler import build_library, compile_shared, generate_c, library_source
@@ -41,8 +41,7 @@ from workbench.sim.casadi_loop import (
 from workbench.sim.roads import Bump
 from workbench.sim.simulation import simulate
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                                reason="no C compiler")
+pytestmark = needs_compiler
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "groundhook.py"
 PAIRS = [(p, c) for p in PLANTS for c in (*CONTROLLERS, f"{EXAMPLE}:groundhook")]

@@ -410,18 +410,11 @@ def _cmd_freq(args) -> int:
 
 
 def _cmd_margin(args) -> int:
-    from workbench.lti.linear_loop import linearize
-    from workbench.lti.margins import delay_margin
+    from workbench.lti.margins import margin_summary
     from workbench.study.paper import PAPER_CONTROLLERS
     names = args.controller.split(",") if args.controller else \
         [n for n in PAPER_CONTROLLERS if n != "passive"]
-    out = {}
-    for name in names:
-        m = delay_margin(linearize(_loop(args, name)))
-        out[name] = {"delay_margin": m["delay_margin"],
-                     "crossing_frequency": m["crossing_frequency"],
-                     "stable_without_delay": m["stable_without_delay"],
-                     "reason": m.get("reason")}
+    out = {name: margin_summary(_loop(args, name)) for name in names}
     method = ("exact: imaginary-axis crossings of the characteristic function "
               "1 − e^{−sτ}G(s) − k_I(1 − e^{−sτ})/s of the loop linearised at rest "
               "(the law's memory frozen: for the paper's laws θ̂ frozen, adaptation off); "

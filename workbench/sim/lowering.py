@@ -27,7 +27,7 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import lru_cache
+from functools import lru_cache, wraps
 
 import sympy as sp
 
@@ -78,23 +78,27 @@ def law_expressions(loop) -> list[sp.Expr]:
             *(loop.substituted(e) for e in law.signals.values())]
 
 
+def _per_structure(build: Callable) -> Callable:
+    """``build(loop)`` cached on ``loop.core`` (the loop without its duration: no compiled
+    form depends on it), so runs of any length share one."""
+    cached = lru_cache(maxsize=64)(build)
+
+    @wraps(build)
+    def function(loop):
+        return cached(loop.core)
+    function.cache_clear = cached.cache_clear
+    return function
+
+
+@_per_structure
 def plant_function(loop) -> Callable[..., list[float]]:
     """``(x…, u_d, q, q̇) -> ẋ`` of the loop's plant."""
-    return _plant_function(loop.core)
-
-
-@lru_cache(maxsize=64)
-def _plant_function(loop) -> Callable[..., list[float]]:
     return _lambdify(plant_arguments(loop), list(loop.plant.rhs), loop.values)
 
 
+@_per_structure
 def output_function(loop) -> Callable[..., list[float]]:
     """``(x…, u_d, q, q̇) -> [outputs…]`` (the plant's named outputs, in order)."""
-    return _output_function(loop.core)
-
-
-@lru_cache(maxsize=64)
-def _output_function(loop) -> Callable[..., list[float]]:
     return _lambdify(plant_arguments(loop), list(loop.plant.outputs.values()), loop.values)
 
 
@@ -134,28 +138,20 @@ def _rk4_maker(nx: int) -> Callable:
     return namespace["make"]
 
 
+@_per_structure
 def step_function(loop) -> Callable[..., list[float]]:
     """``(x…, u_d, q₀, q̇₀, q½, q̇½, q₁, q̇₁) -> [x_next…, y…]``: one classical RK4 step of
     the plant with the force ``u_d`` held and the road at the stage times (start,
     midpoint, end), and the plant's outputs at the start of the step — the reference
     backend's integrator (:func:`plant_function` and :func:`output_function` inside the
     step of :func:`_rk4_maker`)."""
-    return _step_function(loop.core)
-
-
-@lru_cache(maxsize=64)
-def _step_function(loop) -> Callable[..., list[float]]:
     return _rk4_maker(len(loop.plant.states))(plant_function(loop), output_function(loop),
                                               loop.settings.dt)
 
 
+@_per_structure
 def control_function(loop) -> Callable[..., list[float]]:
     """``(x…, x1r, ẋ1r, ẍ1r, I, u_d, m…) -> [u, m_next…, signals…]`` of the loop's law."""
-    return _control_function(loop.core)
-
-
-@lru_cache(maxsize=64)
-def _control_function(loop) -> Callable[..., list[float]]:
     return _lambdify(law_arguments(loop), law_expressions(loop), loop.values)
 
 

@@ -194,15 +194,10 @@ def fig5_data(duration: float | None = None, backend: str | None = None, seed: i
     """
     from scipy import signal
 
-    from workbench.codegen.compiler import CompilerNotFoundError, find_compiler
     from workbench.sim.roads import IsoRoad
     from workbench.sim.simulation import simulate
-    if backend is None:
-        try:
-            find_compiler()
-            backend = "c"
-        except CompilerNotFoundError:
-            backend = "python"
+    from workbench.study.compare import default_backend
+    backend = backend or default_backend()
     duration = duration or (100.0 if backend == "c" else 20.0)
     road = IsoRoad("C", seed=seed, period=max(100.0, duration))
     settings = SimulationSettings(duration=duration)
