@@ -13,13 +13,20 @@ Examples
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 __all__ = [
+    "METRIC_KEYS",
     "SETTLING_FRACTION",
+    "Reductions",
     "check_constraints",
     "compute_metrics",
+    "constraints_from_reductions",
     "delay_mismatch_acceleration",
+    "metrics_from_reductions",
     "rms",
     "settling_time",
 ]
@@ -55,6 +62,61 @@ def settling_time(t: np.ndarray, signal: np.ndarray, onset: float,
     return max(0.0, float(t[outside[-1]] + dt - onset))
 
 
+@dataclass(frozen=True)
+class Reductions:
+    """What the metrics and the constraint checks of a run need from its samples.
+
+    One pass over the samples gives them, so a run that keeps no samples (a lane of the
+    batched C loop, ``workbench/codegen/c/simulate_lanes.c``) yields the same numbers as
+    one that keeps every sample (:meth:`of`): both go through
+    :func:`metrics_from_reductions` and :func:`constraints_from_reductions`, the one
+    definition of the metrics.
+
+    Attributes
+    ----------
+    samples : int
+        Number of samples ``n``.
+    sum_squares, max_abs : dict of str to float
+        ``Σ y²`` and ``max |y|`` over the samples of each plant output ``y``.
+    settle_index : int
+        Last sample ``k`` with ``|z̈_s,k| > fraction·max_{j≤k} |z̈_s,j|`` (−1: none, i.e.
+        ``z̈_s ≡ 0``). It is the last sample outside the settling band of the whole run's
+        peak ``P``: the sample of the peak qualifies, and after it the running maximum is
+        ``P`` (so a single online pass finds it).
+    tracking_sum_squares : float or None
+        ``Σ e²`` of :meth:`SimulationResult.tracking_error` (None: no tracked state).
+    """
+
+    samples: int
+    sum_squares: dict[str, float]
+    max_abs: dict[str, float]
+    settle_index: int
+    tracking_sum_squares: float | None
+
+    @classmethod
+    def of(cls, result, fraction: float = SETTLING_FRACTION) -> Reductions:
+        """The reductions of a run that kept its samples."""
+        outputs = result.plant.output_names
+        series = {name: np.asarray(result.series[name], dtype=float) for name in outputs}
+        magnitude = np.abs(series["sprung_acc"])
+        peak = magnitude.max(initial=0.0)
+        outside = np.flatnonzero(magnitude > fraction * peak) if peak > 0 else []
+        tracking = result.tracking_error()
+        return cls(samples=int(result.t.size),
+                   sum_squares={k: float(np.sum(v**2)) for k, v in series.items()},
+                   max_abs={k: float(np.max(np.abs(v), initial=0.0))
+                            for k, v in series.items()},
+                   settle_index=int(outside[-1]) if len(outside) else -1,
+                   tracking_sum_squares=None if tracking is None
+                   else float(np.sum(tracking**2)))
+
+
+#: The keys of :func:`compute_metrics`, in order.
+METRIC_KEYS = ("rms_sprung_acc", "peak_sprung_acc", "settling_time", "rms_suspension_travel",
+               "max_suspension_travel", "rms_dynamic_tire_load",
+               "max_dynamic_tire_load_ratio", "rms_tracking_error")
+
+
 def compute_metrics(result) -> dict[str, float | None]:
     """The metrics of the ``simulate --json`` output.
 
@@ -79,21 +141,32 @@ def compute_metrics(result) -> dict[str, float | None]:
     A diverged run has every metric ``None``: numbers over a run that blew up would
     only mislead.
     """
-    keys = ("rms_sprung_acc", "peak_sprung_acc", "settling_time", "rms_suspension_travel",
-            "max_suspension_travel", "rms_dynamic_tire_load", "max_dynamic_tire_load_ratio",
-            "rms_tracking_error")
     if result.diverged:
-        return dict.fromkeys(keys, None)
-    acc, travel, load = (result.series[n] for n in ("sprung_acc", "suspension_travel",
-                                                    "tire_load"))
-    settle = (settling_time(result.t, acc, result.road.onset)
-              if result.road.transient else None)
-    tracking = result.tracking_error()
-    values = (rms(acc), float(np.max(np.abs(acc))), settle,
-              rms(travel), float(np.max(np.abs(travel))), rms(load),
-              float(np.max(np.abs(load))) / result.plant.static_load(result.vehicle),
-              None if tracking is None else rms(tracking))
-    return dict(zip(keys, values, strict=True))
+        return dict.fromkeys(METRIC_KEYS, None)
+    return metrics_from_reductions(Reductions.of(result), result.loop, result.road)
+
+
+def metrics_from_reductions(reduced: Reductions, loop, road) -> dict[str, float | None]:
+    """:func:`compute_metrics` of a run that did not diverge, from its :class:`Reductions`.
+
+    ``rms = sqrt(Σy²/n)``; the settling time is ``t_k + dt − onset`` for the
+    :attr:`Reductions.settle_index` ``k`` (as :func:`settling_time`), ``None`` if ``k``
+    is the last sample or the road is not a transient.
+    """
+    n, dt = reduced.samples, loop.settings.dt
+    squares, peaks = reduced.sum_squares, reduced.max_abs
+    settle = None
+    if road.transient:
+        k = reduced.settle_index
+        settle = (0.0 if k < 0 else None if k == n - 1
+                  else max(0.0, float(k * dt + dt - road.onset)))
+    tracking = reduced.tracking_sum_squares
+    values = (math.sqrt(squares["sprung_acc"] / n), peaks["sprung_acc"], settle,
+              math.sqrt(squares["suspension_travel"] / n), peaks["suspension_travel"],
+              math.sqrt(squares["tire_load"] / n),
+              peaks["tire_load"] / loop.plant.static_load(loop.plant_params),
+              None if tracking is None else math.sqrt(tracking / n))
+    return dict(zip(METRIC_KEYS, values, strict=True))
 
 
 def delay_mismatch_acceleration(result) -> np.ndarray:
@@ -141,10 +214,15 @@ def check_constraints(result) -> dict[str, bool]:
     """
     if result.diverged:
         return {"tire_load": False, "suspension_travel": False}
-    limit = result.plant.travel_limit
-    load = float(np.max(np.abs(result.series["tire_load"])))
-    travel = float(np.max(np.abs(result.series["suspension_travel"])))
+    return constraints_from_reductions(Reductions.of(result), result.loop)
+
+
+def constraints_from_reductions(reduced: Reductions, loop) -> dict[str, bool]:
+    """:func:`check_constraints` of a run that did not diverge, from its reductions."""
+    limit = loop.plant.travel_limit
+    vehicle = loop.plant_params
     return {
-        "tire_load": bool(load <= result.plant.static_load(result.vehicle)),
-        "suspension_travel": bool(limit is None or travel <= limit(result.vehicle)),
+        "tire_load": bool(reduced.max_abs["tire_load"] <= loop.plant.static_load(vehicle)),
+        "suspension_travel": bool(limit is None
+                                  or reduced.max_abs["suspension_travel"] <= limit(vehicle)),
     }

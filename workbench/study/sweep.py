@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.params import SimulationSettings
+from workbench.sim.metrics import METRIC_KEYS
 
 __all__ = ["MAX_POINTS", "Axis", "RandomAxis", "SweepSpec", "parse_axis", "parse_random",
            "parse_seeds", "run_sweep", "sweep_points"]
@@ -53,9 +54,7 @@ MAX_POINTS = 1_000_000
 #: Most values along one axis (a typo such as 5:20:4000 is caught here).
 MAX_AXIS = 100_000
 #: The metrics of a run, in the order of ``simulate --json``.
-METRICS = ("rms_sprung_acc", "peak_sprung_acc", "settling_time", "rms_suspension_travel",
-           "max_suspension_travel", "rms_dynamic_tire_load", "max_dynamic_tire_load_ratio",
-           "rms_tracking_error")
+METRICS = METRIC_KEYS
 _SETTINGS = tuple(f.name for f in fields(SimulationSettings))
 
 
