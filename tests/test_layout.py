@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS = [("workbench.core",), ("workbench.models", "workbench.controllers"),
           ("workbench.closed_loop",),
           ("workbench.sim", "workbench.lti", "workbench.codegen", "derivations"),
-          ("workbench.study",), ("workbench.cli",)]
+          ("workbench.study",), ("workbench.cli", "workbench.launcher")]
 
 
 def _modules() -> dict[str, Path]:

@@ -68,8 +68,9 @@ def test_backends_and_random_samples_and_csv(tmp_path):
 
 def test_a_cluster_gives_the_same_numbers(tmp_path):
     from distributed import LocalCluster
+    # Its HTTP server on loopback, any free port (8787 may be taken on this machine).
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                      dashboard_address=None) as cluster:
+                      dashboard_address="127.0.0.1:0") as cluster:
         remote = run_sweep(spec(), tmp_path / "r.nc", scheduler=cluster.scheduler_address)
     local = run_sweep(spec(), tmp_path / "l.nc")
     assert_same(remote, local)
@@ -201,4 +202,93 @@ def test_road_seed_is_simulates(tmp_path):
     ds = run_sweep(s)
     direct = simulate("passive", IsoRoad("C", seed=2), settings=SimulationSettings(
         duration=1.0), backend="c").metrics()["rms_sprung_acc"]
-    assert float(ds["rms_sprung_acc"].sel(controller="passive", seed=2)) == direct
+    # The c backend's sweep runs batched lanes: the sums in time order, not numpy's
+    # pairwise order (the state itself is the same bits: tests/test_batch.py).
+    assert float(ds["rms_sprung_acc"].sel(controller="passive", seed=2)) == pytest.approx(
+        direct, rel=1e-12)
+
+
+def test_one_chunk_of_mixed_points_equals_simulate():
+    # The c backend batches a chunk's points by structure, road and horizon: a chunk that
+    # mixes controllers (the predictor's structure depends on the delay), delays, road
+    # seeds and a reference must still give each point its own simulate numbers.
+    from workbench.sim.roads import make_road
+    from workbench.study.sweep import _run_chunk, sweep_points
+    s = SweepSpec(controllers=("adaptive", "lqr-predictor", "skyhook"), road="iso-c",
+                  backend="c", axes=(parse_axis("values", "tau=0,0.005,0.01"),),
+                  seeds=(1, 2), fixed={"duration": 0.3}, reference="0.005*sin(3*t)")
+    points = list(sweep_points(s))
+    rows = {tuple(r["index"]): r for r in _run_chunk(s, points)}
+    assert len(rows) == len(points) == 18
+    for index, controller, params, seed in points:
+        direct = simulate(controller, make_road("iso-c", None, seed, duration=0.3),
+                          settings=SimulationSettings(duration=0.3, tau=params["tau"]),
+                          backend="c", reference="0.005*sin(3*t)")
+        for key, value in direct.metrics().items():
+            got = rows[index][key]
+            assert (np.isnan(got) if value is None
+                    else got == pytest.approx(value, rel=1e-12, abs=1e-300)), (index, key)
+        assert rows[index]["diverged"] == direct.diverged
+
+
+def test_the_cluster_given_is_the_one_used(tmp_path):
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address="127.0.0.1:0") as cluster:
+        run_sweep(spec(controllers=("skyhook",)), scheduler=cluster.scheduler_address)
+        assert "run_chunk" in cluster.scheduler.task_prefixes  # dask drops the "_"
+
+
+def test_a_scheduler_without_workers_is_an_error(monkeypatch):
+    from distributed import LocalCluster
+    monkeypatch.setattr(sweep_module, "WORKER_TIMEOUT", 1.0)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address="127.0.0.1:0") as cluster:
+        with pytest.raises(ValueError, match="has no worker"):
+            run_sweep(spec(controllers=("skyhook",)), scheduler=cluster.scheduler_address)
+
+
+def test_no_controller_and_one_file_for_two_outputs_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="at least one controller"):
+        run_sweep(spec(controllers=()), tmp_path / "s.nc")
+    with pytest.raises(ValueError, match="must not be the --out file"):
+        run_sweep(spec(), tmp_path / "s.nc", csv=tmp_path / "s.nc")
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_file_holds_every_number_of_the_runs(tmp_path):
+    ds = run_sweep(spec(controllers=("skyhook",)), tmp_path / "s.nc")
+    resolved = json.loads(xr.open_dataset(tmp_path / "s.nc").attrs["parameters"])
+    assert resolved == json.loads(ds.attrs["parameters"])
+    numbers = resolved["skyhook"]
+    assert numbers["c_sky"] == 15400.0 and numbers["duration"] == 1.5
+    assert "m_s" not in numbers and "tau" not in numbers  # swept: coordinates
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_a_process_cluster_is_one_line(tmp_path):
+    # Ctrl-C reaches the whole process group (the workers too): one error line, no
+    # worker tracebacks, the finished chunks kept.
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    process = subprocess.Popen(
+        [sys.executable, "-m", "workbench.cli", "sweep", "--controller", "adaptive",
+         "--backend", "python", "--grid", "m_s=250:450:40", "--duration", "1", "--out",
+         str(tmp_path / "g.nc")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+    try:
+        end = time.monotonic() + 120
+        while not list((tmp_path / "g.nc.partial").glob("chunk-*.json")):
+            assert time.monotonic() < end and process.poll() is None, process.stderr.read()
+            time.sleep(0.1)
+        os.killpg(process.pid, signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    lines = err.strip().splitlines()
+    assert process.returncode == 130 and lines[-1] == "error: interrupted (SIGINT)", err
+    assert "Traceback" not in err and len(lines) == 2, err
+    assert list((tmp_path / "g.nc.partial").glob("chunk-*.json"))

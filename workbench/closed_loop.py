@@ -20,7 +20,7 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 
 import sympy as sp
@@ -70,8 +70,9 @@ class ClosedLoop:
             raise ValueError(f"plant {self.plant.name}: parameters must be a "
                              f"{self.plant.parameters.__name__} "
                              f"(got {type(self.plant_params).__name__})")
-        groups = {"plant": self.plant_params.as_dict(), "settings": self.settings.as_dict(),
-                  "controller": self.params.as_dict(), "road": {"speed": 0, "seed": 0}}
+        groups = {"plant": _field_names(type(self.plant_params)),
+                  "settings": _field_names(type(self.settings)),
+                  "controller": _field_names(type(self.params)), "road": ("speed", "seed")}
         seen: dict[str, str] = {}
         for group, names in groups.items():
             for name in names:
@@ -135,8 +136,17 @@ class ClosedLoop:
         ``loop.core`` and shared by runs of any length."""
         core = self.__dict__.get("_core")
         if core is None:
-            core = self if self.settings.duration == self.settings.dt else \
-                self.replace(settings=_one_step(self.settings))
+            if self.settings.duration == self.settings.dt:
+                core = self
+            else:
+                # The same loop but its duration: its law (built with one-step settings)
+                # and its checks are this loop's, so the copy skips __post_init__ (a sweep
+                # asks for a core per point).
+                core = object.__new__(ClosedLoop)
+                for name, value in self.__dict__.items():
+                    if not name.startswith("_"):
+                        object.__setattr__(core, name, value)
+                object.__setattr__(core, "settings", _one_step(self.settings))
             object.__setattr__(self, "_core", core)
         return core
 
@@ -174,6 +184,11 @@ class ClosedLoop:
     @property
     def label(self) -> str:
         return self.controller.label
+
+
+@lru_cache(maxsize=64)
+def _field_names(cls) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls))
 
 
 def _one_step(settings: SimulationSettings) -> SimulationSettings:

@@ -65,7 +65,8 @@ __all__ = [
 #: needs IEEE semantics (isfinite for divergence, agreement with the other backends).
 SPEED_FLAGS = ("-O3", "-march=native", "-std=c99", "-fPIC", "-shared")
 #: Warnings every generated or template C file must pass (issue: embedded package).
-STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter", "-Werror")
+STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wdouble-promotion", "-Wfloat-conversion",
+                "-Wmissing-prototypes", "-Werror")
 
 
 class CompilerError(RuntimeError):
@@ -164,16 +165,19 @@ def template(name: str) -> str:
     return (resources.files("workbench.codegen") / "c" / name).read_text()
 
 
-def generate_c(functions, name: str, directory: Path, real: str | None = None) -> Path:
+def generate_c(functions, name: str, directory: Path, real: str | None = None,
+               options: dict | None = None) -> Path:
     """Write ``name.c`` and ``name.h`` for the casadi ``functions`` into ``directory``.
 
-    ``real`` names the floating-point type of the generated code (default ``double``; the
-    embedded controller uses a macro, ``wb_ctrl_real``, so one source builds in float
-    or double).
+    ``real`` names the floating-point type of the generated code (default ``double``),
+    given its default ``double`` in the files. ``options`` are more options of casadi's
+    ``CodeGenerator`` (the embedded package: ``casadi_int``, ``casadi_real``,
+    ``static_aux``, …; see :mod:`workbench.codegen.firmware_source`), over the defaults
+    ``with_header`` and ``prefix``.
     """
     import casadi as ca
 
-    options = {"with_header": True, "prefix": f"{name}_"}
+    options = {"with_header": True, "prefix": f"{name}_", **(options or {})}
     if real is not None:
         options["casadi_real"] = real
     generator = ca.CodeGenerator(f"{name}.c", options)
@@ -416,7 +420,19 @@ def library_source(loop) -> str:
                       for k in ("nx", "nm", "ns", "ny", "np_all"))
     loop_c = template("simulate.c").replace('#include "wb_delay_line.h"',
                                             template("wb_delay_line.h"))
-    return defines + generated + "\n" + loop_c
+    return defines + generated + "\n" + loop_c + "\n" + _lanes_source(functions)
+
+
+def _lanes_source(functions) -> str:
+    """The batched loop ``wb_simulate_lanes`` (``workbench/codegen/c/simulate_lanes.c``)
+    with the lane forms of the same three Functions (:mod:`workbench.codegen.lane_code`);
+    the road (``wb_step``'s input 2) and the reference (``wb_control``'s input 1) are
+    common to the lanes of a call."""
+    from workbench.codegen.lane_code import lane_function
+    shared = {"wb_parameters": (), "wb_control": (1,), "wb_step": (2,)}
+    lanes = "\n".join(lane_function(functions[name], f"{name}_lanes", common)
+                      for name, common in shared.items())
+    return lanes + "\n" + template("simulate_lanes.c")
 
 
 def build_library(loop) -> ctypes.CDLL:
@@ -440,6 +456,14 @@ def _library(key) -> ctypes.CDLL:
     library.wb_simulate.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
                                     double_p, double_p, double_p, double_p, double_p, int_p,
                                     double_p, double_p]
+    library.wb_lanes_work_size.restype = ctypes.c_int
+    library.wb_lanes_work_size.argtypes = [ctypes.c_int]
+    library.wb_simulate_lanes.restype = ctypes.c_int
+    library.wb_simulate_lanes.argtypes = [
+        ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, int_p, double_p, double_p,
+        double_p, double_p, double_p, ctypes.c_int, int_p, ctypes.c_int, ctypes.c_int,
+        ctypes.c_double, ctypes.c_int, double_p, ctypes.c_int, double_p, double_p, double_p,
+        int_p, double_p]
     return library
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
+from functools import lru_cache
 
 import sympy as sp
 
@@ -54,6 +55,23 @@ T_c = sp.Symbol("T_c", positive=True)
 @dataclass(frozen=True)
 class NoParameters(Parameters):
     """The parameters of a controller that has none."""
+
+
+@lru_cache(maxsize=4096)
+def _free_symbols(expr: sp.Expr) -> frozenset:
+    """``expr.free_symbols``, once per expression: a sweep builds a law per point, and the
+    laws of one structure share their expressions (sympy recomputes the set per call)."""
+    return frozenset(expr.free_symbols)
+
+
+#: Keys of the laws that passed :meth:`Law.check` (symbols and the plant's identity).
+_CHECKED: set = set()
+
+
+@lru_cache(maxsize=4096)
+def _has_non_finite(expr: sp.Expr) -> bool:
+    """Whether ``expr`` holds nan or an infinity (once per expression, as above)."""
+    return bool(expr.has(sp.nan, sp.zoo, sp.oo, -sp.oo))
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,7 +129,7 @@ class Law:
         if not (len(self.memory) == len(self.initial) == len(self.update)):
             raise ValueError(f"law: {len(self.memory)} memory symbols, {len(self.initial)} "
                              f"initial values and {len(self.update)} updates must agree")
-        if u in self.command.free_symbols:
+        if u in _free_symbols(self.command):
             raise ValueError("law: the command cannot depend on itself (the symbol u)")
         bad = [f"{s} = {v!r}" for s, v in self.values.items() if not math.isfinite(float(v))]
         bad += [f"initial {s} = {v!r}" for s, v in zip(self.memory, self.initial, strict=True)
@@ -120,7 +138,7 @@ class Law:
             raise ValueError(f"law: numbers must be finite (got {', '.join(bad)})")
         for what, exprs in (("command", [self.command]), ("update", self.update),
                             ("signals", list(self.signals.values()))):
-            if any(e.has(sp.nan, sp.zoo, sp.oo, -sp.oo) for e in exprs):
+            if any(_has_non_finite(e) for e in exprs):
                 raise ValueError(f"law: its {what} has a non-finite constant (nan or oo)")
 
     @property
@@ -138,9 +156,22 @@ class Law:
 
         Besides its inputs a law may use its own parameter symbols and the plant's (the
         nominal numbers a model-based law is designed with, e.g. the spring of Eq. 12).
+        A law passes or fails by its symbols alone, so a pass is remembered (a sweep builds
+        one law per point, all of one structure).
         """
+        plant_symbols = frozenset(plant.values(plant_params))
+        key = (id(plant), plant.states, plant.actuator, self.command, self.update,
+               tuple(self.signals.items()), self.memory, frozenset(self.values), plant_symbols)
+        if key in _CHECKED:
+            return
+        self._check(plant, plant_symbols, name)
+        if len(_CHECKED) >= 4096:
+            _CHECKED.clear()
+        _CHECKED.add(key)
+
+    def _check(self, plant, plant_symbols, name: str) -> None:
         inputs = {*plant.states, *REFERENCE, I, plant.actuator}
-        parameters = {T_c, u, *self.values, *plant.values(plant_params)}
+        parameters = {T_c, u, *self.values, *plant_symbols}
         memory = list(self.memory)
         if not all(isinstance(m, sp.Symbol) for m in memory) or len(set(memory)) < len(memory):
             raise ValueError(f"controller {name}: its memory must be distinct sympy Symbols "
@@ -149,14 +180,14 @@ class Law:
         if clash:
             raise ValueError(f"controller {name}: its memory symbols {', '.join(clash)} are "
                              "also inputs or parameters of the loop: name them apart")
-        allowed = {*self.readable(plant), T_c, *self.values, *plant.values(plant_params)}
-        known = {str(s): s for s in allowed}
+        allowed = {*self.readable(plant), T_c, *self.values, *plant_symbols}
         for what, exprs in (("command", [self.command]), ("update", self.update),
                             ("signals", list(self.signals.values()))):
-            extra = set().union(*(e.free_symbols for e in exprs)) - allowed
+            extra = set().union(*(_free_symbols(e) for e in exprs)) - allowed
             if what != "command":
                 extra -= {u}
             if extra:
+                known = {str(s) for s in allowed}
                 twins = sorted(str(s) for s in extra if str(s) in known)
                 hint = (f" ({', '.join(twins)}: a symbol of that name exists with other "
                         "assumptions — use the plant's own symbol, or sympy.Symbol(name, "

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import asdict, dataclass, fields, replace
+from functools import lru_cache
 from typing import ClassVar
 
 __all__ = ["DIVERGENCE_BOUND", "GAIN_RANGES", "MAX_DELAY_STEPS", "MAX_STEPS",
@@ -93,6 +94,12 @@ SETTINGS_RANGES = {
 }
 
 
+@lru_cache(maxsize=128)
+def _field_names(cls) -> tuple[str, ...]:
+    """The dataclass fields of ``cls``, once per class."""
+    return tuple(f.name for f in fields(cls))
+
+
 class Parameters:
     """Base of a validated, frozen parameter dataclass (of a plant, a controller, a run).
 
@@ -122,8 +129,8 @@ class Parameters:
     choices: ClassVar[dict[str, tuple[str, ...]]] = {}
 
     def __post_init__(self) -> None:
-        for field in fields(self):
-            name, value = field.name, getattr(self, field.name)
+        for name in _field_names(type(self)):
+            value = getattr(self, name)
             if name in self.choices:
                 if value not in self.choices[name]:
                     allowed = ", ".join(repr(c) for c in self.choices[name])
@@ -131,7 +138,10 @@ class Parameters:
                 continue
             if name not in self.ranges:
                 raise TypeError(f"{type(self).__name__}.{name} declares no range")
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            # float first: the abstract numbers.Real check is slow, and a sweep builds
+            # parameter sets by the thousand.
+            if type(value) is not float and (isinstance(value, bool)
+                                             or not isinstance(value, numbers.Real)):
                 raise ValueError(f"{name} must be a real number (got {value!r})")
             # Every field a plain float (numpy numbers and ints included), so that JSON,
             # hashing and the generated code see one type.

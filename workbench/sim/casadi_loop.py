@@ -175,13 +175,19 @@ def parameter_symbols(loop) -> tuple[sp.Symbol, ...]:
     (the plant's, the law's, ``T_c``) sorted by name (:func:`sympy.default_sort_key`, so
     that the order does not depend on how a law filled its dict), then the placeholders
     of the law's literals (:func:`lifted_law`)."""
-    return (*sorted(loop.values, key=sp.default_sort_key), *lifted_law(loop.law).literals)
+    return (*_sorted_symbols(frozenset(loop.values)), *lifted_law(loop.law).literals)
+
+
+@lru_cache(maxsize=64)
+def _sorted_symbols(symbols: frozenset) -> tuple[sp.Symbol, ...]:
+    # Sorting by default_sort_key prints every symbol: once per set, not once per point.
+    return tuple(sorted(symbols, key=sp.default_sort_key))
 
 
 def parameter_vector(loop) -> np.ndarray:
     """``p`` of ``loop``: the numbers of :func:`parameter_symbols`, in that order."""
     values = loop.values
-    named = [float(values[s]) for s in sorted(values, key=sp.default_sort_key)]
+    named = [float(values[s]) for s in _sorted_symbols(frozenset(values))]
     return np.array([*named, *lifted_law(loop.law).numbers], dtype=float)
 
 
@@ -219,8 +225,15 @@ class Structure:
 
 def structure(loop, period: bool = True) -> Structure:
     """The :class:`Structure` of ``loop`` (``period``: with the control period and the
-    delay, which only ``wb_period`` depends on)."""
-    return Structure(loop.core, period)
+    delay, which only ``wb_period`` depends on), made once per loop (a sweep asks for it
+    per point; hashing its key walks every expression)."""
+    core = loop.core
+    name = "_structure_with_period" if period else "_structure"
+    made = core.__dict__.get(name)
+    if made is None:
+        made = Structure(core, period)
+        object.__setattr__(core, name, made)
+    return made
 
 
 # --- the Functions ---------------------------------------------------------------------------

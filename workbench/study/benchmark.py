@@ -18,6 +18,7 @@ controller with compensation every step, τ = 10 ms). Measured, each the median 
 from __future__ import annotations
 
 import ctypes
+import os
 import statistics
 import string
 import subprocess
@@ -183,14 +184,15 @@ def _controller_step_ns(loop, calls: int = 10_000_000) -> dict[str, float]:
     out = {}
     compiler = find_compiler()
     with tempfile.TemporaryDirectory() as tmp:
-        package = write_package(Path(tmp) / "pkg", loop)
-        bench = package / "bench.c"
-        bench.write_text(string.Template(template("bench_controller.c"))
-                         .substitute(CALLS=str(calls)))
         for real in ("double", "float"):
+            # A package has one precision (mixing them is a build error): one per real.
+            package = write_package(Path(tmp) / f"pkg-{real}", loop, real)
+            bench = package / "bench.c"
+            bench.write_text(string.Template(template("bench_controller.c"))
+                             .substitute(CALLS=str(calls)))
             exe = package / f"bench_{real}"
             subprocess.run([compiler, "-O3", "-march=native", "-std=c99",
-                            f"-Dwb_ctrl_real={real}", "-o", str(exe), str(bench),
+                            "-o", str(exe), str(bench),
                             str(package / "wb_controller.c"),
                             str(package / "wb_control_gen.c"), "-lm"],
                            check=True, capture_output=True)
@@ -301,15 +303,25 @@ def format_benchmark(doc: dict) -> str:
 
 
 def sweep_benchmark(counts=(1_000, 10_000), singles: int = 20, workers: int | None = None,
-                    progress: bool = False) -> dict:
+                    progress: bool = False, cluster: bool = True, command: bool = True
+                    ) -> dict:
     """Wall time of sweeps of ``counts`` five-second bump runs of the paper's loop (the c
-    backend, m_s spread over 250–450 kg) against as many single compiled runs.
+    backend, batched: :mod:`workbench.sim.batch`; m_s spread over 250–450 kg) against as
+    many single compiled runs.
 
     A single compiled run is one ``simulate(..., backend="c")`` call for a new parameter
     set, timed whole (building the loop, the compiled library from the cache, the run),
-    the median of ``singles``; "as many single runs" is that times the count. The sweep is
-    the whole :func:`workbench.study.sweep.run_sweep` (validation, the local cluster, the
-    runs, the Dataset), no file written.
+    the median of ``singles``; "as many single runs" is that times the count. Per count:
+
+    * ``sweep_seconds`` — :func:`workbench.study.sweep.run_sweep` in this process
+      (validation, the local cluster, the runs, the Dataset), no file written;
+    * ``command_seconds`` — the whole ``workbench sweep … --out FILE.nc`` command in a new
+      process (start-up and imports included), if ``command``;
+    * ``cluster_seconds`` — the same sweep on a separate dask.distributed cluster (a
+      scheduler and one worker process with as many threads as cores, on loopback TCP,
+      started before the clock), if ``cluster``;
+    * ``lane_ns_per_run_step`` — the batched C loop alone (:func:`simulate_batch` of the
+      whole count in this thread, CPU time per run-step).
     """
     from workbench.core.params import Vehicle
     from workbench.study.sweep import Axis, SweepSpec, run_sweep
@@ -320,29 +332,110 @@ def sweep_benchmark(counts=(1_000, 10_000), singles: int = 20, workers: int | No
         simulate(PROPOSED, "bump", Vehicle(m_s=float(m_s)), backend="c")
         walls.append(time.perf_counter() - start)
     single = statistics.median(walls[1:])  # the first may compile
+    steps = SimulationSettings().steps
+    address, stop = _benchmark_cluster(workers) if cluster else (None, None)
     rows = []
-    for count in counts:
-        spec = SweepSpec(controllers=(PROPOSED,), road="bump", backend="c",
-                         axes=(Axis("m_s", tuple(float(v) for v in
-                                                 np.linspace(250, 450, count))),))
-        start = time.perf_counter()
-        run_sweep(spec, workers=workers, progress=progress)
-        wall = time.perf_counter() - start
-        rows.append({"runs": count, "sweep_seconds": wall, "singles_seconds": single * count,
-                     "ratio": wall / (single * count),
-                     "ns_per_run_step": 1e9 * wall / (count * SimulationSettings().steps)})
+    try:
+        for count in counts:
+            masses = tuple(float(v) for v in np.linspace(250, 450, count))
+            spec = SweepSpec(controllers=(PROPOSED,), road="bump", backend="c",
+                             axes=(Axis("m_s", masses),))
+            start = time.perf_counter()
+            run_sweep(spec, workers=workers, progress=progress)
+            wall = time.perf_counter() - start
+            row = {"runs": count, "sweep_seconds": wall, "singles_seconds": single * count,
+                   "ratio": wall / (single * count),
+                   "ns_per_run_step": 1e9 * wall / (count * steps)}
+            if command:
+                row["command_seconds"] = _command_seconds(count)
+            if address is not None:
+                start = time.perf_counter()
+                run_sweep(spec, scheduler=address)
+                row["cluster_seconds"] = time.perf_counter() - start
+            row["lane_ns_per_run_step"] = _lane_ns_per_run_step(masses[:min(count, 1000)])
+            rows.append(row)
+    finally:
+        if stop is not None:
+            stop()
     return {"single_run_seconds": single, "sweeps": rows,
             "problem": "the paper's loop on the bump, 5 s, m_s over 250-450 kg, c backend"}
+
+
+def _benchmark_cluster(workers):
+    """A separate dask.distributed cluster, as a user starts one by hand: ``dask
+    scheduler`` and ``dask worker`` (one worker process, as many threads as cores) on
+    loopback TCP. Returns (address, stop)."""
+    import socket
+    import sys
+
+    from distributed import Client
+    dask = str(Path(sys.executable).with_name("dask"))
+    with socket.socket() as probe:  # a free port for the scheduler
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    processes = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port",
+                                   str(port), "--dashboard-address", "127.0.0.1:0"], **quiet)]
+
+    def stop():
+        for process in reversed(processes):
+            process.terminate()
+        for process in processes:
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                process.kill()
+    try:
+        processes.append(subprocess.Popen(
+            [dask, "worker", address, "--host", "127.0.0.1", "--nworkers", "1", "--nthreads",
+             str(workers or os.cpu_count() or 1), "--no-dashboard"], **quiet))
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(1, timeout=60)
+    except BaseException:
+        stop()
+        raise
+    return address, stop
+
+
+def _command_seconds(count: int) -> float:
+    """Wall time of the whole ``workbench sweep`` command for ``count`` runs (new process,
+    the NetCDF file written to a temporary directory)."""
+    import sys
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [sys.executable, "-m", "workbench.launcher", "sweep", "--controller", PROPOSED,
+                "--road", "bump", "--backend", "c", "--grid", f"m_s=250:450:{count}",
+                "--out", os.path.join(tmp, "sweep.nc")]
+        start = time.perf_counter()
+        subprocess.run(argv, check=True, capture_output=True)
+        return time.perf_counter() - start
+
+
+def _lane_ns_per_run_step(masses) -> float:
+    """CPU ns per run-step of the batched C loop for these sprung masses (one thread)."""
+    from workbench.closed_loop import ClosedLoop
+    from workbench.core.params import Vehicle
+    from workbench.sim import batch
+    loops = [ClosedLoop.build(PROPOSED, plant_params=Vehicle(m_s=m)) for m in masses]
+    batch.simulate_batch(loops[:2], "bump")  # the library loaded, the road cached
+    start = time.thread_time()
+    batch.simulate_batch(loops, "bump")
+    return 1e9 * (time.thread_time() - start) / (len(loops) * SimulationSettings().steps)
 
 
 def format_sweep_benchmark(doc: dict) -> str:
     """The sweep benchmark as a Markdown table."""
     lines = [f"Problem: {doc['problem']}; a single compiled run (whole simulate call, new "
              f"parameters) {1e3 * doc['single_run_seconds']:.2f} ms.", "",
-             "| runs | sweep [s] | as many single runs [s] | ratio | ns per run-step |",
-             "|---:|---:|---:|---:|---:|"]
+             "| runs | sweep [s] | whole command [s] | on a cluster [s] | as many single "
+             "runs [s] | ratio | ns per run-step (sweep) | ns per run-step (batched C, "
+             "1 thread) |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+
+    def cell(row, key, digits=2):
+        return f"{row[key]:.{digits}f}" if key in row else "—"
     for row in doc["sweeps"]:
         lines.append(f"| {row['runs']} | {row['sweep_seconds']:.2f} | "
-                     f"{row['singles_seconds']:.2f} | {row['ratio']:.2f} | "
-                     f"{row['ns_per_run_step']:.1f} |")
+                     f"{cell(row, 'command_seconds')} | {cell(row, 'cluster_seconds')} | "
+                     f"{row['singles_seconds']:.2f} | {row['ratio']:.3f} | "
+                     f"{row['ns_per_run_step']:.1f} | {cell(row, 'lane_ns_per_run_step', 1)} |")
     return "\n".join(lines) + "\n"

@@ -53,6 +53,8 @@ __all__ = ["MAX_POINTS", "Axis", "RandomAxis", "SweepSpec", "parse_axis", "parse
 MAX_POINTS = 1_000_000
 #: Most values along one axis (a typo such as 5:20:4000 is caught here).
 MAX_AXIS = 100_000
+#: Seconds to wait for a worker to join an existing scheduler.
+WORKER_TIMEOUT = 30.0
 #: The metrics of a run, in the order of ``simulate --json``.
 METRICS = METRIC_KEYS
 _SETTINGS = tuple(f.name for f in fields(SimulationSettings))
@@ -184,6 +186,9 @@ class SweepSpec:
         Road seeds (a dimension ``seed``), empty for the road's default.
     fixed : dict
         Parameters held fixed for every point (as ``simulate`` flags would set them).
+    reference : str
+        ``x1r(t)`` as ``simulate --reference`` takes it (the expression grammar of
+        :mod:`workbench.core.expression`), common to every point; ``""``: zero.
     """
 
     controllers: tuple[str, ...]
@@ -197,6 +202,7 @@ class SweepSpec:
     sample_seed: int = 0
     seeds: tuple[int, ...] = ()
     fixed: dict = field(default_factory=dict)
+    reference: str = ""
 
     def key(self) -> str:
         """A hash of the spec, the plug-in files it names and the workbench's version: a
@@ -318,19 +324,49 @@ def _row(result) -> dict:
     return row
 
 
+def _reference(spec: SweepSpec):
+    """The spec's reference as a :class:`workbench.sim.simulation.Reference`."""
+    from workbench.sim.simulation import Reference
+    return Reference(spec.reference or 0)
+
+
 def _run_chunk(spec: SweepSpec, points: list) -> list[dict]:
-    """Run a chunk of points (a dask task): ``[{"index": …, **row}]``."""
-    from workbench.sim.simulation import simulate
-    out = []
-    for index, controller, params, seed in points:
-        loop, road = _build(spec, controller, params, seed)
-        out.append({"index": list(index), **_row(simulate(loop, road, backend=spec.backend))})
-    return out
+    """Run a chunk of points (a dask task): ``[{"index": …, **row}]``.
+
+    With the ``c`` backend the points that share a structure, a road and a horizon run as
+    lanes of one batch (:func:`workbench.sim.batch.simulate_batch`: the same numbers as
+    single runs, several times faster); otherwise one :func:`simulate` per point.
+    """
+    built = [(index, *_build(spec, controller, params, seed))
+             for index, controller, params, seed in points]
+    reference = _reference(spec)
+    if spec.backend != "c":
+        from workbench.sim.simulation import simulate
+        return [{"index": list(index), **_row(simulate(loop, road, backend=spec.backend,
+                                                        reference=reference))}
+                for index, loop, road in built]
+    from workbench.sim.batch import simulate_batch
+    from workbench.sim.casadi_loop import structure
+    groups: dict = {}
+    for index, loop, road in built:
+        s = loop.settings
+        key = (structure(loop, period=False), s.steps, s.steps_per_control,
+               s.control_period, road)
+        groups.setdefault(key, []).append((index, loop))
+    rows = {}
+    for key, members in groups.items():
+        runs = simulate_batch([loop for _, loop in members], key[-1], reference)
+        for (index, _), run in zip(members, runs, strict=True):
+            rows[tuple(index)] = {"index": list(index), **_row(run)}
+    return [rows[tuple(index)] for index, _, _ in built]
 
 
 def validate(spec: SweepSpec) -> int:
     """Build every point's parameters (and each controller's law once) before any run;
     the first invalid point is one ``ValueError`` naming it. Returns the point count."""
+    if not spec.controllers:
+        raise ValueError("controller: give at least one controller (a name or PATH.py:NAME)")
+    _reference(spec)  # parsed (and checked on the grid) before any run
     count = math.prod(len(v) for v in spec.dims().values())
     if count > MAX_POINTS:
         raise ValueError(f"a sweep of {count} points is more than {MAX_POINTS}: split it")
@@ -349,7 +385,11 @@ def validate(spec: SweepSpec) -> int:
     for index, controller, params, seed in sweep_points(spec):
         try:
             if all(i == 0 for i in index[1:]):
-                _build(spec, controller, params, seed)  # the law too, once per controller
+                loop, _ = _build(spec, controller, params, seed)  # the law, once each
+                if spec.reference:  # finite and within bounds on this grid (else ValueError)
+                    settings = loop.settings
+                    periods = -(-settings.steps // settings.steps_per_control)
+                    _reference(spec).evaluate(np.arange(periods) * settings.control_period)
             else:
                 _check_numbers(spec, controller, params, seed)
         except ValueError as exc:
@@ -434,6 +474,8 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     from workbench.core.interruption import checkpoint
     from workbench.core.output_file import check_writable_target, write_file
     started = time.perf_counter()
+    if out is not None and csv is not None and Path(out).absolute() == Path(csv).absolute():
+        raise ValueError("csv: must not be the --out file")
     count = validate(spec)
     for path, name in ((out, "out"), (csv, "csv")):
         if path is not None:
@@ -455,9 +497,9 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     if todo:
         try:
             _compute(spec, chunks, todo, done, partial, scheduler, workers, progress, count)
-        except Exception as exc:
-            # A failed sweep that finished nothing leaves nothing behind (an interrupt,
-            # not an Exception, keeps the directory for --resume; so do finished chunks).
+        except BaseException as exc:
+            # A sweep that finished nothing (failed or interrupted) leaves nothing behind;
+            # finished chunks stay for --resume.
             if partial is not None and not any(partial.glob("chunk-*.json")):
                 shutil.rmtree(partial, ignore_errors=True)
             elif partial is not None and isinstance(exc, ValueError):
@@ -471,6 +513,7 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
         raise ValueError(f"out: the finished chunks in {partial} do not cover the sweep's "
                          "points exactly: remove that directory and run the sweep again")
     dataset = _dataset(spec, rows, command)
+    dataset.attrs["parameters"] = json.dumps(_resolved_parameters(spec), sort_keys=True)
     dataset.attrs["seconds"] = time.perf_counter() - started  # not written: see below
     if out is not None:
         # The file holds no timing: a resumed sweep writes the same file as a whole one.
@@ -483,6 +526,26 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
         frame = dataset.to_dataframe().reset_index()
         write_file(csv, lambda handle: frame.to_csv(handle, index=False), name="csv")
     return dataset
+
+
+def _resolved_parameters(spec: SweepSpec) -> dict[str, dict]:
+    """Per controller, every number of its first point's run that no axis sweeps (the
+    plant's, the settings', the controller's, as ``simulate --json`` lists them): what the
+    file holds even if a later version changes a default."""
+    swept = {a.name for a in spec.axes} | {r.name for r in spec.random}
+    out = {}
+    for _, controller, params, seed in sweep_points(spec):
+        if len(out) == len(spec.controllers):
+            break
+        if controller in out:
+            continue
+        loop, road = _build(spec, controller, params, seed)
+        values = {**loop.parameters(), "speed": getattr(road, "speed", None)}
+        out[controller] = {k: (v.tolist() if hasattr(v, "tolist") else v)
+                           for k, v in values.items() if k not in swept}
+        if spec.reference:
+            out[controller]["reference"] = spec.reference
+    return out
 
 
 def _open_partial(partial: Path, spec: SweepSpec, resume: bool) -> dict[int, list]:
@@ -535,13 +598,27 @@ def _compute(spec, chunks, todo, done, partial, scheduler, workers, progress, co
         own_cluster = LocalCluster(n_workers=workers if spec.backend == "python" else 1,
                                    threads_per_worker=1 if spec.backend == "python"
                                    else workers, processes=spec.backend == "python",
-                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+                                   # The scheduler always serves HTTP (health routes):
+                                   # loopback, any free port (8787 may be taken).
+                                   dashboard_address="127.0.0.1:0",
+                                   silence_logs=logging.CRITICAL,
+                                   # Worker processes leave Ctrl-C to this process, which
+                                   # closes them (else each prints a traceback).
+                                   **({"preload": ["workbench.study.sweep_worker"]}
+                                      if spec.backend == "python" else {}))
         client = Client(own_cluster)
     else:
         try:
             client = Client(scheduler, timeout=10)
         except OSError as exc:
             raise ValueError(f"scheduler: cannot connect to {scheduler} ({exc})") from None
+        try:  # a scheduler without workers would wait forever, silently
+            client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+        except TimeoutError:
+            client.close()
+            raise ValueError(f"scheduler: {scheduler} has no worker (none joined within "
+                             f"{WORKER_TIMEOUT:g} s): start one, e.g. `dask worker "
+                             f"{scheduler}`") from None
     bar = tqdm(total=count, initial=sum(len(chunks[i]) for i in done), unit="run",
                desc="sweep", disable=not progress)
     try:
