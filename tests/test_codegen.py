@@ -13,6 +13,7 @@ from conftest import needs_compiler
 
 from workbench.closed_loop import ClosedLoop
 from workbench.codegen.compiler import (
+    STRICT_FLAGS,
     CompilerNotFoundError,
     build_library,
     find_compiler,
@@ -22,6 +23,7 @@ from workbench.codegen.package import (
     PACKAGE_FILES,
     build_demo,
     c_identifier,
+    packaged_delay_line,
     run_demo,
     write_package,
 )
@@ -43,9 +45,10 @@ IDS = [f"{c}/{p}" for c, p in CASES]
 #: The demo in double against the python backend (the same arithmetic in another order).
 DOUBLE_RTOL = 1e-9
 #: The demo with the controller in float (the plant in double) against the python backend:
-#: measured at most 2.4e-6 (adaptive); float's 6e-8 per operation, amplified by the law.
+#: float's 6e-8 per operation, amplified by the law (measured: 1e-8 for adaptive, whose
+#: θ̂ is accumulated compensated; 2.4e-6 before).
 FLOAT_RTOL = 1e-4
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter", "-Werror"]
+STRICT = list(STRICT_FLAGS)
 
 
 @pytest.mark.parametrize(("controller", "plant"), CASES, ids=IDS)
@@ -105,11 +108,11 @@ class _Packages:
     def __init__(self, root):
         self.root, self.built, self.references = root, {}, {}
 
-    def __call__(self, controller: str, plant: str):
-        key = (controller, plant)
+    def __call__(self, controller: str, plant: str, precision: str = "double"):
+        key = (controller, plant, precision)
         if key not in self.built:
-            self.built[key] = write_package(self.root / f"{controller}-{plant}",
-                                            ClosedLoop.build(controller, plant))
+            self.built[key] = write_package(self.root / f"{controller}-{plant}-{precision}",
+                                            ClosedLoop.build(controller, plant), precision)
         return self.built[key]
 
     def reference(self, controller: str, plant: str):
@@ -132,8 +135,13 @@ def test_package_is_complete_and_demo_matches_python(packages, controller, plant
     # (a hidden file next to them is the output directory's bookkeeping, not the package's)
     assert sorted(p.name for p in package.iterdir() if not p.name.startswith(".")) \
         == sorted(PACKAGE_FILES)
-    # The one C delay line, as the c backend's loop uses it.
-    assert (package / "wb_delay_line.h").read_text() == template("wb_delay_line.h")
+    # The one C delay line, as the c backend's loop uses it: the same code, the real type
+    # fixed to the package's (no double default an earlier #include could pick).
+    packaged = (package / "wb_delay_line.h").read_text()
+    assert packaged == packaged_delay_line()
+    shared = template("wb_delay_line.h")
+    assert packaged[packaged.index("typedef struct"):] == shared[shared.index("typedef struct"):]
+    assert "#define WB_DELAY_LINE_REAL wb_ctrl_real" in packaged
     demo = run_demo(build_demo(package, "demo"))
     reference = packages.reference(controller, plant)
     metrics = reference.metrics()
@@ -149,26 +157,34 @@ def test_package_is_complete_and_demo_matches_python(packages, controller, plant
 
 @pytest.mark.parametrize(("controller", "plant"), CASES, ids=IDS)
 def test_float_build(packages, controller, plant):
-    single = run_demo(build_demo(packages(controller, plant), "demo_float"))
+    single = run_demo(build_demo(packages(controller, plant, "float"), "demo"))
     reference = packages.reference(controller, plant).metrics()["rms_sprung_acc"]
     assert single["sizeof_wb_ctrl_real"] == 4
     error = abs(single["rms_sprung_acc"] / reference - 1)
     assert 0 < error < FLOAT_RTOL  # single precision differs, but only slightly
 
 
+#: Writable static state of the application files of a package (the controller has none).
+APPLICATION_STATICS = {"demo.c": {"demo_ring", "demo_road"},
+                       "firmware_main.c": {"firmware_ring", "firmware_controller",
+                                           "firmware_state", "firmware_command",
+                                           "firmware_status"}}
+
+
 @pytest.mark.parametrize(("controller", "plant"), CASES, ids=IDS)
-def test_package_sources_are_clean(packages, controller, plant, tmp_path):
-    package = packages(controller, plant)
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_package_sources_are_clean(packages, controller, plant, precision, tmp_path):
+    package = packages(controller, plant, precision)
     sources = [package / n for n in PACKAGE_FILES if n.endswith(".c")]
     text = "\n".join(p.read_text() for p in sources + [package / n for n in PACKAGE_FILES
                                                        if n.endswith(".h")])
     for word in ("malloc", "calloc", "realloc", "free("):
         assert word not in text
     cc = find_compiler()
-    for real in ("double", "float"):
+    for real in (precision,):
         for source in sources:
             obj = tmp_path / f"{source.stem}-{real}.o"
-            done = subprocess.run([cc, *STRICT, f"-Dwb_ctrl_real={real}", "-c", str(source),
+            done = subprocess.run([cc, *STRICT, "-c", str(source),
                                    "-o", str(obj)], capture_output=True, text=True)
             assert done.returncode == 0, done.stderr
             if shutil.which("nm"):
@@ -176,22 +192,27 @@ def test_package_sources_are_clean(packages, controller, plant, tmp_path):
                                          text=True).stdout.split("\n")
                 writable = {s.split()[2] for s in symbols if len(s.split()) == 3
                             and s.split()[1] in "bBdDcCgGsS"}
-                # The demo is application code: its static array is the controller's ring
-                # storage, and nothing else may be writable there.
-                allowed = {"demo_ring"} if source.name == "demo.c" else set()
+                # The demo and the firmware are application code: the controller's ring
+                # storage, the road, the drivers' variables; nothing else may be writable.
+                allowed = APPLICATION_STATICS.get(source.name, set())
                 assert writable == allowed, f"writable static state in {source.name}: " \
                                             f"{writable}"
                 undefined = {s.split()[-1] for s in symbols if " U " in s}
                 assert not undefined & {"malloc", "calloc", "realloc", "free"}
 
 
-@pytest.mark.parametrize(("controller", "plant"), CASES, ids=IDS)
-def test_generated_controller_builds_without_defines(packages, controller, plant, tmp_path):
+@pytest.mark.parametrize(("controller", "plant"), CASES[:1] + CASES[-1:],
+                         ids=IDS[:1] + IDS[-1:])
+def test_the_precision_cannot_be_redefined(packages, controller, plant, tmp_path):
+    # The old interface (-Dwb_ctrl_real=float on a double package) is an error naming the
+    # remedy, not a package computing in a type its generated law was not written for.
     package = packages(controller, plant)
     for name in ("wb_control_gen.c", "wb_controller.c"):
-        done = subprocess.run([find_compiler(), *STRICT, "-c", str(package / name), "-o",
-                               str(tmp_path / "c.o")], capture_output=True, text=True)
-        assert done.returncode == 0, done.stderr
+        done = subprocess.run([find_compiler(), *STRICT, "-Dwb_ctrl_real=float", "-c",
+                               str(package / name), "-o", str(tmp_path / "c.o")],
+                              capture_output=True, text=True)
+        assert done.returncode != 0
+        assert "this package is double precision: regenerate it" in done.stderr
 
 
 @pytest.mark.parametrize(("controller", "plant"), [CASES[0], CASES[2], CASES[-1]],
@@ -288,7 +309,37 @@ def test_codegen_command(tmp_path, capsys):
     assert main(["codegen", "--out", str(tmp_path / "pkg"), "--tau", "0.005"]) == 0
     header = (tmp_path / "pkg" / "wb_controller.h").read_text()
     assert "#define WB_DELAY_STEPS 50 " in header
+    assert "typedef double wb_ctrl_real;" in (tmp_path / "pkg" / "wb_precision.h").read_text()
+    assert main(["codegen", "--out", str(tmp_path / "f"), "--precision", "float"]) == 0
+    assert "typedef float wb_ctrl_real;" in (tmp_path / "f" / "wb_precision.h").read_text()
+    assert "#define wb_controller_step wb_controller_step_f32" in \
+        (tmp_path / "f" / "wb_controller.h").read_text()
     assert main(["codegen", "--out", str(tmp_path / "x"), "--controller", "passive"]) == 2
+
+
+def test_codegen_refuses_an_empty_out(tmp_path, monkeypatch, capsys):
+    from workbench.cli import main
+    monkeypatch.chdir(tmp_path)  # Path("") is the working directory: nothing may go there
+    for out in ("", "  "):
+        assert main(["codegen", "--out", out]) == 2
+        assert capsys.readouterr().err.startswith("error: out: ")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_package_documents_timing_stack_and_reset(packages):
+    package = packages("adaptive", "quarter-car", "float")
+    readme = (package / "README.md").read_text()
+    # the control period as a number, not a C literal
+    assert "`WB_CONTROL_PERIOD` = 0.0001 s |" in readme and "0.0001f" not in readme
+    assert "| 0 | `theta_hat` | `WB_MEMORY_THETA_HAT` | 0.0025 | [0.0022222222222222222, " \
+        "0.004] |" in readme
+    header = (package / "wb_controller.h").read_text()
+    for text in (header, readme):
+        flat = " ".join(text.split())
+        assert "104 bytes with the FP context" in flat  # exception frame from an ISR
+        assert "O(WB_RING_SIZE)" in flat.replace("`", "")  # reset: not in the ISR
+        assert "twice in one period" in flat
+        assert "missed or faulty periods in a row" in flat
 
 
 def _check_source() -> str:
@@ -321,18 +372,19 @@ int main(void) {
   printf("ring_bytes=%d\n", (int)WB_RING_BYTES);
   printf("err_storage=%d\nerr_controller=%d\nok=%d\n", WB_ERR_STORAGE,
          WB_ERR_CONTROLLER, WB_OK);
-  printf("null_storage=%d\n", wb_controller_init(&c, NULL, WB_RING_SIZE));
-  u = wb_controller_step(&c, x, ref, &arriving);
+  printf("null_storage=%d\n", wb_controller_init(&c, NULL, WB_RING_SIZE, NULL));
+  u = 1;
+  printf("not_ready_status=%d\n", wb_controller_step(&c, x, ref, &u, &arriving));
   printf("not_ready_u=%g\nnot_ready_arriving=%g\n", (double)u, (double)arriving);
-  printf("short_storage=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE - 1));
-  printf("zero_length=%d\n", wb_controller_init(&c, exact, 0));
-  printf("null_controller=%d\n", wb_controller_init(NULL, exact, WB_RING_SIZE));
-  printf("longer=%d\n", wb_controller_init(&c, guarded, WB_RING_SIZE + 2));
-  printf("exact=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE));
+  printf("short_storage=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE - 1, NULL));
+  printf("zero_length=%d\n", wb_controller_init(&c, exact, 0, NULL));
+  printf("null_controller=%d\n", wb_controller_init(NULL, exact, WB_RING_SIZE, NULL));
+  printf("longer=%d\n", wb_controller_init(&c, guarded, WB_RING_SIZE + 2, NULL));
+  printf("exact=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE, NULL));
   for (i = 0; i < WB_NM; ++i) printf("memory0_%d=%.17g\n", i, (double)c.memory[i]);
   for (k = 0; k < STEPS; ++k) { /* every arriving command is the one sent d periods ago */
     inputs(k, x, ref);
-    sent[k] = wb_controller_step(&c, x, ref, &arriving);
+    if (wb_controller_step(&c, x, ref, &sent[k], &arriving) != WB_OK) ++late;
     printf("u_%ld=%.17g\n", k, (double)sent[k]);
     if (arriving != (k >= WB_DELAY_STEPS ? sent[k - WB_DELAY_STEPS] : 0)) ++late;
   }
@@ -340,8 +392,8 @@ int main(void) {
   for (i = 0; i < WB_NS; ++i) printf("signal_%d=%.17g\n", i, (double)c.signals[i]);
   printf("wrong_arrivals=%ld\nnonzero_command=%d\n", late, sent[STEPS - 1] != 0);
   guarded[0] = 12345; guarded[WB_RING_SIZE + 1] = 54321;
-  printf("guarded=%d\n", wb_controller_init(&c, guarded + 1, WB_RING_SIZE));
-  for (k = 0; k < STEPS; ++k) wb_controller_step(&c, x, ref, NULL);
+  printf("guarded=%d\n", wb_controller_init(&c, guarded + 1, WB_RING_SIZE, NULL));
+  for (k = 0; k < STEPS; ++k) wb_controller_step(&c, x, ref, &u, NULL);
   printf("guards_intact=%d\n", guarded[0] == 12345 && guarded[WB_RING_SIZE + 1] == 54321);
   return 0;
 }
@@ -365,9 +417,9 @@ def _python_steps(loop, steps: int) -> dict[str, list[float]]:
     return {"u": commands, "memory": memory, "signals": signals}
 
 
-def _compile(sources, include, executable, real: str) -> None:
+def _compile(sources, include, executable) -> None:
     """Strict C99 build, under ASan and UBSan if the toolchain has their runtimes."""
-    strict = [find_compiler(), *STRICT, f"-Dwb_ctrl_real={real}", "-I", str(include)]
+    strict = [find_compiler(), *STRICT, "-I", str(include)]
     sanitizers = ["-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
                   "-fno-sanitize-recover=all"]
     for flags in (sanitizers, ["-O2"]):  # a real error fails both; then the second is shown
@@ -392,12 +444,12 @@ def test_init_checks_the_ring_storage_and_steps_the_law(controller, plant, tau, 
                                                         tmp_path):
     loop = ClosedLoop.build(controller, plant,
                             settings=SimulationSettings(tau=tau, duration=0.1))
-    package = write_package(tmp_path / "p", loop)
+    package = write_package(tmp_path / "p", loop, real)
     program = tmp_path / "check.c"
     program.write_text(_check_source())
     exe = tmp_path / f"check_{real}"
     _compile([program, package / "wb_controller.c", package / "wb_control_gen.c"], package,
-             exe, real)
+             exe)
     out = run_demo(exe)
     size = max(round(tau / 1e-4), 1)
     assert out["ring_size"] == size
@@ -407,6 +459,7 @@ def test_init_checks_the_ring_storage_and_steps_the_law(controller, plant, tau, 
         assert out[case] == out["err_storage"], case
     assert out["null_controller"] == out["err_controller"]
     assert out["not_ready_u"] == 0 and out["not_ready_arriving"] == 0
+    assert out["not_ready_status"] == -4  # WB_ERR_NOT_READY
     assert out["longer"] == out["exact"] == out["guarded"] == 0
     assert out["wrong_arrivals"] == 0 and out["nonzero_command"] == 1
     assert out["guards_intact"] == 1
@@ -466,7 +519,8 @@ def test_package_with_a_long_delay_line_runs_and_matches_python(tmp_path):
     # The delayed commands change the response (not a passive run in disguise).
     early = simulate("adaptive", "bump", settings=SimulationSettings(tau=5.0, duration=5.5))
     assert reference["rms_sprung_acc"] > 1.2 * early.metrics()["rms_sprung_acc"]
-    single = run_demo(build_demo(package, "demo_float"))
+    single = run_demo(build_demo(write_package(tmp_path / "f", ClosedLoop.build(
+        "adaptive", settings=settings), "float"), "demo"))
     assert 0 < abs(single["rms_sprung_acc"] / reference["rms_sprung_acc"] - 1) < FLOAT_RTOL
 
 

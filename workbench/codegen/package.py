@@ -1,39 +1,61 @@
 """The embedded C package written by ``workbench codegen --out DIR``, for any closed loop.
 
-Contents of ``DIR`` (complete or not created), for a :class:`~workbench.closed_loop.ClosedLoop`
-of any plant and any controller that commands a force:
+A package is of one precision (``precision="float"`` or ``"double"``, fixed at generation:
+``wb_precision.h`` typedefs ``wb_ctrl_real``, defining it on the command line is an
+error, and the functions' symbols carry it, ``wb_controller_step_f32_<id>`` /
+``_f64_<id>``, so that mixing precisions fails to link). ``<id>`` is the package's
+configuration id (:func:`configuration_id`: a hash of its headers and its wrapper, so of
+the sizes, the delay and the struct layout): a header of one package with the objects of
+another (another controller, τ, plant, precision) does not link either, where it would
+otherwise corrupt memory. Contents of ``DIR`` (complete or not created), for a
+:class:`~workbench.closed_loop.ClosedLoop` of any plant and any controller that commands a
+force:
 
 * ``wb_model.c/.h`` — generated, double: ``wb_plant``, ``wb_outputs``, ``wb_rk4`` and the
-  bump of Eq. 20 (``wb_bump``, from :meth:`workbench.sim.roads.Bump.symbolic`);
-* ``wb_control_gen.c/.h`` — generated, in ``wb_ctrl_real`` (double or float): the law as
-  one function, ``wb_control(x, ref, I, u_applied, m) -> (u, m_next, signals)``;
-* ``wb_controller.h/.c`` — the wrapper (templates in ``workbench/codegen/c``): the law's
-  memory and last signals, and the delay line of ``wb_delay_line.h`` (copied into the
-  package: the one C delay line, also the ``c`` backend's) over a ring of
-  ``WB_RING_SIZE`` commands (τ / control period, at most
-  :data:`MAX_PACKAGE_DELAY_STEPS`) in storage the caller provides;
-  ``int wb_controller_init(wb_controller*, wb_ctrl_real* ring, size_t ring_length)``
-  (``WB_OK`` = 0, ``WB_ERR_STORAGE`` = -1 for NULL or short storage, ``WB_ERR_CONTROLLER``
-  = -2 for a NULL controller) and ``wb_controller_step``. The sizes (``WB_NX`` states,
-  ``WB_NM`` memory values, ``WB_NS`` signals), an index macro per state, memory value and
-  signal name (``WB_STATE_Z_S``, ``WB_SIGNAL_THETA_HAT``, …) and the initial memory are
-  generated into ``wb_controller.h``;
-* ``demo.c`` (the bump with the loop's settings; declares the ring as a static array),
-  ``Makefile`` (``make`` builds ``demo``; ``make demo_float``), ``README.md`` (generated
-  from the loop: names, parameters, states, signals, memory).
+  bump of Eq. 20 (``wb_bump``, from :meth:`workbench.sim.roads.Bump.symbolic`), for the
+  demo;
+* ``wb_control_gen.c/.h`` — generated in the package's precision (in float: single
+  precision only, :mod:`workbench.codegen.firmware_source`): the law as one function,
+  ``wb_control_<f32|f64>_<id>(x, ref, I, u_applied, m) -> (u, m_increment, signals)``,
+  from the same casadi Function as the simulations (:func:`control_function`);
+* ``wb_precision.h``, ``wb_controller.h/.c`` — the wrapper (templates in
+  ``workbench/codegen/c``): ``wb_controller_init`` / ``reset`` (memory and a warm start of
+  the delay line) / ``step`` (a status: input checks, law faults, command saturation and
+  rate limit) / ``missed``; the law's memory accumulated compensated; the delay line of
+  ``wb_delay_line.h`` (copied into the package with its real type fixed to
+  ``wb_ctrl_real``, :func:`packaged_delay_line`: the one C delay line, also the ``c``
+  backend's; here its compensated, re-summed exchange) over a ring of ``WB_RING_SIZE``
+  commands (τ / control period, at most :data:`MAX_PACKAGE_DELAY_STEPS`) in storage the
+  caller provides. The sizes, an index macro per state, memory value and signal name
+  (``WB_STATE_Z_S``, ``WB_SIGNAL_THETA_HAT``, …), the initial memory and the bounds the
+  law keeps its memory in (:func:`memory_bounds`: θ_min ≤ θ̂ ≤ θ_max, which ``reset``
+  enforces) are generated into ``wb_controller.h``;
+* ``demo.c`` (the bump with the loop's settings, or a road file), ``firmware_main.c`` (the
+  smallest Cortex-M4F firmware around the controller), ``Makefile`` (``make``: the demo;
+  ``make firmware``: the Cortex-M4F build), ``README.md`` (generated from the loop).
 
-Everything compiles with ``-std=c99 -Wall -Wextra -Wno-unused-parameter -Werror`` and
-allocates nothing; the controller keeps no writable static state (checked by
-``tests/test_codegen.py``; the demo's ring array is the application's).
+Everything compiles with :data:`~workbench.codegen.compiler.STRICT_FLAGS` (``-std=c99
+-Wall -Wextra -Wdouble-promotion -Wfloat-conversion -Wmissing-prototypes -Werror``) in C
+and its headers from C++, allocates nothing, and the controller keeps no writable static
+state (``tests/test_codegen.py``, ``tests/test_firmware.py``).
 
 Examples
 --------
 >>> c_identifier("theta_hat"), c_identifier("x.dot [m/s]")
 ('THETA_HAT', 'X_DOT_M_S')
+>>> import sympy as sp
+>>> m, a = sp.symbols("m a")
+>>> memory_increment(sp.Min(sp.Max(m + a, 1), 2), m) == sp.Min(sp.Max(a, 1 - m), 2 - m)
+True
+>>> memory_bounds(sp.Min(sp.Max(m + a, sp.Symbol("lo")), 2), {sp.Symbol("lo"): 0.5})
+(0.5, 2.0)
+>>> memory_bounds(m + a, {})
+(-inf, inf)
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import re
@@ -43,16 +65,20 @@ import subprocess
 from pathlib import Path
 
 from workbench.codegen.compiler import (
+    STRICT_FLAGS,
     CompilerError,
     find_compiler,
     first_error_line,
     generate_c,
     template,
 )
+from workbench.codegen.firmware_build import DOUBLE_HELPER_ERE
+from workbench.codegen.firmware_source import CASADI_OPTIONS, firmware_source
 from workbench.core.output_directory import new_sibling, replace_directory
 
-__all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "build_demo", "c_identifier",
-           "run_demo", "write_package"]
+__all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "PRECISIONS", "build_demo",
+           "c_identifier", "configuration_id", "control_function", "memory_bounds",
+           "memory_increment", "packaged_delay_line", "run_demo", "write_package"]
 
 #: Longest delay line the C package accepts, in control periods (``WB_MAX_DELAY_STEPS``).
 #: 100 000 periods are 10 s of delay at the default 0.1 ms period, 1000 times the paper's
@@ -64,12 +90,37 @@ MAX_PACKAGE_DELAY_STEPS = 100_000
 
 #: Every file of a package.
 PACKAGE_FILES = ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h",
-                 "wb_delay_line.h", "wb_controller.c", "wb_controller.h", "demo.c",
-                 "Makefile", "README.md")
+                 "wb_precision.h", "wb_delay_line.h", "wb_controller.c", "wb_controller.h",
+                 "demo.c", "firmware_main.c", "Makefile", "README.md")
+
+#: The precisions of a package: (C type, symbol suffix, bytes).
+PRECISIONS = {"float": ("float", "f32", 4), "double": ("double", "f64", 8)}
+
+#: Stands for the configuration id in the texts it is computed from (an identifier).
+_ID_PLACEHOLDER = "WBCONFIGID"
+
+#: The files an application compiles against or links: their texts (with the placeholder)
+#: make the configuration id.
+_ID_FILES = ("wb_precision.h", "wb_delay_line.h", "wb_controller.h", "wb_controller.c",
+             "wb_control_gen.h")
+
+#: The real-type default of the shared ``wb_delay_line.h``, and what the package's copy
+#: has instead.
+_DELAY_LINE_DEFAULT = "#ifndef WB_DELAY_LINE_REAL\n#define WB_DELAY_LINE_REAL double\n#endif\n"
+_DELAY_LINE_PACKAGED = """/* This copy belongs to a controller package: its real type is the
+ * package's wb_ctrl_real (wb_precision.h), whichever header is included first. */
+#ifdef WB_DELAY_LINE_REAL
+#error "the package's wb_delay_line.h is in wb_ctrl_real: do not define WB_DELAY_LINE_REAL"
+#endif
+#include "wb_precision.h"
+#define WB_DELAY_LINE_REAL wb_ctrl_real
+#define WB_DELAY_LINE_PACKAGED 1
+"""
 
 #: Templates filled in by :func:`write_package`, and the file each becomes.
-_TEMPLATES = (("wb_controller.h", "wb_controller.h"), ("wb_controller.c", "wb_controller.c"),
-              ("demo.c", "demo.c"), ("Makefile.in", "Makefile"),
+_TEMPLATES = (("wb_precision.h", "wb_precision.h"), ("wb_controller.h", "wb_controller.h"),
+              ("wb_controller.c", "wb_controller.c"), ("demo.c", "demo.c"),
+              ("firmware_main.c", "firmware_main.c"), ("Makefile.in", "Makefile"),
               ("package_README.md", "README.md"))
 
 
@@ -112,6 +163,129 @@ def _c_double(value: float, what: str) -> str:
     return repr(value)
 
 
+def _c_real(value: float, what: str, precision: str) -> str:
+    """:func:`_c_double`'s literal in the package's precision (``f``-suffixed in float:
+    rounded once, to the nearest float)."""
+    text = _c_double(value, what)
+    if precision == "float":
+        text = text if ("." in text or "e" in text) else text + "."
+        return text + "f"
+    return text
+
+
+def memory_increment(update, memory):
+    """``update − memory`` with the subtraction moved inside ``Min``, ``Max`` and
+    ``Piecewise`` (exact: ``min(a, b) − m = min(a − m, b − m)``), so that sympy cancels the
+    memory where the update is ``memory + increment``: the paper's projected update
+    ``min(max(θ̂ + T·ρ, θ_min), θ_max)`` (Eqs. 11–12) becomes
+    ``min(max(T·ρ, θ_min − θ̂), θ_max − θ̂)``, an increment computed without θ̂'s magnitude,
+    which the C wrapper adds to θ̂ compensated."""
+    import sympy as sp
+    if isinstance(update, sp.Min | sp.Max):
+        return update.func(*(memory_increment(a, memory) for a in update.args))
+    if isinstance(update, sp.Piecewise):
+        return sp.Piecewise(*((memory_increment(e, memory), c) for e, c in update.args))
+    return update - memory
+
+
+def memory_bounds(update, values) -> tuple[float, float]:
+    """``(low, high)``: the interval a memory's ``update`` always lies in, read from its
+    outer ``Min``/``Max`` with arguments that are numbers once ``values`` (symbol →
+    number) are substituted — the projection ``min(max(θ̂ + T·ρ, θ_min), θ_max)`` of the
+    paper's law gives ``(θ_min, θ_max)``; ``(-inf, inf)`` where the law has no such
+    bound. A value outside is one the law never produces (``wb_controller_reset`` refuses
+    it: a θ̂ of 0 divides by zero in the command and would fault every later period)."""
+    import sympy as sp
+    low, high, expression = -math.inf, math.inf, update
+    values = {sp.sympify(k): sp.sympify(v) for k, v in values.items()}
+    while isinstance(expression, sp.Min | sp.Max):
+        numbers, others = [], []
+        for argument in expression.args:
+            value = argument.xreplace(values) if argument.free_symbols else argument
+            (numbers if value.is_number and value.is_real else others).append(
+                float(value) if value.is_number and value.is_real else argument)
+        if numbers and isinstance(expression, sp.Min):
+            high = min(high, *numbers)
+        elif numbers:
+            low = max(low, *numbers)
+        if len(others) != 1:
+            break
+        expression = others[0]
+    if not low <= high:  # an empty projection: no bound the wrapper could check
+        return -math.inf, math.inf
+    return low, high
+
+
+def packaged_delay_line() -> str:
+    """The package's ``wb_delay_line.h``: the shared template with its real type fixed to
+    ``wb_ctrl_real`` (the template defaults to ``double`` for the simulation backends, so
+    an application including it before ``wb_controller.h`` would get another struct
+    layout)."""
+    text = template("wb_delay_line.h")
+    if text.count(_DELAY_LINE_DEFAULT) != 1:
+        raise ValueError("wb_delay_line.h has no WB_DELAY_LINE_REAL default block")
+    text = text.replace(
+        " * The includer defines WB_DELAY_LINE_REAL (the floating-point type) before including.\n"
+        " * The controller package's copy has it fixed to its wb_ctrl_real instead\n"
+        " * (workbench.codegen.package.packaged_delay_line).\n",
+        " * This copy belongs to a controller package: its real type is wb_ctrl_real.\n")
+    return text.replace(_DELAY_LINE_DEFAULT, _DELAY_LINE_PACKAGED)
+
+
+def configuration_id(texts) -> str:
+    """The package's configuration id: 8 hex digits of the SHA-256 of ``texts`` (the
+    headers and the wrapper, with the id's placeholder), the tail of every exported
+    symbol."""
+    digest = hashlib.sha256()
+    for text in texts:
+        digest.update(text.encode())
+        digest.update(b"\0")
+    return digest.hexdigest()[:8]
+
+
+def control_function(loop, name: str = "wb_control"):
+    """The law as the package's casadi Function ``name(x, ref, I, u_applied, m) -> (u,
+    m_increment, signals)``.
+
+    The command and the signals are those of
+    :func:`workbench.sim.casadi_loop.casadi_functions`'s ``wb_control`` (called on symbols:
+    the same graph); the memory's increment is :func:`memory_increment` of the law's
+    update, lowered as ``wb_control`` lowers the update (the loop's numbers as casadi
+    constants). Common subexpressions merged (``ca.cse``).
+    """
+    import casadi as ca
+
+    from workbench.sim.casadi_loop import casadi_functions, sizes
+    from workbench.sim.lowering import law_arguments, to_casadi
+    n = sizes(loop)
+    control = casadi_functions(loop)["wb_control"]
+    x, ref, integral = ca.SX.sym("x", n["nx"]), ca.SX.sym("ref", 3), ca.SX.sym("I")
+    u_applied, m = ca.SX.sym("u_applied"), ca.SX.sym("m", n["nm"])
+    u, _, signals = control(x, ref, integral, u_applied, m)
+    inputs = dict(zip(law_arguments(loop),
+                      [*ca.vertsplit(x), *ca.vertsplit(ref), integral, u_applied,
+                       *(ca.vertsplit(m) if n["nm"] else [])], strict=True))
+    constants = {symbol: ca.SX(float(value)) for symbol, value in loop.values.items()}
+    increments = [to_casadi(memory_increment(loop.substituted(update), symbol),
+                            {**inputs, **constants})
+                  for update, symbol in zip(loop.law.update, loop.law.memory, strict=True)]
+    outputs = ca.cse([u, ca.vertcat(*increments), signals])
+    return ca.Function(name, [x, ref, integral, u_applied, m], outputs,
+                       ["x", "ref", "I", "u_applied", "m"], ["u", "m_increment", "signals"])
+
+
+def _generate(functions, stem: str, directory: Path, real: str, precision: str,
+              real_header: str | None) -> None:
+    """casadi's C of ``functions`` as ``stem.c/.h`` in the package's form."""
+    generate_c(functions, stem, directory,
+               options={**CASADI_OPTIONS, "casadi_real": real, "prefix": stem})
+    c_path, h_path = directory / f"{stem}.c", directory / f"{stem}.h"
+    c_text, h_text = firmware_source(c_path.read_text(), h_path.read_text(), stem, real,
+                                     precision, real_header)
+    c_path.write_text(c_text)
+    h_path.write_text(h_text)
+
+
 def _bump_function():
     import casadi as ca
     import sympy as sp
@@ -147,27 +321,47 @@ def _parameter_rows(loop) -> str:
     return "\n".join(rows)
 
 
-def _name_rows(names, kind: str, prefix: str, extra=None) -> str:
+def _name_rows(names, kind: str, prefix: str, extra=None, columns: int = 1) -> str:
+    """Rows ``| i | name | macro |`` (and ``columns`` cells of ``extra[i]``, a value or a
+    tuple of them)."""
     if not names:
-        return f"| — | (no {kind}) | |" + (" |" if extra is not None else "")
+        return f"| — | (no {kind}) | |" + (" |" * columns if extra is not None else "")
     macros = _index_macros(prefix, names, kind).splitlines()
+
+    def cells(value):
+        values = value if isinstance(value, tuple) else (value,)
+        return "".join(f" {_cell(v)} |" for v in values)
     return "\n".join(
         f"| {i} | `{_cell(name)}` | `{macro.split()[1]}` |"
-        + (f" {_cell(extra[i])} |" if extra is not None else "")
+        + (cells(extra[i]) if extra is not None else "")
         for i, (name, macro) in enumerate(zip(names, macros, strict=True)))
 
 
-def _fields(loop) -> dict[str, str]:
-    """The ``${…}`` fields of the templates, all from the loop."""
+def _bound_text(value: float, precision: str, sign: str) -> str:
+    """A memory bound as a C constant: the literal, or ``±FLT_MAX``/``±DBL_MAX`` (no
+    bound: every finite value is inside)."""
+    if math.isinf(value):
+        return f"{sign}{'FLT_MAX' if precision == 'float' else 'DBL_MAX'}"
+    return _c_real(value, "a bound of the memory", precision)
+
+
+def _fields(loop, precision: str) -> dict[str, str]:
+    """The ``${…}`` fields of the templates, all from the loop and the precision."""
     from workbench.sim.casadi_loop import sizes
+    real, suffix, real_bytes = PRECISIONS[precision]
     settings, law, plant = loop.settings, loop.law, loop.plant
     n = sizes(loop)
     delay = loop.delay_steps
     memory_names = [str(m) for m in law.memory]
     signal_names = list(law.signals)
     outputs = list(plant.outputs)
-    initial = [_c_double(v, f"initial value of the memory {m}")
+    initial = [_c_real(v, f"initial value of the memory {m}", precision)
                for m, v in zip(memory_names, law.initial, strict=True)]
+    bounds = [memory_bounds(loop.substituted(update), loop.values) for update in law.update]
+    for name, value, (low, high) in zip(memory_names, law.initial, bounds, strict=True):
+        if not low <= float(value) <= high:
+            raise ValueError(f"the initial value {float(value)!r} of the memory {name} lies "
+                             f"outside the bounds [{low!r}, {high!r}] its update keeps it in")
     configuration = (f"controller {loop.controller.name} ({loop.controller.label}) on plant "
                      f"{plant.name} ({plant.label}), tau {settings.tau:g} s, control period "
                      f"{settings.control_period:g} s, dt {settings.dt:g} s")
@@ -178,18 +372,29 @@ def _fields(loop) -> dict[str, str]:
         "CONTROLLER_LABEL": _comment(loop.controller.label),
         "PLANT_NAME": _comment(plant.name),
         "PLANT_LABEL": _comment(plant.label),
-        "CONTROL_PERIOD": _c_double(settings.control_period, "the control period"),
+        "CONTROL_PERIOD": _c_real(settings.control_period, "the control period", precision),
+        "MD_CONTROL_PERIOD": f"{settings.control_period:g}",
         "DELAY_STEPS": str(delay),
         "MAX_DELAY_STEPS": str(MAX_PACKAGE_DELAY_STEPS),
-        "RING_BYTES_DOUBLE": str(8 * max(delay, 1)),
-        "RING_BYTES_FLOAT": str(4 * max(delay, 1)),
-        "MAX_BYTES_DOUBLE": str(8 * MAX_PACKAGE_DELAY_STEPS),
+        "RING_BYTES": str(real_bytes * max(delay, 1)),
+        "MAX_BYTES": str(real_bytes * MAX_PACKAGE_DELAY_STEPS),
+        "PRECISION": precision, "REAL": real, "SUFFIX": suffix, "REAL_BYTES": str(real_bytes),
+        "IS_FLOAT": str(int(precision == "float")),
+        # the symbols' tail: the precision and the configuration id (its placeholder here)
+        "SYMBOL": f"{suffix}_{_ID_PLACEHOLDER}", "CONFIGURATION_ID": _ID_PLACEHOLDER,
+        "CONTROL_FUNCTION": f"wb_control_{suffix}_{_ID_PLACEHOLDER}",
+        "DOUBLE_HELPER_ERE": DOUBLE_HELPER_ERE,
+        "STRICT": " ".join(STRICT_FLAGS),
         "NX": str(n["nx"]), "NM": str(n["nm"]), "NS": str(n["ns"]), "NY": str(n["ny"]),
         "STATE_MACROS": _index_macros("WB_STATE", plant.state_names, "state"),
         "MEMORY_MACROS": _index_macros("WB_MEMORY", memory_names, "memory"),
         "SIGNAL_MACROS": _index_macros("WB_SIGNAL", signal_names, "signal"),
         "OUTPUT_MACROS": _index_macros("WB_OUTPUT", outputs, "output"),
         "INITIAL_MEMORY": "{" + (", ".join(initial) if initial else "0") + "}",
+        "MEMORY_MIN": "{" + (", ".join(_bound_text(lo, precision, "-") for lo, _ in bounds)
+                             if bounds else "0") + "}",
+        "MEMORY_MAX": "{" + (", ".join(_bound_text(hi, precision, "") for _, hi in bounds)
+                             if bounds else "0") + "}",
         "BOUNDED": "{" + ", ".join(map(str, bounded)) + "}",
         "DT": _c_double(settings.dt, "dt"),
         "STEPS": str(settings.steps),
@@ -204,7 +409,10 @@ def _fields(loop) -> dict[str, str]:
         "MD_TAU": f"{settings.tau:g}",
         "MD_STATES": _name_rows(plant.state_names, "state", "WB_STATE"),
         "MD_MEMORY": _name_rows(memory_names, "memory", "WB_MEMORY",
-                                [repr(float(v)) for v in law.initial]),
+                                [(repr(float(v)), "none" if math.isinf(lo) and math.isinf(hi)
+                                  else f"[{lo!r}, {hi!r}]")
+                                 for v, (lo, hi) in zip(law.initial, bounds, strict=True)],
+                                columns=2),
         "MD_SIGNALS": _name_rows(signal_names, "signal", "WB_SIGNAL"),
         "MD_OUTPUTS": _name_rows(outputs, "output", "WB_OUTPUT"),
         "MD_WARNINGS": ("\n".join(f"* {_cell(w)}" for w in law.warnings)
@@ -213,7 +421,7 @@ def _fields(loop) -> dict[str, str]:
     }
 
 
-def write_package(out: Path, loop) -> Path:
+def write_package(out: Path, loop, precision: str = "double") -> Path:
     """Write the embedded package of ``loop`` to ``out`` (replaced as a whole); return it.
 
     Parameters
@@ -225,13 +433,20 @@ def write_package(out: Path, loop) -> Path:
         Any plant and any controller that commands a force. The demo simulates the bump
         for ``loop.settings.duration`` and declares the controller's ring storage
         (``WB_RING_SIZE`` elements, passed to ``wb_controller_init``) as a static array.
+    precision : {"double", "float"}
+        The controller's real type (the demo's plant stays double). ``float`` for a
+        microcontroller whose FPU is single precision (Cortex-M4F): nothing is computed
+        in double then.
 
     Raises
     ------
     ValueError
-        For a law that commands no force, or a delay line longer than
+        For a law that commands no force, another precision, or a delay line longer than
         :data:`MAX_PACKAGE_DELAY_STEPS` control periods; nothing is written then.
     """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)} "
+                         f"(got {precision!r})")
     from workbench.closed_loop import ClosedLoop
     from workbench.sim.casadi_loop import casadi_functions
     if not isinstance(loop, ClosedLoop):
@@ -245,17 +460,24 @@ def write_package(out: Path, loop) -> Path:
             f"tau must be <= {MAX_PACKAGE_DELAY_STEPS * settings.control_period:.12g} s for "
             f"the C package at control_period {settings.control_period:.12g} s (at most "
             f"{MAX_PACKAGE_DELAY_STEPS} periods in the delay line; got {settings.tau:.12g})")
-    fields = _fields(loop)  # before anything is written: a bad number raises here
+    fields = _fields(loop, precision)  # before anything is written: a bad number raises
     out = Path(out).resolve()
     functions = casadi_functions(loop)
+    control = control_function(loop, fields["CONTROL_FUNCTION"])
     tmp = new_sibling(out, PACKAGE_FILES)
     try:
-        generate_c([functions["wb_plant"], functions["wb_outputs"], functions["wb_rk4"],
-                    _bump_function()], "wb_model", tmp)
-        generate_c([functions["wb_control"]], "wb_control_gen", tmp, real="wb_ctrl_real")
-        (tmp / "wb_delay_line.h").write_text(template("wb_delay_line.h"))
+        _generate([functions["wb_plant"], functions["wb_outputs"], functions["wb_rk4"],
+                   _bump_function()], "wb_model", tmp, "double", "double", None)
+        _generate([control], "wb_control_gen", tmp, "wb_ctrl_real", precision,
+                  "wb_precision.h")
+        texts = {"wb_delay_line.h": packaged_delay_line(),
+                 "wb_control_gen.h": (tmp / "wb_control_gen.h").read_text(),
+                 "wb_control_gen.c": (tmp / "wb_control_gen.c").read_text()}
         for name, target in _TEMPLATES:
-            (tmp / target).write_text(string.Template(template(name)).substitute(fields))
+            texts[target] = string.Template(template(name)).substitute(fields)
+        identity = configuration_id(texts[name] for name in _ID_FILES)
+        for target, text in texts.items():
+            (tmp / target).write_text(text.replace(_ID_PLACEHOLDER, identity))
         replace_directory(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

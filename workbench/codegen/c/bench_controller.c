@@ -13,22 +13,25 @@ static wb_ctrl_real ring[WB_RING_SIZE];
 int main(void) {
   const long calls = ${CALLS};
   wb_controller c;
-  wb_ctrl_real x[WB_NX], ref[3] = {0, 0, 0}, sink = 0;
+  wb_ctrl_real x[WB_NX], ref[3] = {0, 0, 0}, u = 0, sink = 0;
   struct timespec t0, t1;
   long k;
-  int i;
+  int i, failed = 0;
   for (i = 0; i < WB_NX; ++i) x[i] = (wb_ctrl_real)(1e-3 * (i + 1));
-  if (wb_controller_init(&c, ring, WB_RING_SIZE) != WB_OK) return 1;
+  if (wb_controller_init(&c, ring, WB_RING_SIZE, NULL) != WB_OK) return 1;
   clock_gettime(CLOCK_MONOTONIC, &t0);
   for (k = 0; k < calls; ++k) {
     /* Small states that change every call (two of them; the others stay put). */
     x[0] = (wb_ctrl_real)(1e-3 * (double)(k & 1023) / 1024.0);
     x[WB_NX - 1] = (wb_ctrl_real)(1e-2 * (double)((k >> 3) & 255) / 256.0);
-    sink += wb_controller_step(&c, x, ref, NULL);
+    failed += wb_controller_step(&c, x, ref, &u, NULL) < 0;
+    sink += u;
   }
   clock_gettime(CLOCK_MONOTONIC, &t1);
   printf("ns_per_call=%.6g\n",
-         ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / calls);
+         ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec))
+         / (double)calls);
   printf("checksum=%.6g\n", (double)sink);
+  printf("failed=%d\n", failed);
   return 0;
 }

@@ -1,54 +1,188 @@
-/* The generated law around its memory and the delay line (see wb_controller.h). */
+/* The generated law around its memory, the delay line, the input checks and the command
+ * limits (see wb_controller.h). */
 #include "wb_controller.h"
+
+#include <math.h>
+
 #include "wb_control_gen.h"
 
-/* Ready: initialised on storage of at least WB_RING_SIZE elements, the line intact. */
-static int wb_controller_ready(const wb_controller* c) {
-  return c && c->line.ring && c->capacity >= (size_t)WB_RING_SIZE
-         && c->line.size == (size_t)WB_DELAY_STEPS && c->line.head < (size_t)WB_RING_SIZE;
+#if ${IS_FLOAT}
+#define WB_HUGE HUGE_VALF
+#else
+#define WB_HUGE HUGE_VAL
+#endif
+
+/* Ready: initialised, on storage of at least WB_RING_SIZE elements, the ring index in
+ * range (a corrupted struct is refused rather than indexed). */
+static int wb_ready(const wb_controller* c) {
+  return c->ready == WB_READY && c->line.ring != NULL && c->capacity >= (size_t)WB_RING_SIZE
+         && c->line.size == (size_t)WB_DELAY_STEPS && wb_delay_line_valid(&c->line);
 }
 
-int wb_controller_init(wb_controller* c, wb_ctrl_real* ring, size_t ring_length) {
-  const double initial[WB_MEMORY_SIZE] = WB_INITIAL_MEMORY;
+static int wb_all_finite(const wb_ctrl_real* v, int n) {
   int i;
-  if (!c) return WB_ERR_CONTROLLER;
-  for (i = 0; i < WB_MEMORY_SIZE; ++i) c->memory[i] = (wb_ctrl_real)initial[i];
-  for (i = 0; i < WB_SIGNALS_SIZE; ++i) c->signals[i] = 0;
-  if (!ring || ring_length < (size_t)WB_RING_SIZE) {
-    /* not ready: wb_controller_step stays away from any storage */
-    c->line.ring = NULL;
-    c->line.size = 0;
-    c->line.head = 0;
-    c->line.in_flight = 0;
-    c->capacity = 0;
-    return WB_ERR_STORAGE;
+  for (i = 0; i < n; ++i) {
+    if (!isfinite(v[i])) return 0;
   }
+  return 1;
+}
+
+static int wb_limits_valid(const wb_controller_limits* limits) {
+  /* written so that a NaN fails every test; [u_min, u_max] must hold a finite command
+   * (u_min = u_max = +inf would let +inf out) */
+  return limits->u_min <= limits->u_max && limits->u_min < WB_HUGE
+         && limits->u_max > -WB_HUGE && limits->rate_max > 0;
+}
+
+/* The safe command: 0, or the limit nearest to it. */
+static wb_ctrl_real wb_safe_command(const wb_controller_limits* limits) {
+  if (limits->u_min > 0) return limits->u_min;
+  if (limits->u_max < 0) return limits->u_max;
+  return 0;
+}
+
+wb_controller_limits wb_controller_default_limits(void) {
+  wb_controller_limits limits;
+  limits.u_min = -WB_HUGE;
+  limits.u_max = WB_HUGE;
+  limits.rate_max = WB_HUGE;
+  limits.hold_periods = WB_DEFAULT_HOLD_PERIODS;
+  return limits;
+}
+
+int wb_controller_init(wb_controller* c, wb_ctrl_real* ring, size_t ring_length,
+                       const wb_controller_limits* limits) {
+  if (!c) return WB_ERR_CONTROLLER;
+  c->ready = 0; /* not ready until every check passed */
+  c->line.ring = NULL;
+  c->line.size = 0;
+  c->line.head = 0;
+  c->capacity = 0;
+  if (!ring || ring_length < (size_t)WB_RING_SIZE) return WB_ERR_STORAGE;
+  c->limits = limits ? *limits : wb_controller_default_limits();
+  if (!wb_limits_valid(&c->limits)) return WB_ERR_LIMITS;
   wb_delay_line_init(&c->line, ring, (size_t)WB_DELAY_STEPS);
   c->capacity = ring_length;
+  c->ready = WB_READY;
+  return wb_controller_reset(c, NULL, wb_safe_command(&c->limits));
+}
+
+int wb_controller_reset(wb_controller* c, const wb_ctrl_real* memory,
+                        wb_ctrl_real u_in_flight) {
+  const wb_ctrl_real initial[WB_MEMORY_SIZE] = WB_INITIAL_MEMORY;
+  const wb_ctrl_real low[WB_MEMORY_SIZE] = WB_MEMORY_MIN, high[WB_MEMORY_SIZE] = WB_MEMORY_MAX;
+  const wb_ctrl_real ring_size = WB_RING_SIZE;
+  int i;
+  if (!c) return WB_ERR_CONTROLLER;
+  if (!wb_ready(c)) return WB_ERR_NOT_READY;
+  /* every test written so that a NaN fails it */
+  if (!(u_in_flight >= c->limits.u_min && u_in_flight <= c->limits.u_max)
+      || !isfinite(ring_size * u_in_flight)) {
+    return WB_ERR_ARGUMENT; /* (a warm start the rate limit would not allow, or a sum
+                               of the ring that overflows) */
+  }
+  for (i = 0; memory && i < WB_NM; ++i) {
+    if (!(isfinite(memory[i]) && memory[i] >= low[i] && memory[i] <= high[i])) {
+      return WB_ERR_ARGUMENT; /* a value the law never produces (theta_hat <= 0, ...) */
+    }
+  }
+  for (i = 0; i < WB_MEMORY_SIZE; ++i) {
+    c->memory[i] = (memory && i < WB_NM) ? memory[i] : initial[i];
+    c->memory_error[i] = 0;
+  }
+  for (i = 0; i < WB_SIGNALS_SIZE; ++i) c->signals[i] = 0;
+  wb_delay_line_fill(&c->line, u_in_flight);
+  c->last_command = u_in_flight;
+  c->faulty_periods = 0;
   return WB_OK;
 }
 
-wb_ctrl_real wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
-                                const wb_ctrl_real ref[3], wb_ctrl_real* u_arriving) {
-  const wb_ctrl_real* arg[wb_control_SZ_ARG + 1];
-  wb_ctrl_real* res[wb_control_SZ_RES + 1];
-  casadi_int iw[wb_control_SZ_IW + 1];
-  wb_ctrl_real w[wb_control_SZ_W + 1];
-  wb_ctrl_real integral, arriving, u = 0, next[WB_MEMORY_SIZE];
-  int i;
-  if (!wb_controller_ready(c)) {
-    if (u_arriving) *u_arriving = 0; /* not ready (see wb_controller_init): no command */
-    return 0;
+/* The command sent: the wanted one, rate-limited from the last, then saturated. */
+static wb_ctrl_real wb_limit(const wb_controller* c, wb_ctrl_real wanted, int* status) {
+  const wb_controller_limits* limits = &c->limits;
+  wb_ctrl_real u = wanted;
+  if (u > c->last_command + limits->rate_max) {
+    u = c->last_command + limits->rate_max;
+    *status |= WB_STATUS_RATE_LIMITED;
+  } else if (u < c->last_command - limits->rate_max) {
+    u = c->last_command - limits->rate_max;
+    *status |= WB_STATUS_RATE_LIMITED;
   }
-  /* The same order as the simulation loop: I and u_{k-d} before the law, then the
-   * exchange; the memory update in its own array (the law still reads the memory). */
-  integral = (wb_ctrl_real)WB_CONTROL_PERIOD * c->line.in_flight;
-  arriving = wb_delay_line_oldest(&c->line);
-  arg[0] = x; arg[1] = ref; arg[2] = &integral; arg[3] = &arriving; arg[4] = c->memory;
-  res[0] = &u; res[1] = next; res[2] = c->signals;
-  wb_control(arg, res, iw, w, 0);
-  arriving = wb_delay_line_exchange(&c->line, u);
-  for (i = 0; i < WB_NM; ++i) c->memory[i] = next[i];
-  if (u_arriving) *u_arriving = arriving;
+  if (u > limits->u_max) {
+    u = limits->u_max;
+    *status |= WB_STATUS_SATURATED;
+  } else if (u < limits->u_min) {
+    u = limits->u_min;
+    *status |= WB_STATUS_SATURATED;
+  }
   return u;
+}
+
+int wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
+                       const wb_ctrl_real ref[3], wb_ctrl_real* u,
+                       wb_ctrl_real* u_arriving) {
+  const wb_ctrl_real* arg[${CONTROL_FUNCTION}_SZ_ARG + 1];
+  wb_ctrl_real* res[${CONTROL_FUNCTION}_SZ_RES + 1];
+  int iw[${CONTROL_FUNCTION}_SZ_IW + 1];
+  wb_ctrl_real w[${CONTROL_FUNCTION}_SZ_W + 1];
+  wb_ctrl_real integral, arriving, wanted = 0, sent;
+  wb_ctrl_real increment[WB_MEMORY_SIZE], signals[WB_SIGNALS_SIZE];
+  int i, status = WB_OK;
+  if (u) *u = 0;
+  if (u_arriving) *u_arriving = 0;
+  if (!c) return WB_ERR_CONTROLLER;
+  if (!wb_ready(c)) return WB_ERR_NOT_READY;
+  if (!x || !ref || !u) return WB_ERR_ARGUMENT;
+  /* The same order as the simulation loop: I and u_{k-d} before the law, then the
+   * exchange; the memory update after the law (which still reads the memory). */
+  integral = WB_CONTROL_PERIOD * c->line.in_flight;
+  arriving = wb_delay_line_oldest(&c->line);
+  if (!wb_all_finite(x, WB_NX) || !wb_all_finite(ref, 3)) {
+    status |= WB_STATUS_INPUT_INVALID;
+  } else {
+    arg[0] = x; arg[1] = ref; arg[2] = &integral; arg[3] = &arriving; arg[4] = c->memory;
+    res[0] = &wanted; res[1] = increment; res[2] = signals;
+    for (i = 0; i < WB_MEMORY_SIZE; ++i) increment[i] = 0;
+    for (i = 0; i < WB_SIGNALS_SIZE; ++i) signals[i] = 0;
+    if (${CONTROL_FUNCTION}(arg, res, iw, w, 0) != 0 || !isfinite(wanted)
+        || !wb_all_finite(increment, WB_NM) || !wb_all_finite(signals, WB_NS)) {
+      status |= WB_STATUS_LAW_FAULT;
+    }
+  }
+  if (status) { /* a faulty period: hold the last command, then go to 0 */
+    c->faulty_periods = c->faulty_periods < c->limits.hold_periods
+                        ? c->faulty_periods + 1 : c->limits.hold_periods + 1;
+    if (c->faulty_periods > c->limits.hold_periods) status |= WB_STATUS_SAFE_COMMAND;
+    wanted = (status & WB_STATUS_SAFE_COMMAND) ? wb_safe_command(&c->limits)
+                                               : c->last_command;
+  } else {
+    c->faulty_periods = 0;
+    /* m += increment, compensated: in float an increment below half an ulp of m would
+     * otherwise be lost at every step (the adaptation would stall). */
+    for (i = 0; i < WB_NM; ++i) {
+      wb_delay_line_add(&c->memory[i], &c->memory_error[i], increment[i]);
+    }
+    for (i = 0; i < WB_NS; ++i) c->signals[i] = signals[i];
+  }
+  sent = wb_limit(c, wanted, &status);
+  if (!isfinite(sent)) { /* only with limits changed in the struct after init: never send
+                            a non-finite command, hold the last one (always finite) */
+    sent = c->last_command;
+    status |= WB_STATUS_LAW_FAULT;
+  }
+  arriving = wb_delay_line_exchange_compensated(&c->line, sent);
+  c->last_command = sent;
+  *u = sent;
+  if (u_arriving) *u_arriving = arriving;
+  return status;
+}
+
+int wb_controller_missed(wb_controller* c) {
+  if (!c) return WB_ERR_CONTROLLER;
+  if (!wb_ready(c)) return WB_ERR_NOT_READY;
+  (void)wb_delay_line_exchange_compensated(&c->line, c->last_command);
+  /* a faulty period, as a step with an invalid input (the same count) */
+  c->faulty_periods = c->faulty_periods < c->limits.hold_periods
+                      ? c->faulty_periods + 1 : c->limits.hold_periods + 1;
+  return c->faulty_periods > c->limits.hold_periods ? WB_STATUS_SAFE_COMMAND : WB_OK;
 }

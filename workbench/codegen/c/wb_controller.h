@@ -1,43 +1,87 @@
 /* Embedded controller: ${CONTROLLER_LABEL} (${CONTROLLER_NAME}), for ${PLANT_LABEL}
- * (${PLANT_NAME}).
+ * (${PLANT_NAME}); ${PRECISION} precision.
  *
  * Template of the suspension workbench (workbench/codegen/c/wb_controller.h), filled in by
- * `workbench codegen` from one closed loop. The law (command, memory update and logged
- * signals) is generated from its symbolic form as one function, wb_control
- * (wb_control_gen.c); this wrapper keeps the law's memory and last signals and the delay
- * line (wb_delay_line.h, the same C delay line as the workbench's simulation loop): a ring
- * of the commands still in flight, WB_RING_SIZE elements sized at generation time from tau
- * and the control period. The ring lives in memory the caller provides (a static array, a
- * linker section, the stack for short rings: the application decides), so that a long
- * delay does not end up on the stack by accident. No allocation, no static state: any
- * number of controllers can run side by side (reentrant), each with its own storage.
+ * `workbench codegen` from one closed loop. The law (command, memory increment and logged
+ * signals) is generated from its symbolic form as one function, ${CONTROL_FUNCTION}
+ * (wb_control_gen.c); this wrapper keeps the law's memory (accumulated compensated, so
+ * that increments below half an ulp are not lost in float), its last signals, the delay
+ * line (wb_delay_line.h, the same C delay line as the workbench's simulation loop, here
+ * compensated and re-summed once per revolution), the input checks, the command limits
+ * and a status per step. The ring of the commands still in flight, WB_RING_SIZE elements
+ * sized at generation time from tau and the control period, lives in memory the caller
+ * provides. No allocation, no static state: any number of controllers can run side by
+ * side, each with its own struct and storage (reentrant per instance; one instance must
+ * not be stepped from two contexts at once).
  *
  * Memory: sizeof(wb_controller) plus WB_RING_BYTES = WB_RING_SIZE * sizeof(wb_ctrl_real)
- * bytes of ring storage, here ${RING_BYTES_DOUBLE} bytes in double, ${RING_BYTES_FLOAT} bytes in float.
- * The package generator caps the delay line at WB_MAX_DELAY_STEPS control periods
- * (${MAX_BYTES_DOUBLE} bytes in double); a longer delay is refused at generation time.
+ * bytes of ring storage, here ${RING_BYTES} bytes. The package generator caps the delay
+ * line at WB_MAX_DELAY_STEPS control periods; a longer delay is refused at generation.
+ *
+ * Timing: call wb_controller_step exactly once every WB_CONTROL_PERIOD seconds, with the
+ * state sampled at the start of the period, and send its command at once; the law's
+ * window integral and its memory update assume that period (jitter shows as an error of
+ * the same order in the delay compensation). The work per step is constant (no loop
+ * over the ring). Overruns and catch-up:
+ *  - a period in which the step could not run (an overrun) is recorded by one
+ *    wb_controller_missed per period: the actuator held the last command, and the delay
+ *    line must hold it too, else every later command is compared with the wrong
+ *    arrivals. Missed periods count as faulty periods: after more than
+ *    limits.hold_periods missed or faulty periods in a row, wb_controller_missed
+ *    returns WB_STATUS_SAFE_COMMAND (the controller cannot change the command while it is
+ *    not called: put the actuator in its safe state), and a faulty step then commands the
+ *    safe command; the next good step resumes the law;
+ *  - never call wb_controller_step twice in one period (to catch up after an overrun):
+ *    each call advances the delay line by one period, so the window integral and the
+ *    arrivals would belong to a shorter time. Report the lost period with
+ *    wb_controller_missed and step once in the current one.
+ * wb_controller_init and wb_controller_reset write the whole ring (O(WB_RING_SIZE)): call
+ * them at start-up or from the main loop with the control interrupt masked, not from the
+ * control interrupt itself.
+ *
+ * Stack: the stack per step reported by `workbench codegen --target cortex-m4f` (and the
+ * package's README) is that of the call, wb_controller_step and what it calls. Stepping
+ * from an interrupt adds the exception frame the Cortex-M4F pushes on entry: 32 bytes,
+ * 104 bytes with the FP context (lazy stacking, FPCCR.LSPEN: reserved on entry, written
+ * when the handler first uses the FPU, which the float law does).
  *
  * Usage:
  *   static wb_ctrl_real ring[WB_RING_SIZE];
- *   wb_controller c;
- *   if (wb_controller_init(&c, ring, WB_RING_SIZE) != WB_OK) { ... }
- *   every WB_CONTROL_PERIOD seconds: u = wb_controller_step(&c, x, ref, NULL);
+ *   static wb_controller c;
+ *   if (wb_controller_init(&c, ring, WB_RING_SIZE, NULL) != WB_OK) { ... }
+ *   every WB_CONTROL_PERIOD seconds:
+ *     status = wb_controller_step(&c, x, ref, &u, NULL);   (status < 0: u is 0)
  *
- * Build with -Dwb_ctrl_real=float for single precision (default double); the storage
- * must be declared with the same wb_ctrl_real as the controller is built with.
+ * The exported symbols end in the precision and the package's configuration id
+ * (WB_SYMBOL_SUFFIX, e.g. wb_controller_step_${SYMBOL}): this header links only with the
+ * objects of this very package.
  */
 #ifndef WB_CONTROLLER_H
 #define WB_CONTROLLER_H
 
+#include <float.h>
 #include <stddef.h>
 
-#ifndef wb_ctrl_real
-#define wb_ctrl_real double
+#include "wb_precision.h"
+
+/* The package's copy of the delay line: in wb_ctrl_real whichever header comes first. */
+#include "wb_delay_line.h"
+#ifndef WB_DELAY_LINE_PACKAGED
+#error "another wb_delay_line.h (of another real type?) was included before this package's: include the package's copy"
 #endif
 
-/* The delay line in wb_ctrl_real (include this header before wb_delay_line.h). */
-#define WB_DELAY_LINE_REAL wb_ctrl_real
-#include "wb_delay_line.h"
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* The functions' symbols carry the precision and the configuration id: an application
+ * built against another package's header (another precision, or other sizes and so
+ * another struct layout) does not link with this package's objects. */
+#define wb_controller_init wb_controller_init_${SYMBOL}
+#define wb_controller_reset wb_controller_reset_${SYMBOL}
+#define wb_controller_step wb_controller_step_${SYMBOL}
+#define wb_controller_missed wb_controller_missed_${SYMBOL}
+#define wb_controller_default_limits wb_controller_default_limits_${SYMBOL}
 
 /* Generated for: ${CONFIGURATION} */
 #define WB_CONTROL_PERIOD ${CONTROL_PERIOD} /* s */
@@ -46,7 +90,7 @@
 /* Elements of ring storage wb_controller_init needs (at least 1, also without delay). */
 #define WB_RING_SIZE (WB_DELAY_STEPS > 0 ? WB_DELAY_STEPS : 1)
 /* Bytes of ring storage, WB_RING_SIZE * sizeof(wb_ctrl_real). */
-#define WB_RING_BYTES ((size_t)WB_RING_SIZE * sizeof(wb_ctrl_real))
+#define WB_RING_BYTES (WB_RING_SIZE * sizeof(wb_ctrl_real))
 
 #if WB_DELAY_STEPS > WB_MAX_DELAY_STEPS
 #error "WB_DELAY_STEPS exceeds WB_MAX_DELAY_STEPS: regenerate the package instead of editing it"
@@ -62,6 +106,11 @@ ${STATE_MACROS}
 ${MEMORY_MACROS}
 #define WB_MEMORY_SIZE (WB_NM > 0 ? WB_NM : 1)
 #define WB_INITIAL_MEMORY ${INITIAL_MEMORY}
+/* The interval the law keeps each memory value in (its projection, e.g. theta_min <=
+ * theta_hat <= theta_max; -FLT_MAX/FLT_MAX or -DBL_MAX/DBL_MAX: none): wb_controller_reset
+ * refuses a value outside, one the law never produces. */
+#define WB_MEMORY_MIN ${MEMORY_MIN}
+#define WB_MEMORY_MAX ${MEMORY_MAX}
 
 /* The law's logged signals of the last step, c.signals[...] (WB_SIGNALS_SIZE: array
  * length, at least 1). */
@@ -69,39 +118,105 @@ ${MEMORY_MACROS}
 ${SIGNAL_MACROS}
 #define WB_SIGNALS_SIZE (WB_NS > 0 ? WB_NS : 1)
 
-/* Status codes of wb_controller_init. */
-#define WB_OK 0                    /* initialised, ready to step */
+/* Errors (negative): nothing was done; a step reports the command 0. */
+#define WB_OK 0                    /* done, nothing to report */
 #define WB_ERR_STORAGE (-1)        /* ring storage NULL or shorter than WB_RING_SIZE */
 #define WB_ERR_CONTROLLER (-2)     /* the controller pointer is NULL */
+#define WB_ERR_LIMITS (-3)         /* limits NaN, u_min > u_max, u_min = +inf or u_max =
+                                      -inf (no finite command), or rate_max <= 0 */
+#define WB_ERR_NOT_READY (-4)      /* not initialised, or its state is corrupt (ring index) */
+#define WB_ERR_ARGUMENT (-5)       /* a NULL x, ref or u; reset: a value not finite, a
+                                      memory outside WB_MEMORY_MIN..MAX, u_in_flight
+                                      outside [u_min, u_max] or too large for the ring's
+                                      sum (WB_RING_SIZE * |u_in_flight| overflows) */
+/* Flags of a step (positive, or-ed): the command was still computed and sent. */
+#define WB_STATUS_INPUT_INVALID 1  /* x or ref not finite: the law was not evaluated, its
+                                      memory and signals kept; the last command held */
+#define WB_STATUS_LAW_FAULT 2      /* the law failed or gave a non-finite value: the
+                                      same as an invalid input */
+#define WB_STATUS_SAFE_COMMAND 4   /* more than limits.hold_periods faulty (or missed)
+                                      periods in a row: the command goes to 0 (through the
+                                      rate limit and the saturation) */
+#define WB_STATUS_SATURATED 8      /* the command was clipped to [u_min, u_max] */
+#define WB_STATUS_RATE_LIMITED 16  /* the command's change was clipped to rate_max */
+
+/* Limits of the command sent (and stored in the delay line: the window integral is that
+ * of the commands actually sent). The law's own memory update still sees the law's
+ * command (no anti-windup). */
+typedef struct {
+  wb_ctrl_real u_min;      /* lowest command [N] (-HUGE_VAL: none; not +HUGE_VAL) */
+  wb_ctrl_real u_max;      /* highest command [N] (HUGE_VAL: none; not -HUGE_VAL) */
+  wb_ctrl_real rate_max;   /* largest change of the command per period [N] (HUGE_VAL: none) */
+  unsigned int hold_periods; /* faulty or missed periods in a row with the last command
+                                held before the command goes to 0 */
+} wb_controller_limits;
+
+/* No saturation, no rate limit, hold_periods = WB_DEFAULT_HOLD_PERIODS. */
+#define WB_DEFAULT_HOLD_PERIODS 10u
 
 typedef struct {
   wb_delay_line line;       /* commands u_{k-d} ... u_{k-1} in the caller's storage and their
-                               running sum; line.ring is NULL if wb_controller_init failed. */
+                               running sum */
   size_t capacity;          /* elements of the storage (>= WB_RING_SIZE once initialised) */
+  wb_controller_limits limits;
   wb_ctrl_real memory[WB_MEMORY_SIZE];   /* the law's memory m for this period */
-  wb_ctrl_real signals[WB_SIGNALS_SIZE]; /* logged signals of the last step (0 before) */
+  wb_ctrl_real memory_error[WB_MEMORY_SIZE]; /* what the memory lost to rounding, negated
+                                                (Kahan): the memory is memory - memory_error */
+  wb_ctrl_real signals[WB_SIGNALS_SIZE]; /* logged signals of the last good step (0 before) */
+  wb_ctrl_real last_command;             /* the command sent last (the warm start before) */
+  unsigned int faulty_periods;           /* faulty periods in a row */
+  unsigned int ready;                    /* WB_READY once initialised */
 } wb_controller;
 
-/* Empty delay line (no command before t = 0), memory = WB_INITIAL_MEMORY, signals 0.
- * ring: storage of ring_length elements (at least WB_RING_SIZE; the first WB_RING_SIZE
- * are used), owned by the caller, which must stay valid and not be used otherwise while
- * the controller runs. Returns WB_OK (0), WB_ERR_STORAGE if ring is NULL or
- * ring_length < WB_RING_SIZE, or WB_ERR_CONTROLLER if c is NULL. On WB_ERR_STORAGE the
- * controller is left not ready (c->line.ring = NULL): wb_controller_step then commands 0
- * and writes nothing but *u_arriving. */
-int wb_controller_init(wb_controller* c, wb_ctrl_real* ring, size_t ring_length);
+#define WB_READY 0x57424331u
+
+/* The default limits (none; hold WB_DEFAULT_HOLD_PERIODS periods). */
+wb_controller_limits wb_controller_default_limits(void);
+
+/* Initialise: checks the storage and the limits (NULL: wb_controller_default_limits()),
+ * then wb_controller_reset(c, NULL, u0), u0 the safe command: 0, or the limit nearest to
+ * it if 0 is outside [u_min, u_max]. ring: storage of ring_length elements (at least
+ * WB_RING_SIZE; the first WB_RING_SIZE are used), owned by the caller, valid and not used
+ * otherwise while the controller runs. Returns WB_OK, WB_ERR_CONTROLLER (c NULL),
+ * WB_ERR_STORAGE or WB_ERR_LIMITS; on an error the controller is not ready (every step
+ * then returns WB_ERR_NOT_READY and commands 0). */
+int wb_controller_init(wb_controller* c, wb_ctrl_real* ring, size_t ring_length,
+                       const wb_controller_limits* limits);
+
+/* Restart on the same storage and limits: memory = memory[0..WB_NM-1] (NULL: the
+ * WB_INITIAL_MEMORY, e.g. theta_hat(0)), every command in flight = u_in_flight (a warm
+ * start: the force the actuator holds now; 0 for a cold start), the last command
+ * u_in_flight, signals 0. Returns WB_OK, WB_ERR_CONTROLLER, WB_ERR_NOT_READY, or
+ * WB_ERR_ARGUMENT (nothing changed): a value not finite, a memory value outside
+ * [WB_MEMORY_MIN, WB_MEMORY_MAX] (e.g. theta_hat 0 or negative), u_in_flight outside
+ * [limits.u_min, limits.u_max], or WB_RING_SIZE * |u_in_flight| not finite. Writes the
+ * whole ring: O(WB_RING_SIZE), not for the control interrupt. */
+int wb_controller_reset(wb_controller* c, const wb_ctrl_real* memory,
+                        wb_ctrl_real u_in_flight);
 
 /* One control period. x: the measured state (WB_STATE_* above); ref: (x1r, x1r_dot,
- * x1r_ddot) [m, m/s, m/s^2], the sprung-mass reference and its derivatives. Returns the
- * command u(t) [N] to send now. If u_arriving is not NULL it receives the command the
- * actuator delivers during this period, u(t - tau) (the oldest in the ring; for
- * simulation and logging). The law reads the window integral
- * I = WB_CONTROL_PERIOD * (u_{k-d} + ... + u_{k-1}), that arriving command and its memory;
- * its memory update takes effect for the next call, its signals are in c->signals.
- * Indexes only ring[0] .. ring[WB_RING_SIZE - 1] of the storage given to
- * wb_controller_init. On a controller that is not ready (init failed, or a zeroed struct
- * never initialised) it returns 0, sets *u_arriving = 0 and changes nothing. */
-wb_ctrl_real wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
-                                const wb_ctrl_real ref[3], wb_ctrl_real* u_arriving);
+ * x1r_ddot) [m, m/s, m/s^2], the sprung-mass reference and its derivatives. *u receives
+ * the command u(t) [N] to send now; u_arriving (may be NULL) the command the actuator
+ * delivers during this period, u(t - tau) (the oldest in the ring). The law reads the
+ * window integral I = WB_CONTROL_PERIOD * (u_{k-d} + ... + u_{k-1}), that arriving
+ * command and its memory; its memory update takes effect for the next call, its signals
+ * are in c->signals. Returns WB_OK, an or of WB_STATUS_* flags (> 0: the command is still
+ * valid, see above), or a negative WB_ERR_* (*u = 0, *u_arriving = 0, nothing changed).
+ * Indexes only ring[0] .. ring[WB_RING_SIZE - 1]; constant work per call. */
+int wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
+                       const wb_ctrl_real ref[3], wb_ctrl_real* u,
+                       wb_ctrl_real* u_arriving);
 
+/* A period passed without a step (an overrun): the last command was held by the
+ * actuator, so it enters the delay line again; the memory is kept. Counts as a faulty
+ * period (see Timing above). Returns WB_OK, WB_STATUS_SAFE_COMMAND (more than
+ * limits.hold_periods faulty or missed periods in a row: the actuator has held the last
+ * command too long; the next faulty step commands 0), WB_ERR_CONTROLLER or
+ * WB_ERR_NOT_READY. */
+int wb_controller_missed(wb_controller* c);
+
+#ifdef __cplusplus
+} /* extern "C" */
 #endif
+
+#endif /* WB_CONTROLLER_H */
