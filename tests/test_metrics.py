@@ -71,3 +71,38 @@ def test_delay_mismatch_decomposition():
         assert np.abs(mismatch).max() > 0.1
     assert np.all(delay_mismatch_acceleration(
         simulate("passive", "bump", settings=SimulationSettings(duration=1.0))) == 0)
+
+
+def test_comfort_metrics_come_from_reductions_alone():
+    """The sweep's lanes keep no samples: the comfort metrics are those of the one-pass
+    reductions, and a producer without them (None) leaves the other metrics unchanged."""
+    from dataclasses import replace
+
+    from workbench.sim.metrics import METRIC_KEYS, Reductions, metrics_from_reductions
+    from workbench.study.sweep import METRICS
+    result = simulate("passive", "bump", settings=SimulationSettings(duration=1.5))
+    reduced = Reductions.of(result)
+    full = metrics_from_reductions(reduced, result.loop, result.road)
+    assert full == result.metrics() and tuple(METRICS) == METRIC_KEYS
+    assert {"wk_rms_sprung_acc", "vdv_sprung_acc", "mtvv_sprung_acc",
+            "crest_factor_sprung_acc"} <= set(METRICS)
+    bare = replace(reduced, weighted_sum_squares=None, weighted_sum_fourth=None,
+                   weighted_max_abs=None, weighted_window_max=None)
+    partial = metrics_from_reductions(bare, result.loop, result.road)
+    for key, value in full.items():
+        assert partial[key] == (None if "wk_" in key or key.startswith(("vdv", "mtvv",
+                                                                           "crest"))
+                                else value)
+    dt, n = result.settings.dt, result.t.size
+    assert full["vdv_sprung_acc"] == pytest.approx((dt * reduced.weighted_sum_fourth) ** 0.25,
+                                                   rel=1e-15)
+    assert full["crest_factor_sprung_acc"] == pytest.approx(
+        reduced.weighted_max_abs / np.sqrt(reduced.weighted_sum_squares / n), rel=1e-15)
+    # Bounds that follow from the definitions: VDV⁴ = dt·Σa⁴ ≥ dt·(Σa²)²/n = RMS⁴·T
+    # (Cauchy–Schwarz); Σa² ≤ ⌈n/N⌉·max S (disjoint 1 s windows), i.e.
+    # RMS² ≤ MTVV²·N·⌈n/N⌉/n; MTVV ≤ max|a_w|.
+    window = round(1.0 / dt)
+    assert full["vdv_sprung_acc"] >= full["wk_rms_sprung_acc"] * (n * dt) ** 0.25
+    assert full["wk_rms_sprung_acc"] ** 2 <= full["mtvv_sprung_acc"] ** 2 * window * (
+        -(-n // window)) / n * (1 + 1e-12)
+    assert full["mtvv_sprung_acc"] <= reduced.weighted_max_abs

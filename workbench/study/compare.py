@@ -5,8 +5,9 @@ cases, skyhook, LQR and LQR with a state predictor; plug-ins by ``PATH.py:NAME``
 plant of the paper with the paper's delay, on the bump (5 s) and the ISO 8608 class C road
 (the Table 3 scenarios, :func:`workbench.study.table3.table3_scenarios`), and reports per
 controller and road the RMS and peak sprung acceleration, the RMS and largest suspension
-travel, the RMS and largest dynamic tyre load, the constraints of Eq. 4, and per controller
-the delay margin:
+travel, the RMS and largest dynamic tyre load, the constraints of Eq. 4, the ISO 2631-1
+ride-comfort metrics and comfort band (:data:`workbench.study.table3.COMFORT_KEYS`), and
+per controller the delay margin:
 
 * **exact** for the laws the linearisation at rest supports
   (:func:`workbench.lti.margins.delay_margin`; the memory frozen, for the paper's laws
@@ -25,6 +26,8 @@ Nothing here branches on a controller's name: every controller is run and measur
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from dataclasses import dataclass, field
 
@@ -34,11 +37,13 @@ from workbench.closed_loop import ClosedLoop
 from workbench.controllers.registry import CONTROLLERS, get_controller
 from workbench.core.json_output import dumps
 from workbench.core.params import MAX_DELAY_STEPS, SimulationSettings
+from workbench.sim.metrics import comfort
 from workbench.sim.roads import Bump
 from workbench.sim.simulation import simulate
-from workbench.study.table3 import ROAD_LABELS, table3_scenarios
+from workbench.study.table3 import COMFORT_KEYS, ROAD_LABELS, table3_scenarios
 
-__all__ = ["METRICS", "Comparison", "compare", "simulated_delay_margin"]
+__all__ = ["COMFORT_CHECK_KEYS", "METRICS", "UNIT_SCALE", "Comparison", "compare",
+           "simulated_delay_margin"]
 
 #: Columns of the table: metric key -> (header, unit).
 METRICS = {"rms_sprung_acc": ("RMS z̈_s", "m/s²"), "peak_sprung_acc": ("peak |z̈_s|", "m/s²"),
@@ -46,7 +51,12 @@ METRICS = {"rms_sprung_acc": ("RMS z̈_s", "m/s²"), "peak_sprung_acc": ("peak |
            "max_suspension_travel": ("max travel", "mm"),
            "rms_dynamic_tire_load": ("RMS tyre load", "N"),
            "max_dynamic_tire_load_ratio": ("max tyre load / static", "1")}
-_SCALE = {"mm": 1e3}
+#: What each row keeps of ISO 2631-1's test of the basic method (6.3.3,
+#: :func:`workbench.sim.metrics.comfort`): where it is not sufficient the comfort band is
+#: withheld.
+COMFORT_CHECK_KEYS = ("basic_method_sufficient", "mtvv_ratio", "vdv_ratio")
+#: Display unit → factor from the metric's SI value (metres shown in mm).
+UNIT_SCALE = {"mm": 1e3}
 
 
 def _grows(result, window: float) -> bool:
@@ -147,9 +157,43 @@ class Comparison:
     def to_json(self) -> str:
         return dumps(self.as_dict(), indent=2)
 
+    def to_csv(self) -> str:
+        """One row per (controller, road): every metric, the constraints, the comfort band
+        with ISO 2631-1's test of the basic method, and the controller's delay margin.
+
+        Headers ``name [unit]`` in SI units (:data:`workbench.study.exports.METRIC_UNITS`:
+        metres in m, not the table's mm); numbers to 17 significant digits (they read back
+        as the same doubles); empty: none."""
+        from workbench.study.exports import with_unit
+        keys = list(dict.fromkeys(k for row in self.rows.values() for k in row["metrics"]))
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(["controller", "road", *(with_unit(k) for k in keys), "tire_load_ok",
+                         "suspension_travel_ok", "comfort",
+                         *(with_unit(k) for k in COMFORT_CHECK_KEYS), "diverged",
+                         with_unit("delay_margin"), "delay_margin_method"])
+
+        def cell(value):
+            if isinstance(value, bool):
+                return str(value)
+            return "" if value is None else repr(float(value))
+        for c in self.controllers:
+            margin = self.margins.get(c, {})
+            for r in self.roads:
+                row = self.rows[(c, r)]
+                check = row.get("comfort_check") or {}
+                writer.writerow([c, r, *(cell(row["metrics"].get(k)) for k in keys),
+                                 row["constraints"]["tire_load"],
+                                 row["constraints"]["suspension_travel"],
+                                 row.get("comfort") or "",
+                                 *(cell(check.get(k)) for k in COMFORT_CHECK_KEYS),
+                                 row["diverged"], cell(margin.get("delay_margin")),
+                                 margin.get("method", "")])
+        return buffer.getvalue()
+
     def to_markdown(self) -> str:
         def num(value, unit):
-            return "diverged" if value is None else f"{value * _SCALE.get(unit, 1):.4g}"
+            return "diverged" if value is None else f"{value * UNIT_SCALE.get(unit, 1):.4g}"
         head = ["Controller", "Road", *(f"{h} [{u}]" for h, u in METRICS.values()),
                 "Eq. 4 tyre / travel"]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -161,6 +205,18 @@ class Comparison:
                 cells = [self.labels[c], ROAD_LABELS.get(r, r),
                          *(num(row["metrics"][k], u) for k, (_, u) in METRICS.items()),
                          checks]
+                lines.append("| " + " | ".join(cells) + " |")
+        lines += ["", "Ride comfort by ISO 2631-1 (Wk-weighted sprung-mass acceleration):", "",
+                  "| Controller | Road | " + " | ".join(f"{h} [{u}]" for h, u in
+                                                      COMFORT_KEYS.values())
+                  + " | comfort (Annex C) |", "|" + "---|" * (len(COMFORT_KEYS) + 3)]
+        for c in self.controllers:
+            for r in self.roads:
+                row = self.rows[(c, r)]
+                cells = [self.labels[c], ROAD_LABELS.get(r, r),
+                         *(num(row["metrics"].get(k), u) if row["metrics"].get(k) is not None
+                           else "n/a" for k, (_, u) in COMFORT_KEYS.items()),
+                         row.get("comfort") or "n/a"]
                 lines.append("| " + " | ".join(cells) + " |")
         lines += ["", f"Delay margins (τ = {self.tau:g} s in the runs above):", "",
                   "| Controller | delay margin [s] | method |", "|---|---|---|"]
@@ -205,31 +261,43 @@ class Comparison:
             unit = METRICS[key][1]
             for i, r in enumerate(self.roads):
                 values = [self.rows[(c, r)]["metrics"][key] for c in self.controllers]
-                heights = [np.nan if v is None else v * _SCALE.get(unit, 1) for v in values]
+                heights = [np.nan if v is None else v * UNIT_SCALE.get(unit, 1) for v in values]
                 ax.bar(x + (i - (len(self.roads) - 1) / 2) * width, heights, width,
                        label=ROAD_LABELS.get(r, r))
             ax.set_title(title, fontsize=10)
             ax.set_xticks(x, [self.labels[c] for c in self.controllers], rotation=30,
                           ha="right", fontsize=8)
-        axes[0, 0].legend(fontsize=8)
         axes[1, 0].axhline(1.0, color="tab:red", ls="--", lw=0.8, label="Eq. 4a limit")
-        axes[1, 0].legend(fontsize=8)
+        # One legend for the roads and the limit, outside the bars.
+        handles, labels = axes[1, 0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside upper center", ncols=len(labels),
+                   fontsize=8)
         ax = axes[1, 1]
+        heights = []
         for i, c in enumerate(self.controllers):
             m = self.margins[c]
             value, below = m["delay_margin"], m.get("stable_below")
             simulated = m["method"].startswith("simulated")
             shown = value if value is not None else below  # none found: the largest tried
             if shown is None:
-                ax.annotate(m.get("reason") or "none", (i, 0.5), xycoords=("data",
-                            "axes fraction"), ha="center", fontsize=7, rotation=90)
+                # Inside the controller's own slot (the x limits below keep it off the
+                # y axis): why there is no bar.
+                ax.annotate(f"none: {m.get('reason') or 'no margin'}", (i, 0.5),
+                            xycoords=("data", "axes fraction"), ha="center", va="center",
+                            fontsize=7, rotation=90, color="0.3", wrap=True)
                 continue
+            heights.append(shown)
             ax.bar(i, shown, 0.6, color="tab:gray", hatch="//" if simulated else None,
                    edgecolor="black", lw=0.5)
-            if value is None:
-                ax.annotate(f"> {below:g} s", (i, shown), ha="center", va="bottom",
-                            fontsize=7)
+            if value is None:  # on the bar, below its top: never cut by the top spine
+                ax.annotate(f"> {below:g} s", (i, shown), xytext=(0, -3),
+                            textcoords="offset points", ha="center", va="top", fontsize=7,
+                            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
+                                  "alpha": 0.85})
+        ax.set_xlim(-0.5, len(self.controllers) - 0.5)
         ax.set_yscale("log")
+        if heights:  # headroom above the tallest bar and below the τ line
+            ax.set_ylim(min(min(heights), self.tau) / 2, max(heights) * 2.5)
         ax.axhline(self.tau, color="tab:red", ls="--", lw=0.8, label=f"τ = {self.tau:g} s")
         ax.set_title("delay margin [s] (hatched: simulated)", fontsize=10)
         ax.set_xticks(x, [self.labels[c] for c in self.controllers], rotation=30, ha="right",
@@ -288,8 +356,13 @@ def compare(controllers=None, plant: str = "quarter-car", plant_params=None,
             comparison.tau = settings.tau
             result = simulate(loop, road_obj, backend=backend)
             comparison.results[(name, road)] = result
+            metrics = result.metrics()
+            band = comfort(metrics, settings.duration)
             comparison.rows[(name, road)] = {
-                "metrics": {k: result.metrics()[k] for k in METRICS},
+                "metrics": {k: metrics[k] for k in (*METRICS, *COMFORT_KEYS)},
+                "comfort": None if band is None else band["label"],
+                "comfort_check": None if band is None else
+                {k: band[k] for k in COMFORT_CHECK_KEYS},
                 "constraints": result.constraints(), "diverged": result.diverged,
                 "diverged_at": result.diverged_at, "parameters": loop.parameters()}
             if bar:

@@ -32,6 +32,8 @@ __all__ = [
     "DEFAULT_OMEGA",
     "FIG3_OUTPUTS",
     "PADE_TOLERANCE",
+    "RESOLVED_BINS",
+    "WELCH_MIN_AVERAGES",
     "default_pade_order",
     "fig3_data",
     "fig5_data",
@@ -40,6 +42,7 @@ __all__ = [
     "paper_loops",
     "section31_findings",
     "similar",
+    "welch_segment",
 ]
 
 #: ω grid of Fig. 3 [rad/s] (the paper's axis is not readable; 1-1000 rad/s covers its bands).
@@ -184,6 +187,23 @@ def gain_dependence(ks=(2.0, 5.0, 10.0, 20.0), omega=DEFAULT_OMEGA, vehicle=None
     return table
 
 
+#: Welch averages at least (segments of half overlap) in :func:`welch_segment`.
+WELCH_MIN_AVERAGES = 8
+#: Bins from 0 Hz below which a Welch PSD with a Hann window is not resolved (×Δf).
+RESOLVED_BINS = 3
+
+
+def welch_segment(samples: int) -> int:
+    """The longest power-of-two Welch segment (≥ 256) giving at least
+    :data:`WELCH_MIN_AVERAGES` half-overlapping segments in ``samples``: the finest
+    frequency resolution at a bounded variance (a 100 s run at 10 kHz: 2¹⁷)."""
+    n = 256
+    # Segments of length 2n at half overlap (step n): (samples − 2n)//n + 1.
+    while (samples - 2 * n) // n + 1 >= WELCH_MIN_AVERAGES:
+        n *= 2
+    return n
+
+
 def fig5_data(duration: float | None = None, backend: str | None = None, seed: int = 1,
               vehicle: Vehicle | None = None, gains: ControllerGains | None = None, *,
               plant: str | Plant = "quarter-car") -> dict:
@@ -191,6 +211,14 @@ def fig5_data(duration: float | None = None, backend: str | None = None, seed: i
 
     The c backend (100 s) if a C compiler is present, else the python backend (20 s).
     PSDs are one-sided [(m/s²)²/Hz] at ω = 2πf [rad/s].
+
+    **Resolution.** Welch's segments are :func:`welch_segment` samples long (Hann
+    window, half overlap): the longest power of two that still gives at least
+    :data:`WELCH_MIN_AVERAGES` averages, so Δf = fs/nperseg is 0.076 Hz for 100 s and
+    0.31 Hz for 20 s at dt = 1e-4 s. A bin below ``resolved_hz`` = 3·Δf is not resolved —
+    the Hann window's main lobe (±2 bins) reaches 0 Hz and the road's steep low-frequency
+    PSD leaks into it (the first bins of a 2¹⁵ segment were 80 times the linear prediction)
+    — so Fig. 5 and any comparison start there. Returned besides: ``df_hz``, ``nperseg``.
     """
     from scipy import signal
 
@@ -208,7 +236,10 @@ def fig5_data(duration: float | None = None, backend: str | None = None, seed: i
         loop = ClosedLoop.build(name, plant, plant_params=vehicle, params=gains,
                                 settings=settings)
         result = simulate(loop, road, backend=backend)
-        f, pxx = signal.welch(result.sprung_acc, fs=fs, nperseg=2**15)
+        nperseg = welch_segment(result.sprung_acc.size)
+        f, pxx = signal.welch(result.sprung_acc, fs=fs, nperseg=nperseg)
+        out.update(nperseg=nperseg, df_hz=fs / nperseg,
+                   resolved_hz=RESOLVED_BINS * fs / nperseg)
         keep = (f > 0) & (2 * np.pi * f <= 1000)
         out["omega"] = 2 * np.pi * f[keep]
         out["simulated"][name] = pxx[keep]

@@ -5,6 +5,8 @@ The workbench's values are simulated (:func:`workbench.sim.simulation.simulate`)
 Reductions against passive are computed as the paper states them,
 ``100·(passive − controlled)/passive``, and the paper's claimed ordering
 (with compensation < without < passive) is checked per road and reported as a finding.
+Each cell also carries the run's ISO 2631-1 ride-comfort metrics (:data:`COMFORT_KEYS`,
+:mod:`workbench.sim.comfort`) and the standard's comfort band: the paper reports none.
 """
 
 from __future__ import annotations
@@ -16,14 +18,22 @@ from dataclasses import dataclass, field
 from workbench.controllers.registry import CONTROLLERS
 from workbench.core.json_output import dumps
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.sim.metrics import comfort
 from workbench.sim.roads import DEFAULT_ISO_DURATION, Bump, IsoRoad, Road
 from workbench.sim.simulation import SimulationResult, simulate
 from workbench.study.paper import TABLE3, TABLE3_REDUCTIONS_PERCENT
 
-__all__ = ["ROAD_LABELS", "Table3", "Table3Cell", "compute_table3", "table3_scenarios"]
+__all__ = ["COMFORT_KEYS", "ROAD_LABELS", "Table3", "Table3Cell", "compute_table3",
+           "table3_scenarios"]
 
 #: Table 3's road columns, by road name.
 ROAD_LABELS = {"bump": "Bump road", "iso-c": "C level road"}
+#: The ride-comfort metrics of each cell (keys of ``simulate --json``'s metrics) with
+#: their column headers and units.
+COMFORT_KEYS = {"wk_rms_sprung_acc": ("Wk RMS z̈_s", "m/s²"),
+                "vdv_sprung_acc": ("VDV", "m/s^1.75"),
+                "mtvv_sprung_acc": ("MTVV (1 s)", "m/s²"),
+                "crest_factor_sprung_acc": ("crest factor", "1")}
 
 
 def table3_scenarios(iso_duration: float = DEFAULT_ISO_DURATION, bump_duration: float = 5.0,
@@ -42,6 +52,7 @@ class Table3Cell:
     controller: str
     paper: float
     workbench: float | None
+    comfort: dict | None = None  # COMFORT_KEYS and "comfort" (the band's label)
 
     @property
     def gap_percent(self) -> float | None:
@@ -75,15 +86,28 @@ class Table3:
                              "workbench_percent": ours})
         return rows
 
+    def orderings(self) -> dict[str, str]:
+        """Per road, the verdict on the paper's ordering (with compensation < without <
+        passive): ``holds``, ``fails`` or ``not-established`` (a run diverged)."""
+        out = {}
+        for road in ROAD_LABELS:
+            a, b, p = (self.cell(road, c).workbench
+                       for c in ("adaptive", "adaptive-nocomp", "passive"))
+            out[road] = ("not-established" if None in (a, b, p)
+                         else "holds" if a < b < p else "fails")
+        return out
+
     def findings(self) -> list[str]:
-        """The paper's ordering claim per road, checked on the workbench's values."""
+        """The paper's ordering claim per road, checked on the workbench's values (the
+        verdicts of :meth:`orderings`, in words)."""
         out = []
+        verdicts = self.orderings()
         for road, label in ROAD_LABELS.items():
             a, b, p = (self.cell(road, c).workbench
                        for c in ("adaptive", "adaptive-nocomp", "passive"))
-            if None in (a, b, p):
+            if verdicts[road] == "not-established":
                 out.append(f"{label}: a run diverged; the ordering cannot be checked.")
-            elif a < b < p:
+            elif verdicts[road] == "holds":
                 out.append(f"{label}: the paper's ordering holds (with compensation "
                            f"{a:.4f} < without {b:.4f} < passive {p:.4f} m/s²).")
             else:
@@ -104,10 +128,12 @@ class Table3:
     def as_dict(self) -> dict:
         return {
             "cells": [{"road": c.road, "controller": c.controller, "paper": c.paper,
-                       "workbench": c.workbench, "gap_percent": c.gap_percent}
+                       "workbench": c.workbench, "gap_percent": c.gap_percent,
+                       **(c.comfort or {})}
                       for c in self.cells],
             "reductions": self.reductions(),
             "findings": self.findings(),
+            "orderings": self.orderings(),
             "scenarios": {road: {"road": res.road.as_dict(),
                                  "parameters": res.parameters()}
                           for (road, c), res in self.results.items() if c == "passive"},
@@ -117,14 +143,25 @@ class Table3:
         return dumps(self.as_dict(), indent=2)
 
     def to_csv(self) -> str:
+        """One row per cell; headers ``name [unit]``
+        (:data:`workbench.study.exports.METRIC_UNITS`), numbers to 17 significant digits
+        (they read back as the same doubles; the paper's as printed), empty: diverged."""
+        from workbench.study.exports import with_unit
+
+        def number(value) -> str:
+            return "" if value is None else repr(float(value))
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")
-        writer.writerow(["road", "controller", "paper_rms_sprung_acc",
-                         "workbench_rms_sprung_acc", "gap_percent"])
+        writer.writerow(["road", "controller",
+                         *(with_unit(k) for k in ("paper_rms_sprung_acc",
+                                                  "workbench_rms_sprung_acc", "gap_percent",
+                                                  *COMFORT_KEYS)), "comfort"])
         for c in self.cells:
-            writer.writerow([c.road, c.controller, c.paper,
-                             "" if c.workbench is None else f"{c.workbench:.6g}",
-                             "" if c.gap_percent is None else f"{c.gap_percent:.3f}"])
+            comfort = c.comfort or {}
+            writer.writerow([c.road, c.controller, number(c.paper), number(c.workbench),
+                             number(c.gap_percent),
+                             *(number(comfort.get(k)) for k in COMFORT_KEYS),
+                             comfort.get("comfort") or ""])
         return buffer.getvalue()
 
     def to_markdown(self) -> str:
@@ -145,6 +182,17 @@ class Table3:
             lines.append(f"| {CONTROLLERS[row['controller']].label} | "
                          f"{ROAD_LABELS[row['road']]} | {row['paper_percent']:.2f} % | "
                          f"{num(row['workbench_percent'], '.2f', 'n/a')} % |")
+        lines += ["", "Ride comfort by ISO 2631-1 (Wk-weighted sprung-mass acceleration; the "
+                  "paper reports none):", "",
+                  "| Controller | Road | " + " | ".join(f"{h} [{u}]" for h, u in
+                                                      COMFORT_KEYS.values())
+                  + " | comfort (Annex C) |", "|---|---|" + "---:|" * len(COMFORT_KEYS)
+                  + "---|"]
+        for c in self.cells:
+            comfort = c.comfort or {}
+            lines.append(f"| {CONTROLLERS[c.controller].label} | {ROAD_LABELS[c.road]} | "
+                         + " | ".join(num(comfort.get(k), ".4g", "n/a") for k in COMFORT_KEYS)
+                         + f" | {comfort.get('comfort') or 'n/a'} |")
         lines += ["", "Findings:", ""] + [f"- {f}" for f in self.findings()]
         return "\n".join(lines) + "\n"
 
@@ -176,6 +224,10 @@ def compute_table3(vehicle: Vehicle | None = None, gains: ControllerGains | None
         road, settings = scenarios[road_name]
         result = simulate(controller, road, vehicle, gains, settings, backend=backend)
         results[(road_name, controller)] = result
+        metrics = result.metrics()
+        band = comfort(metrics, settings.duration)  # 6.3.3 needs T
         cells.append(Table3Cell(road_name, controller, TABLE3[road_name][controller],
-                                result.metrics()["rms_sprung_acc"]))
+                                metrics["rms_sprung_acc"],
+                                {**{k: metrics[k] for k in COMFORT_KEYS},
+                                 "comfort": None if band is None else band["label"]}))
     return Table3(cells, results)
