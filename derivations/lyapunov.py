@@ -33,22 +33,28 @@ from derivations.trajectory import (
     t,
 )
 from workbench.controllers import backstepping as bs
+from workbench.controllers import controller as law_inputs
 from workbench.core.params import ControllerGains
 from workbench.models import quarter_car as wb
 
 __all__ = [
     "LAM",
+    "check_eq12_reference",
     "check_eq13",
     "check_eq14_alpha",
+    "check_eq14_invariance",
     "check_eq15a",
     "check_eq15b",
     "check_eq16_bound",
     "check_eq16_identity",
     "check_eq16_implementable",
+    "check_eq16_varying_theta",
     "check_eq17",
     "check_eq18",
     "check_eq18_from_bound",
+    "check_eq18_theta_tilde",
     "check_eq19",
+    "check_eq19_conclusion",
     "check_eq19_solution",
     "checks",
     "paper",
@@ -428,12 +434,134 @@ def check_eq19(lam: sp.Expr | None = None) -> Check:
         "unsprung mass, and an analysis that covers θ̂ in Eq. 6 (eq16-implementable).")
 
 
+# --- hypotheses the argument uses silently (an audit; each one a checked verdict) ---------
+
+def check_eq18_theta_tilde(derived: sp.Expr | None = None) -> Check:
+    """(a) Eq. 18 with λ > 0 fails along θ̃ as well: V̇ has no θ̃ term.
+
+    ``derived``: V̇ to examine (default :func:`v_dot`, the exact one along the loop).
+    """
+    p = paper()
+    derived = v_dot() if derived is None else derived
+    coefficient = sp.expand(sp.diff(derived, THETA_TILDE, 2) / 2)
+    point = {E1: 0, E2: 0, J: 0, DELTA_U: 0}
+    # α of Eq. 18 is the supremum over A (Eq. 14), a constant > 0, not ¼Δu² at the point.
+    alpha, lam, square = sp.symbols("alpha lam thetatilde2", positive=True)
+    gap = sp.factor((-2 * lam * p["V"] + alpha - derived).subs(point))
+    text = r"\dot v \le -2\lambda v + \alpha\ \ (\lambda > 0)\ \text{along}\ \tilde\theta"
+    if coefficient == 0 and THETA_TILDE not in derived.free_symbols:
+        threshold = sp.solve(sp.Eq(gap.subs(THETA_TILDE**2, square), 0), square)
+        fails_beyond = sp.solve_univariate_inequality(
+            gap.subs(THETA_TILDE**2, square) < 0, square)
+        spread = bs.theta_max - bs.theta_min
+        return Check(
+            "eq18-theta-tilde", ["11", "13", "16", "18"], text, "fails", None,
+            f"V̇ (inside the projection bounds, eq16-identity) has no θ̃ at all (θ̃² "
+            f"coefficient {coefficient}): at e1 = e2 = ∫u = Δu = 0, θ̃ ≠ 0, v̇ = 0 while "
+            f"v = θ̃²/(2r), so with α the constant of Eq. 14 (a supremum over A, > 0) "
+            f"−2λv + α − v̇ = {sp.sstr(gap)}, negative exactly when θ̃² > "
+            f"{sp.sstr(threshold[0]) if len(threshold) == 1 else threshold} (sympy: "
+            f"{sp.sstr(fails_beyond)} with thetatilde2 = θ̃²): Eq. 18 fails for λ > 0 "
+            "wherever the estimation error exceeds √(rα/λ) — the second direction, beside "
+            "∫u (eq19), in which no decay rate exists, only a bounded region. The usual "
+            "repair is a bound, not a decay: if θ̂(0) ∈ [θ_min, θ_max] the projection (and "
+            "the model's clip) keeps θ̂(t) there, θ lies there by Eq. 3, so θ̃² <= "
+            "(θ_max − θ_min)²: the θ̃ direction breaks Eq. 18 only if (θ_max − θ_min)² > "
+            "rα/λ, and since −2λ·θ̃²/(2r) >= −λ(θ_max − θ_min)²/r, Eq. 18 holds along it "
+            f"once α is raised by λ·({sp.sstr(spread)})²/r — the e1, e2 and ∫u directions "
+            "still need a rate "
+            "(eq19, lk-nonlinear).",
+            correct=(r"\dot v \le -2\lambda\Big(v - \frac{\tilde\theta^2}{2r}\Big) + \alpha "
+                     r"\le -2\lambda v + \alpha + \frac{\lambda(\theta_{\max}-\theta_{\min})^2}"
+                     r"{r}\ \ \text{if}\ \hat\theta(0) \in [\theta_{\min}, \theta_{\max}]"))
+    return Check("eq18-theta-tilde", ["11", "13", "16", "18"], text, "holds-if", "lam > 0",
+                 f"V̇ has the θ̃² coefficient {sp.sstr(coefficient)}")
+
+
+def check_eq16_varying_theta() -> Check:
+    """(b) Eq. 3 lets θ vary with the load; Eqs. 8 and 16 assume θ̇ = 0."""
+    p = paper()
+    theta_dot = sp.Symbol("thetadot", real=True)
+    # With θ(t): V = ½e1² + ½e2² + ½θJ² + θ̃²/(2r) gains ∂V/∂θ·θ̇ (its explicit θ), θ̃ =
+    # θ̂ − θ gains −θ̇ in its rate, and e2 of Eq. 6 (θ∫u) gains ∂e2/∂θ·θ̇ = ∫u·θ̇ in ė2.
+    e2_in_theta = sp.diff(bs.error_e2(True, wb.theta), wb.theta).xreplace({law_inputs.I: J})
+    extra = sp.factor(theta_dot * (sp.diff(p["V"], wb.theta) + sp.diff(p["V"], E2) * e2_in_theta
+                                   - sp.diff(p["V"], THETA_TILDE)))
+    text = (r"\dot\theta = 0\ \text{(implicit in Eqs. 8, 10, 16; Eq. 3 lets}\ \theta = 1/m_s"
+            r"\ \text{vary)}")
+    return Check(
+        "eq16-varying-theta", ["3", "8", "10", "16"], text, "holds-if", "Eq(thetadot, 0)",
+        f"Eq. 16 follows for a constant θ only. With θ = θ(t) (a load that changes), V̇ gains "
+        f"{sp.sstr(extra)} (thetadot = θ̇, J = ∫u, thetatilde = θ̃; sympy: ∂V/∂θ·θ̇, e2·"
+        "(∂e2/∂θ)·θ̇ from e2 = … + θ∫u, and θ̃·(−θ̇)/r from θ̃̇ = θ̂̇ − θ̇): sign-indefinite "
+        "and linear in θ̇. A proof for a varying load needs |θ̇| bounded and these terms "
+        "carried into Eq. 18 (with θ̃ bounded by the projection, −θ̃θ̇/r is at most "
+        "(θ_max − θ_min)|θ̇|/r: another constant in α, not a decay).",
+        correct=sp.latex(sp.Eq(sp.Symbol(r"\dot v"), sp.Symbol(r"\dot v|_{\dot\theta=0}")
+                               + extra)))
+
+
+def check_eq12_reference() -> Check:
+    """(c) bounding u needs ẋ1r and ẍ1r bounded; the paper assumes |x1r| <= ε0 only."""
+    law = bs.control_law()
+    rates = {name: sp.simplify(sp.diff(law, symbol))
+             for name, symbol in (("ẋ1r", law_inputs.x1r_dot), ("ẍ1r", law_inputs.x1r_ddot))}
+    text = r"|x_{1r}| \le \varepsilon_0\ \Rightarrow\ u\ \text{bounded on}\ A"
+    if all(r != 0 for r in rates.values()):
+        return Check(
+            "eq12-reference", ["12", "14"], text, "not-established", None,
+            "u of Eq. 12 is affine in the reference's derivatives: "
+            + ", ".join(f"∂u/∂{k} = {sp.sstr(v)}" for k, v in rates.items())
+            + " (sympy, on the model's law). A bound of u on A — hence of α — needs "
+            "sup|ẋ1r| and sup|ẍ1r| besides |x1r| <= ε0, and a reference twice "
+            "differentiable; the paper states only the first.")
+    return Check("eq12-reference", ["12", "14"], text, "holds", None,
+                 "u does not depend on the reference's derivatives")
+
+
+def check_eq14_invariance() -> Check:
+    """(d) bounding α on A presumes A forward-invariant, which Eqs. 18-19 were to prove."""
+    zeta = sp.Symbol("zeta", positive=True)
+    boundary_j = sp.sqrt(2 * zeta / wb.theta)  # ½θJ² = ζ: a point of ∂A
+    point = {E1: 0, E2: 0, THETA_TILDE: 0, J: boundary_j}
+    rate = sp.factor(v_dot().subs(point))
+    text = (r"\alpha = \sup_A \tfrac14[u(t)-u(t-\tau)]^2\ \text{with}\ A = \{v \le \zeta\}"
+            r"\ \text{invariant}")
+    return Check(
+        "eq14-invariance", ["14", "16", "18", "19"], text, "not-established", None,
+        f"α is a supremum over A, so it bounds Δu along a trajectory only while the "
+        f"trajectory stays in A. On ∂A, at e1 = e2 = θ̃ = 0 and ∫u = √(2ζ/θ), the exact "
+        f"v̇ (eq16-identity) is {sp.sstr(rate)}: positive whenever Δu > 0, so the "
+        "trajectory leaves A unless Δu is already bounded there. A is forward-invariant "
+        "only if v̇ <= 0 on ∂A, which is Eq. 18-19's conclusion: the argument is circular "
+        "(bound α by assuming invariance, prove invariance from the bound).")
+
+
+def check_eq19_conclusion() -> Check:
+    """(f) Eq. 19 even if it held: ultimate boundedness of (e1, e2, ∫u, θ̃) only."""
+    p = paper()
+    lam = sp.Symbol("lam", positive=True)
+    ultimate = sp.limit(p["19"].subs(LAM, lam), t, sp.oo)
+    unseen = {wb.z_u, wb.zdot_u} - p["V"].free_symbols
+    text = r"\text{Eq. 19}\ \Rightarrow\ z_s \to 0\ (\text{Eq. 4c}),\ \text{all states bounded}"
+    return Check(
+        "eq19-conclusion", ["4", "13", "19"], text, "not-established", None,
+        f"with λ > 0 Eq. 19's bound tends to {sp.sstr(ultimate)} (sympy), positive when "
+        "α > 0: v is ultimately bounded, not → 0, so e1 = z_s − x1r is only bounded, "
+        "|e1| <= √(α/λ), and z_s → 0 (Eq. 4c) does not follow unless α = 0 (no delay "
+        f"effect at all). V contains none of {sorted(map(str, unseen))}: Eq. 19 says "
+        "nothing of the unsprung mass (eq14-zero-dynamics).")
+
+
 def checks() -> list[Check]:
-    """Every check of this group."""
+    """Every check of this group (and those of :mod:`derivations.delay_stability`)."""
+    from derivations import delay_stability
     return [check_eq13(), check_eq14_alpha(), check_eq15a(), check_eq15b(),
             check_eq16_identity(), check_eq16_implementable(), check_eq16_bound(),
             check_eq17(), check_eq18(), check_eq18_from_bound(), check_eq19_solution(),
-            check_eq19()]
+            check_eq19(), *delay_stability.checks(paper()["16-identity"], DELTA_U),
+            check_eq18_theta_tilde(), check_eq16_varying_theta(), check_eq12_reference(),
+            check_eq14_invariance(), check_eq19_conclusion()]
 
 
 if __name__ == "__main__":

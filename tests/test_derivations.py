@@ -25,6 +25,11 @@ EXPECTED = {
     "eq16-implementable": "not-established", "eq16-bound": "holds-if", "eq17": "fails",
     "eq18": "holds-if", "eq18-from-bound": "holds-if", "eq19-solution": "holds-if",
     "eq19": "not-established",
+    # issue 14: the certificate and the audit's hypotheses
+    "lk-linearised": "holds-if", "lk-linearised-nocomp": "holds-if", "lk-nonlinear": "fails",
+    "eq14-zero-dynamics": "not-established", "eq18-theta-tilde": "fails",
+    "eq16-varying-theta": "holds-if", "eq12-reference": "not-established",
+    "eq14-invariance": "not-established", "eq19-conclusion": "not-established",
 }
 REQUIRED = {"eq2", "eq7", "eq8", "eq11", "eq12", "eq15a", "eq15b", "eq16-identity",
             "eq16-bound", "eq17", "eq18", "eq19"}
@@ -184,3 +189,115 @@ def test_check_validates_itself():
         Check("x", ["1"], "", "maybe", None, "")
     with pytest.raises(ValueError, match="condition is given exactly"):
         Check("x", ["1"], "", "holds-if", None, "")
+
+
+# --- issue 14: the Lyapunov-Krasovskii verdicts and the audit's hypotheses -----------------
+
+def test_lk_linearised_bounds_are_certified_and_below_the_exact_margins(document):
+    from workbench.closed_loop import ClosedLoop
+    from workbench.lti.linear_loop import linearize
+    from workbench.lti.margins import delay_margin
+    by_id = {c["id"]: c for c in document["checks"]}
+    tau = sp.Symbol("tau")
+    for cid, name in (("lk-linearised", "adaptive"), ("lk-linearised-nocomp",
+                                                     "adaptive-nocomp")):
+        condition = sp.sympify(by_id[cid]["condition"])
+        assert condition.lhs == tau  # tau <= b
+        bound = float(condition.rhs)
+        exact = delay_margin(linearize(ClosedLoop.build(name)))["delay_margin"]
+        assert 0.9 * exact <= bound <= exact
+        assert condition.subs(tau, 0.01)  # the paper's delay is covered
+
+
+def test_lk_nonlinear_changes_its_answer_without_the_delay_term():
+    from derivations import delay_stability as ds
+    assert ds.check_lk_nonlinear(ly.paper()["16-identity"], DELTA_U).verdict == "fails"
+    # Without θΔuJ (a loop whose V̇ had no u in it) the (J, u) minor is no longer negative.
+    undelayed = -bs.k1 * E1**2 - bs.k2 * E2**2 - wb.theta * E1 * J
+    assert ds.check_lk_nonlinear(undelayed, DELTA_U).verdict == "not-established"
+
+
+def test_varying_theta_terms_by_direct_differentiation():
+    # Independently: θ(t), J(t), e2 = p(t) + θ(t)J(t) and V = ½e2² + ½θJ² + (θ̂ − θ)²/(2r);
+    # the terms of dV/dt in θ̇.
+    th, jt, pt, thh = (sp.Function(n)(t) for n in ("th", "Jt", "pt", "thh"))
+    r = sp.Symbol("r", positive=True)
+    e2 = pt + th * jt
+    v = e2**2 / 2 + th * jt**2 / 2 + (thh - th) ** 2 / (2 * r)
+    theta_dot = sp.Symbol("thetadot")
+    coefficient = sp.expand(sp.diff(v, t).subs(sp.Derivative(th, t), theta_dot)).coeff(
+        theta_dot)
+    expected = e2 * jt + jt**2 / 2 - (thh - th) / r
+    assert sp.simplify(coefficient - expected) == 0
+    check = ly.check_eq16_varying_theta()
+    extra = sp.sympify(check.detail.split("V̇ gains ")[1].split(" (thetadot")[0])
+    # The same polynomial (compared by symbol names at a point: the parsed text's symbols
+    # carry no assumptions).
+    point = {"thetadot": 0.7, "J": 1.3, "e2": -0.4, "thetatilde": 2e-4, "r": 1e-5}
+    theirs = 0.7 * (-0.4 * 1.3 + 1.3**2 / 2 - 2e-4 / 1e-5)
+    mine = float(extra.subs({sym: point[sym.name] for sym in extra.free_symbols}))
+    assert mine == pytest.approx(theirs, rel=1e-12)
+
+
+def test_zero_dynamics_linear_part_by_hand():
+    from derivations import delay_stability as ds
+    from workbench.core.params import Vehicle
+    car = Vehicle()
+    zd = ds.zero_dynamics()
+    np.testing.assert_allclose(zd["a"], [[0, 1], [-(car.k_s + car.k_u) / car.m_u,
+                                                 -(car.c_s + car.c_u) / car.m_u]])
+    np.testing.assert_allclose(zd["ad"], [[0, 0], [car.k_s / car.m_u, car.c_s / car.m_u]])
+    assert zd["crossings"]["reason"] == "no crossing"
+
+
+def test_audit_verdicts_can_change():
+    # eq12-reference: the partial derivatives it quotes are the law's.
+    from workbench.controllers import controller as law_inputs
+    law = bs.control_law()
+    assert sp.simplify(sp.diff(law, law_inputs.x1r_ddot) - 1 / bs.theta_hat) == 0
+    assert "1/theta_hat" in ly.check_eq12_reference().detail
+    # eq18-theta-tilde: with an added −θ̃² term in V̇ the direction would decay.
+    assert ly.check_eq18_theta_tilde().verdict == "fails"
+    damped = ly.v_dot() - THETA_TILDE**2
+    assert ly.check_eq18_theta_tilde(damped).verdict == "holds-if"
+    assert "θ̃² <= (θ_max − θ_min)²" in ly.check_eq18_theta_tilde().detail
+    assert "alpha/(2*lam)" in ly.check_eq19_conclusion().detail
+
+
+
+def test_no_verdict_text_holds_control_characters(document):
+    # LaTeX written through an interpreted string turns \alpha, \text, \frac, \varepsilon
+    # into BEL, TAB, FF, VT + the rest (this happened): no text may hold one.
+    import re
+    control = re.compile(r"[\x00-\x1f\x7f]")
+    for c in document["checks"]:
+        for key in ("claim", "detail", "correct", "condition"):
+            value = c.get(key)
+            assert value is None or not control.search(value), (c["id"], key, value)
+
+
+def test_eq18_theta_tilde_uses_alpha_as_the_constant_it_is():
+    # α of Eq. 14 is a supremum over A (> 0): at e1 = e2 = ∫u = Δu = 0 Eq. 18 reads
+    # 0 <= −λθ̃²/r + α, which fails exactly when θ̃² > rα/λ (by hand).
+    detail = ly.check_eq18_theta_tilde().detail
+    assert "θ̃² > alpha*r/lam" in detail
+    assert "v̇ = α = 0" not in detail
+
+
+def test_lk_nonlinear_states_the_tightness_step_and_its_scope():
+    from derivations import delay_stability as ds
+    detail = ds.check_lk_nonlinear(ly.paper()["16-identity"], DELTA_U).detail
+    assert "∫u² → J²/τ" in detail and "sup V̇_LK" in detail
+    assert "Only this family" in detail
+    assert "no functional over (e1, e2, ∫u, θ̃)" not in detail
+    # The tightness step by hand: u ≡ J/τ on [δ, τ − δ], linear end pieces to u(t − τ)
+    # and u(t) (the constant adjusted for ∫u = J): ∫u² − J²/τ → 0 as δ → 0.
+    tau_, j_, u0, u1, d = 0.7, 1.3, -2.0, 3.0, 1e-4
+    grid = np.linspace(0, tau_, 2_000_001)
+    c = (j_ - d * (u0 + u1) / 2) / (tau_ - d)  # ∫ of the end pieces ≈ d(u0 + c)/2 + …
+    u = np.full_like(grid, c)
+    left, right = grid < d, grid > tau_ - d
+    u[left] = u0 + (c - u0) * grid[left] / d
+    u[right] = c + (u1 - c) * (grid[right] - (tau_ - d)) / d
+    assert np.trapezoid(u, grid) == pytest.approx(j_, rel=1e-3)
+    assert np.trapezoid(u**2, grid) == pytest.approx(j_**2 / tau_, rel=1e-3)

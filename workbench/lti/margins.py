@@ -71,6 +71,15 @@ argument principle cross-check the margins (``tests/test_frequency.py``,
 floats or ``None``: standard JSON (``json.dumps(..., allow_nan=False)``).
 :func:`margin_summary` answers for a :class:`~workbench.closed_loop.ClosedLoop` directly.
 
+**Classical margins at the actuator** (:func:`loop_margins`, MATLAB's ``allmargin``): the
+loop broken at the actuator input is ``L(s) = −e^{−sτ}G(s)/(1 − k_I(1 − e^{−sτ})/s)``
+(:func:`loop_at_actuator`; ``1 + L = F/(1 − k_I G_I)``), and its gain, phase and delay
+margins are those of a fixed loop: the delay margin there, ``PM/ω_gc``, is an *extra*
+delay the controller does not know (its window stays τ). Without a window (k_I = 0) the
+two notions meet: ``τ + PM_i/ω_i`` is exactly the crossing delay of :func:`delay_margin`
+at the same ω_i (a test holds them to 1e-9); with the paper's compensation they differ
+(the exact margin moves the window with the delay).
+
 Examples
 --------
 >>> summary = margin_summary(ClosedLoop.build("adaptive"))
@@ -90,8 +99,8 @@ from scipy import optimize
 from workbench.closed_loop import ClosedLoop
 from workbench.lti.linear_loop import LinearLoop, linearize
 
-__all__ = ["DelayMargin", "crossing_polynomial", "delay_margin", "margin_summary",
-           "rightmost_roots"]
+__all__ = ["DEFAULT_BAND", "DelayMargin", "crossing_polynomial", "delay_margin",
+           "loop_at_actuator", "loop_margins", "margin_summary", "rightmost_roots"]
 
 _EPS = np.finfo(float).eps
 
@@ -401,22 +410,200 @@ def delay_margin(loop: LinearLoop) -> DelayMargin:
     return result(first["tau"], first["omega"], crossings)
 
 
-def rightmost_roots(loop: LinearLoop, taus, pade_order: int = 12) -> np.ndarray:
-    """Largest real part of the closed-loop roots at each τ, by Padé of ``pade_order``.
+def rightmost_roots(loop: LinearLoop, taus, pade_order: int | None = None) -> np.ndarray:
+    """Largest real part of the closed-loop roots at each τ, for plotting them against τ.
 
-    For plotting the roots against τ (order 12: phase error far below 1e-6 rad up to the
-    crossing frequencies here); the margin itself comes from :func:`delay_margin`.
+    By default the spectral roots of :func:`workbench.lti.spectral_roots.spectral_abscissa`
+    (Chebyshev collocation, Newton-polished, counted by the argument principle; the
+    window integral's spurious root excluded); with ``pade_order`` the poles of the Padé
+    approximation of that order instead. The margin itself comes from
+    :func:`delay_margin`.
     """
+    if pade_order is None:
+        from workbench.lti.spectral_roots import spectral_abscissa
+        return np.array([spectral_abscissa(loop, float(t)) for t in taus])
     from dataclasses import replace
     return np.array([np.max(replace(loop, tau=float(t)).poles(pade_order).real)
                      for t in taus])
 
 
-def margin_summary(loop: ClosedLoop) -> dict:
+# --- classical margins of the loop broken at the actuator (MATLAB's allmargin) ----------
+
+#: Frequencies [rad/s] searched for the crossings of :func:`loop_margins`: two decades
+#: below the car's body mode (~7 rad/s) to well above its wheel hop (~60 rad/s) and the
+#: paper's 1-1000 rad/s.
+DEFAULT_BAND = (1e-2, 1e4)
+#: Grid of the scan: consecutive frequencies differ by at most this ratio …
+_GRID_RATIO = 1.002
+#: … and the delay's phase ω·τ by at most this [rad] (the phase of e^{−jωτ} wraps every
+#: 2π/τ: the scan must follow it).
+_GRID_DELAY_PHASE = 0.02
+
+
+def loop_at_actuator(loop: LinearLoop, s, extra_delay: float = 0.0) -> np.ndarray:
+    """The loop transfer function broken at the actuator input, negative-feedback sign:
+
+        L(s) = −e^{−sτ}·G(s) / (1 − k_I·(1 − e^{−sτ})/s),    G = K (sI − A)⁻¹ b,
+
+    the delay and the compensation window as the law has them (τ = ``loop.tau``), so that
+    ``1 + L = F/(1 − k_I G_I)`` with F the characteristic function: the closed-loop roots
+    are the zeros of ``1 + L`` (those of ``1 − k_I G_I`` are the controller's own poles,
+    cancelled). ``extra_delay`` [s] multiplies L by ``e^{−s·extra_delay}``: a delay at
+    the actuator the controller does not know (its window stays τ).
+    """
+    s = np.atleast_1d(np.asarray(s, dtype=complex))
+    z = np.exp(-s * loop.tau)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        window = np.where(s == 0, loop.tau, (1 - z) / np.where(s == 0, 1, s))
+    return -z * np.exp(-s * extra_delay) * loop.open_loop(s) / (1 - loop.k_i * window)
+
+
+def _scan_grid(band: tuple[float, float], tau: float) -> np.ndarray:
+    lo, hi = band
+    n_log = math.ceil(math.log(hi / lo) / math.log(_GRID_RATIO)) + 1
+    grid = np.geomspace(lo, hi, n_log)
+    step = _GRID_DELAY_PHASE / tau
+    if step < hi - lo:  # where the log steps exceed the delay's step, add a linear grid
+        linear = np.arange(lo, hi, step)
+        grid = np.union1d(grid, linear[linear > step / (_GRID_RATIO - 1)])
+    return grid
+
+
+def _roots_of(function, grid: np.ndarray, values: np.ndarray) -> list[float]:
+    """Roots of a real ``function`` of ω where ``values`` (at ``grid``) change sign."""
+    out = []
+    for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
+        out.append(optimize.brentq(function, grid[i], grid[i + 1], xtol=1e-300,
+                                   rtol=4 * _EPS))
+    out += [float(w) for w in grid[values == 0]]
+    return sorted(out)
+
+
+def loop_margins(loop: LinearLoop, band: tuple[float, float] = DEFAULT_BAND,
+                 stable: bool | None = None) -> dict:
+    """Every gain, phase and delay margin of :func:`loop_at_actuator`, as MATLAB's
+    ``allmargin`` (and ``control.stability_margins(…, returnall=True)``) report them.
+
+    * **gain margins** at every phase crossover ω_pc (``L(jω)`` real and negative, ω = 0
+      included when ``L(0) < 0``): ``GM = 1/|L(jω_pc)|`` (in dB too) — the factor on the
+      loop gain that puts a closed-loop root on the axis there;
+    * **phase margins** at every gain crossover ω_gc (``|L(jω)| = 1``):
+      ``PM = (∠L mod 360°) − 180°`` (python-control's convention, in [−180°, 180°));
+    * **delay margins** there: ``DM = (PM mod 360°)·π/180/ω_gc`` [s], the smallest extra
+      delay at the actuator that puts ``L(jω_gc)·e^{−jω_gc·DM}`` on −1 (MATLAB's
+      DelayMargin) — a delay the controller does not know; its window stays τ;
+    * the **stability (modulus) margin** ``min |1 + L(jω)|`` and its frequency.
+
+    The summary values are MATLAB ``margin``'s: the gain margin closest to 0 dB, the phase
+    margin closest to 0°, and the smallest delay margin.
+
+    The delay makes the phase wrap without end, so crossings are searched in ``band``
+    [rad/s] only (default :data:`DEFAULT_BAND`): a scan of L on a grid fine in log
+    (ratio 1.002) and in the delay's phase (0.02 rad), each sign change of ``|L| − 1`` or
+    ``Im L`` refined by brentq. Unlike :func:`delay_margin` this is a scan: two crossings
+    inside one grid cell are not resolved (``tests/test_all_margins.py`` checks it against
+    python-control's polynomial method on the Padé loop).
+
+    Parameters
+    ----------
+    loop : LinearLoop
+    band : (float, float)
+        Frequencies [rad/s], ``0 < low < high``.
+    stable : bool, optional
+        Whether the closed loop at ``loop.tau`` is stable (default: from
+        :func:`delay_margin`: stable without delay and ``τ`` below the exact margin).
+
+    Returns
+    -------
+    dict
+        ``gain_margins`` (list of ``{"omega", "gain", "gain_db"}``), ``phase_margins``
+        (list of ``{"omega", "phase_deg", "delay_margin"}``), ``gain_margin``,
+        ``gain_margin_frequency``, ``phase_margin``, ``phase_margin_frequency``,
+        ``actuator_delay_margin``, ``actuator_delay_margin_frequency``,
+        ``stability_margin``, ``stability_margin_frequency``, ``stable``, ``band``,
+        ``reason`` (``"passive"`` for L ≡ 0, else None). Finite floats or None.
+    """
+    lo, hi = (float(v) for v in band)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"band must satisfy 0 < low < high rad/s (got {band!r})")
+    if stable is None:
+        exact = delay_margin(loop)
+        bound = exact["delay_margin"]
+        stable = bool(exact["stable_without_delay"] and (bound is None or loop.tau < bound))
+    empty = {"gain_margins": [], "phase_margins": [], "gain_margin": None,
+             "gain_margin_frequency": None, "phase_margin": None,
+             "phase_margin_frequency": None, "actuator_delay_margin": None,
+             "actuator_delay_margin_frequency": None, "stability_margin": None,
+             "stability_margin_frequency": None, "stable": bool(stable),
+             "band": [lo, hi], "reason": None}
+    if loop.is_passive:
+        return {**empty, "stability_margin": 1.0, "reason": "passive"}
+    grid = _scan_grid((lo, hi), loop.tau)
+    values = loop_at_actuator(loop, 1j * grid)
+
+    def log_gain(w):
+        return math.log(abs(complex(loop_at_actuator(loop, 1j * w)[0])))
+
+    def sine(w):  # sin ∠L: zero at the phase crossovers (and at 0°)
+        v = complex(loop_at_actuator(loop, 1j * w)[0])
+        return v.imag / abs(v)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gains = np.log(np.abs(values))
+        sines = values.imag / np.abs(values)
+    phase_crossings = [w for w in _roots_of(sine, grid, sines)
+                       if complex(loop_at_actuator(loop, 1j * w)[0]).real < 0]
+    at_zero = complex(loop_at_actuator(loop, 0.0)[0])
+    if math.isfinite(at_zero.real) and at_zero.real < 0:
+        phase_crossings.insert(0, 0.0)
+    gain_margins = []
+    for w in phase_crossings:
+        magnitude = abs(complex(loop_at_actuator(loop, 1j * w)[0]))
+        if magnitude > 0:
+            gain_margins.append({"omega": w, "gain": 1 / magnitude,
+                                 "gain_db": -20 * math.log10(magnitude)})
+    phase_margins = []
+    for w in _roots_of(log_gain, grid, gains):
+        angle = math.degrees(np.angle(complex(loop_at_actuator(loop, 1j * w)[0])))
+        pm = angle % 360.0 - 180.0
+        phase_margins.append({"omega": w, "phase_deg": pm,
+                              "delay_margin": math.radians(pm % 360.0) / w})
+    distance = np.abs(1 + values)
+    k = int(np.argmin(distance))
+    nearest = optimize.minimize_scalar(
+        lambda w: abs(1 + complex(loop_at_actuator(loop, 1j * w)[0])),
+        bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]), method="bounded",
+        options={"xatol": 1e-12 * grid[k]})
+    out = {**empty, "gain_margins": gain_margins, "phase_margins": phase_margins,
+           "stability_margin": float(min(nearest.fun, distance[k])),
+           "stability_margin_frequency": float(nearest.x if nearest.fun <= distance[k]
+                                               else grid[k])}
+    if gain_margins:
+        best = min(gain_margins, key=lambda g: abs(g["gain_db"]))
+        out.update(gain_margin=best["gain"], gain_margin_frequency=best["omega"])
+    if phase_margins:
+        best = min(phase_margins, key=lambda p: abs(p["phase_deg"]))
+        out.update(phase_margin=best["phase_deg"], phase_margin_frequency=best["omega"])
+        first = min(phase_margins, key=lambda p: p["delay_margin"])
+        out.update(actuator_delay_margin=first["delay_margin"],
+                   actuator_delay_margin_frequency=first["omega"])
+    return out
+
+
+def margin_summary(loop: ClosedLoop, all_margins: bool = False,
+                   band: tuple[float, float] = DEFAULT_BAND) -> dict:
     """The delay margin of ``loop`` linearised at rest, for the command line and the JSON.
 
     The margin is the τ at which a root reaches the imaginary axis, so it does not depend
     on the loop's own delay: a loop simulated with τ = 0 has one too.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    all_margins : bool
+        Also the classical margins of the loop broken at the actuator
+        (:func:`loop_margins` at the loop's τ, crossings searched in ``band`` [rad/s]),
+        under the key ``loop_margins`` (a scan: ~0.1 s, so only when asked for).
 
     Returns
     -------
@@ -424,7 +611,8 @@ def margin_summary(loop: ClosedLoop) -> dict:
         ``delay_margin`` [s] and ``crossing_frequency`` [rad/s] (finite floats, or
         ``None`` with the ``reason``), ``stable_without_delay`` (bool) and ``reason``
         (``None``, ``"passive"``, ``"no crossing"``, ``"unstable without delay"`` or
-        ``"marginally stable …"``; see :class:`DelayMargin`). Standard JSON.
+        ``"marginally stable …"``; see :class:`DelayMargin`); with ``all_margins``
+        also ``loop_margins``. Standard JSON.
 
     Raises
     ------
@@ -433,6 +621,12 @@ def margin_summary(loop: ClosedLoop) -> dict:
         naming the controller and why).
     """
     tau = loop.settings.tau if loop.settings.tau > 0 else loop.settings.control_period
-    m = delay_margin(linearize(loop, tau))
-    return {key: m[key] for key in ("delay_margin", "crossing_frequency",
-                                    "stable_without_delay", "reason")}
+    linear = linearize(loop, tau)
+    m = delay_margin(linear)
+    out = {key: m[key] for key in ("delay_margin", "crossing_frequency",
+                                   "stable_without_delay", "reason")}
+    if all_margins:
+        bound = m["delay_margin"]
+        stable = bool(m["stable_without_delay"] and (bound is None or tau < bound))
+        out["loop_margins"] = loop_margins(linear, band, stable=stable)
+    return out
