@@ -31,7 +31,8 @@ def test_simulate_json_schema(capsys):
     assert set(data["metrics"]) == {
         "rms_sprung_acc", "peak_sprung_acc", "settling_time", "rms_suspension_travel",
         "max_suspension_travel", "rms_dynamic_tire_load", "max_dynamic_tire_load_ratio",
-        "rms_tracking_error"}
+        "rms_tracking_error", "wk_rms_sprung_acc", "vdv_sprung_acc", "mtvv_sprung_acc",
+        "crest_factor_sprung_acc"}
     assert data["metrics"]["rms_sprung_acc"] == pytest.approx(0.7868, rel=0.01)
     assert data["parameters"]["speed"] is None and data["diverged"] is False
 
@@ -302,3 +303,49 @@ def test_version(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--version"])
     assert exc.value.code == 0 and capsys.readouterr().out.startswith("workbench ")
+
+
+def test_version_names_the_installed_package(capsys):
+    from importlib.metadata import version
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"workbench {version('suspension-workbench')}"
+
+
+def test_help_shows_the_unit_of_every_physical_parameter(capsys):
+    """Every real parameter flag of every plant and controller shows ``[unit]`` (from the
+    parameters' ranges) and its allowed interval; the run options show theirs."""
+    import re
+    from dataclasses import fields as dataclass_fields
+
+    from workbench.controllers.registry import CONTROLLERS
+    from workbench.models.registry import PLANTS
+    for command in ("simulate", "freq", "margin", "table3", "sweep", "codegen", "bench"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = re.sub(r"\s+", " ", capsys.readouterr().out)
+        for owner in (*PLANTS.values(), *CONTROLLERS.values()):
+            cls = owner.parameters
+            for f in dataclass_fields(cls):
+                if f.name in cls.choices:
+                    continue
+                interval = cls.ranges[f.name]
+                flag = f"--{f.name.replace('_', '-')} X"
+                assert f"{flag} [{interval.unit or '1'}] in " in text, (command, flag)
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = re.sub(r"\s+", " ", capsys.readouterr().out)
+    for option, unit in (("--tau", "[s]"), ("--dt", "[s]"), ("--control-period", "[s]"),
+                         ("--duration", "[s]"), ("--speed", "[m/s]"), ("--reference", "[m]")):
+        # the unit within the option's own help (before the next " --option")
+        assert re.search(re.escape(option) + r" \S+ (?:(?! --).)*?" + re.escape(unit),
+                         text), option
+
+
+def test_table3_and_compare_csv_refuse_a_bad_name_before_the_work(tmp_path, capsys):
+    for argv in (["table3", "--csv", str(tmp_path / "t.txt")],
+                 ["compare", "--csv", str(tmp_path / "c.json")]):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and "csv: the file must end in .csv" in err
+    assert not list(tmp_path.iterdir())

@@ -77,8 +77,13 @@ def _add_parameter_options(parser: argparse.ArgumentParser, extra_controllers=()
                                help=f"[{where}] (default {default})".replace("%", "%%"))
             continue
         shown = "" if default is None else f", default {default:g}"
+        interval = cls.ranges[name]
+        allowed = (f"{'(' if interval.open_low else '['}{interval.low:g}, "
+                   f"{interval.high:g}]")
+        # The unit first, in brackets ("1": dimensionless), then where the flag applies.
         group.add_argument(flag, dest=name, type=_real, metavar="X",
-                           help=f"{cls.unit(name)} [{where}]{shown}".replace("%", "%%"))
+                           help=f"[{cls.unit(name) or '1'}] in {allowed}{shown} ({where})"
+                           .replace("%", "%%"))
 
 
 def _given(args, cls) -> dict:
@@ -209,21 +214,31 @@ def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) 
 
 
 def _cmd_simulate(args) -> int:
+    from workbench.sim.metrics import comfort
     from workbench.sim.simulation import simulate
     loop = _loop(args, road_name=args.road)
     settings = loop.settings
     road = make_road(args.road, args.speed, args.seed, duration=settings.duration)
+    if args.out is not None:  # a bad suffix, target or directory: refused before the work
+        from workbench.study.exports import check_output_file
+        check_output_file(args.out, "out", (".csv", ".nc"), "the time-series file")
     walls = []
     result = None
     for _ in range(args.repeat):
         result = simulate(loop, road, backend=args.backend, reference=args.reference)
         walls.append(result.wall_seconds)
     warnings = result.warnings()
+    if not result.diverged:  # null comfort metrics say why
+        from workbench.sim.comfort import weighting_unavailable_reason
+        reason = weighting_unavailable_reason(settings.dt)
+        if reason:
+            warnings = [*warnings, reason]
     out = {
         "controller": args.controller, "plant": loop.plant.name, "road": args.road,
         "backend": args.backend,
         "parameters": result.parameters(),
         "metrics": result.metrics(),
+        "comfort": None,
         "constraints": result.constraints(),
         "warnings": warnings,
         "diverged": result.diverged, "diverged_at": result.diverged_at,
@@ -233,6 +248,14 @@ def _cmd_simulate(args) -> int:
         "reference": args.reference or "0",
         "steps": int(result.t.size),
     }
+    out["comfort"] = comfort(out["metrics"], settings.duration)
+    if args.out is not None:
+        from workbench.study.exports import write_time_series
+        write_time_series(args.out, result, {
+            "controller": args.controller, "plant": loop.plant.name, "road": args.road,
+            "backend": args.backend, "parameters": out["parameters"],
+            "metrics": out["metrics"], "diverged": result.diverged})
+        print(f"wrote {result.t.size} samples to {args.out}", file=sys.stderr)
     if args.json:
         print(dumps(out, indent=2))
         return 0
@@ -245,6 +268,12 @@ def _cmd_simulate(args) -> int:
         print(f"  DIVERGED at t = {result.diverged_at:.4f} s")
     for key, value in out["metrics"].items():
         print(f"  {key:30s} {'n/a' if value is None else f'{value:.6g}'}")
+    if out["comfort"] is not None:
+        band = out["comfort"]
+        print(f"  comfort (ISO 2631-1 C.2.3)     {band['label']}")
+        if not band["basic_method_sufficient"]:
+            print(f"    {band['reason']} (the band of the RMS alone, withheld: "
+                  f"{' / '.join(band['rms_bands'])})")
     for key, ok in out["constraints"].items():
         print(f"  constraint {key:19s} {'satisfied' if ok else 'VIOLATED'}")
     print(f"  wall time per run {out['wall_seconds_per_run']:.4f} s "
@@ -256,11 +285,24 @@ def _cmd_table3(args) -> int:
     from workbench.study.table3 import compute_table3
     loop = _loop(args, "adaptive")
     vehicle, gains = loop.plant_params, loop.params
+    if args.csv is not None:
+        _check_csv_target(args.csv)
     table = compute_table3(vehicle, gains, backend=args.backend,
                            progress=not args.json and sys.stderr.isatty())
+    if args.csv is not None:
+        from workbench.core.output_file import write_file
+        write_file(args.csv, lambda handle: handle.write(table.to_csv()), name="csv")
+        print(f"wrote {args.csv}", file=sys.stderr)
     print(dumps(table.as_dict(), indent=2) if args.json else table.to_markdown(),
           end="" if not args.json else "\n")
     return 0
+
+
+def _check_csv_target(path: str) -> None:
+    """``--csv FILE``: a ``.csv`` name, a target that may be replaced (an existing regular
+    file is) and an existing directory, before the work."""
+    from workbench.study.exports import check_output_file
+    check_output_file(path, "csv", (".csv",))
 
 
 def _cmd_road(args) -> int:
@@ -305,21 +347,23 @@ def _cmd_derive(args) -> int:
 
 
 def _cmd_codegen(args) -> int:
-    from workbench.codegen.package import PACKAGE_FILES, build_demo, run_demo, write_package
-    loop = _loop(args)
-    out = write_package(Path(args.out), loop)
-    print(f"wrote {len(PACKAGE_FILES)} files to {out}: {', '.join(PACKAGE_FILES)}")
-    if args.verify:
-        import shutil
-        import tempfile
+    import shutil
+    import tempfile
 
+    from workbench.codegen.package import PACKAGE_FILES, build_demo, run_demo, write_package
+    if not args.out.strip():  # Path("") is the working directory: never write there by accident
+        raise ValueError("out: the package directory is empty (give --out DIR)")
+    loop = _loop(args)
+    out = write_package(Path(args.out), loop, args.precision)
+    print(f"wrote {len(PACKAGE_FILES)} files ({args.precision}) to {out}: "
+          f"{', '.join(PACKAGE_FILES)}")
+    if args.verify:
         from workbench.sim.simulation import simulate
         # Built in a copy: the user's DIR gets no demo binaries or objects from us.
         with tempfile.TemporaryDirectory() as scratch:
             copy = Path(scratch) / "package"
             shutil.copytree(out, copy)
-            double = run_demo(build_demo(copy, "demo"))
-            single = run_demo(build_demo(copy, "demo_float"))
+            demo = run_demo(build_demo(copy, "demo"))
         reference = simulate(loop, "bump").metrics()["rms_sprung_acc"]
 
         def gap(value):
@@ -328,10 +372,26 @@ def _cmd_codegen(args) -> int:
             return f"relative gap {abs(value / reference - 1):.2e}"
         shown = "diverged" if reference is None else f"{reference:.17g}"
         print(f"python backend rms_sprung_acc = {shown}")
-        print(f"demo (double)  rms_sprung_acc = {double['rms_sprung_acc']:.17g} "
-              f"({gap(double['rms_sprung_acc'])})")
-        print(f"demo (float)   rms_sprung_acc = {single['rms_sprung_acc']:.17g} "
-              f"({gap(single['rms_sprung_acc'])})")
+        print(f"{'demo (' + args.precision + ')':<15}rms_sprung_acc = "
+              f"{demo['rms_sprung_acc']:.17g} ({gap(demo['rms_sprung_acc'])})")
+    if args.target == "cortex-m4f":
+        from workbench.codegen.firmware_build import build_firmware
+        with tempfile.TemporaryDirectory() as scratch:  # the objects stay out of DIR
+            copy = Path(scratch) / "package"
+            shutil.copytree(out, copy)
+            built = build_firmware(copy)
+        sizes = built["controller"]
+        print(f"Cortex-M4F ({args.precision}, arm-none-eabi-gcc -O2): controller text "
+              f"{sizes['text']} B, data {sizes['data']} B, bss {sizes['bss']} B; RAM per "
+              f"controller (struct and ring) {built['ram_bytes']} B; stack per step "
+              f"{built['stack_per_step_bytes']} B ({' > '.join(built['stack_path'])}); "
+              f"linked firmware.elf text {built['elf']['text']} B")
+        helpers = built["double_symbols"]
+        print("double-precision helpers: " + (", ".join(helpers) if helpers else "none"))
+        if args.precision == "float" and helpers:
+            raise ValueError("the float build links double-precision helpers: "
+                             + ", ".join(helpers))
+        print("(make firmware in the package builds the same objects)")
     return 0
 
 
@@ -360,12 +420,38 @@ def _check_frequency_options(args) -> None:
         raise ValueError(f"tau must be in [1e-06, 1000] s (got {args.tau})")
 
 
+def _check_freq_files(args) -> None:
+    """``--out FILE.csv`` and ``--plot FILE.png|.svg``: a bad suffix, target or directory
+    refused before the work."""
+    from workbench.study.exports import check_output_file
+    for option, path, allowed in (("out", args.out, (".csv",)),
+                                  ("plot", args.plot, (".png", ".svg"))):
+        if path is not None:
+            check_output_file(path, option, allowed)
+
+
+def _write_freq_files(args, responses: dict, omega, labels: dict, title: str) -> None:
+    from workbench.study.exports import bode_figure, write_figure, write_frequency_csv
+    if args.out is not None:
+        write_frequency_csv(args.out, responses, omega)
+        print(f"wrote {args.out}", file=sys.stderr)
+    if args.plot is not None:
+        write_figure(args.plot, bode_figure(responses, omega, labels, title))
+        print(f"wrote {args.plot}", file=sys.stderr)
+
+
+def _phases(block: dict) -> dict:
+    import numpy as np
+    return {o: np.degrees(np.unwrap(np.angle(v))).tolist() for o, v in block.items()}
+
+
 def _cmd_freq(args) -> int:
     import numpy as np
 
     from workbench.lti.linear_loop import linearize
     from workbench.study.frequency_study import default_pade_order, fig3_data, section31_findings
     _check_frequency_options(args)
+    _check_freq_files(args)
     omega = np.geomspace(args.omega_min, args.omega_max, args.points)
     if args.controller is not None:  # one loop, any controller the linearisation supports
         loop = _loop(args)
@@ -373,12 +459,17 @@ def _cmd_freq(args) -> int:
         order = args.pade_order or default_pade_order()
         exact = linear.response(omega)
         pade = linear.response(omega, order)
+        _write_freq_files(args, {args.controller: {"exact": exact, "pade": pade}}, omega,
+                          {args.controller: loop.controller.label},
+                          f"{loop.controller.label}, {loop.plant.label}: responses per metre "
+                          f"of road, τ = {args.tau:g} s, Padé order {order}")
         if args.json:
             print(dumps({"omega": omega.tolist(), "pade_order": order,
                          "controller": args.controller, "plant": loop.plant.name,
                          "parameters": _linear_parameters(loop, args.tau),
                          "responses": {o: np.abs(v).tolist() for o, v in pade.items()},
-                         "exact": {o: np.abs(v).tolist() for o, v in exact.items()}}))
+                         "exact": {o: np.abs(v).tolist() for o, v in exact.items()},
+                         "phase_deg": _phases(pade), "exact_phase_deg": _phases(exact)}))
             return 0
         print(f"Frequency responses |y/q| of {loop.controller.label} on {loop.plant.label}, "
               f"{args.points} points {args.omega_min:g}-{args.omega_max:g} rad/s, exact delay "
@@ -387,18 +478,33 @@ def _cmd_freq(args) -> int:
             k = int(np.argmax(np.abs(values)))
             print(f"  {name:18s} peak {abs(values[k]):.4g} at {omega[k]:.4g} rad/s")
         return 0
+    from workbench.study.frequency_study import FIG3_OUTPUTS, paper_loops
     loop = _loop(args, "adaptive")
     vehicle, gains = loop.plant_params, loop.params
     data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)
     findings = section31_findings(data)
+    linear_loops = paper_loops(vehicle, gains, args.tau)
+    complex_responses = {}  # the phases: fig3_data keeps magnitudes only
+    for name, linear in linear_loops.items():
+        exact, pade = linear.response(omega), linear.response(omega, data["pade_order"])
+        complex_responses[name] = {"exact": {o: exact[o] for o in FIG3_OUTPUTS},
+                                   "pade": {o: pade[o] for o in FIG3_OUTPUTS}}
+    _write_freq_files(args, complex_responses, omega,
+                      {n: lin.label for n, lin in linear_loops.items()},
+                      f"Fig. 3: responses per metre of road, τ = {args.tau:g} s, Padé "
+                      f"order {data['pade_order']} (dashed) and exact (solid)")
     if args.json:
         def listed(block):
             return {c: {o: v.tolist() for o, v in per.items()} for c, per in block.items()}
         print(dumps({"omega": omega.tolist(), "pade_order": data["pade_order"],
                      "parameters": _linear_parameters(loop, args.tau),
                      "responses": listed(data["responses"]),
-                     "exact": listed(data["exact"]), "findings": findings,
-                     "seconds": data["seconds"]}))
+                     "exact": listed(data["exact"]),
+                     "phase_deg": {c: _phases(r["pade"]) for c, r in
+                                   complex_responses.items()},
+                     "exact_phase_deg": {c: _phases(r["exact"]) for c, r in
+                                         complex_responses.items()},
+                     "findings": findings, "seconds": data["seconds"]}))
         return 0
     print(f"Frequency responses per metre of road displacement, {args.points} points "
           f"{args.omega_min:g}-{args.omega_max:g} rad/s, Padé order {data['pade_order']} "
@@ -409,19 +515,36 @@ def _cmd_freq(args) -> int:
     return 0
 
 
+#: Gain margins above this [dB] are counted, not listed, in the text of ``margin`` (the
+#: delay wraps the phase without end: a crossing every 2π/τ rad/s, each far from 0 dB).
+_LISTED_GAIN_DB = 20.0
+
+
 def _cmd_margin(args) -> int:
     from workbench.lti.margins import margin_summary
     from workbench.study.paper import PAPER_CONTROLLERS
     names = args.controller.split(",") if args.controller else \
         [n for n in PAPER_CONTROLLERS if n != "passive"]
-    out = {name: margin_summary(_loop(args, name)) for name in names}
+    band = (args.omega_min, args.omega_max)
+    if not (1e-6 <= band[0] < band[1] <= 1e9):
+        raise ValueError(f"omega_min and omega_max must satisfy 1e-6 <= omega_min < "
+                         f"omega_max <= 1e9 rad/s (got {band[0]}, {band[1]})")
+    settings = SimulationSettings(tau=args.tau)  # the loop of the classical margins
+    out = {name: margin_summary(_loop(args, name).replace(settings=settings),
+                                all_margins=True, band=band) for name in names}
     method = ("exact: imaginary-axis crossings of the characteristic function "
               "1 − e^{−sτ}G(s) − k_I(1 − e^{−sτ})/s of the loop linearised at rest "
               "(the law's memory frozen: for the paper's laws θ̂ frozen, adaptation off); "
               "τ is both the actuator delay and the compensation window")
+    loop_method = ("the loop broken at the actuator input, L(s) = −e^{−sτ}G(s)/(1 − "
+                   "k_I(1 − e^{−sτ})/s) at the run's τ (negative-feedback sign), as MATLAB's "
+                   "allmargin: a gain margin at every phase crossover, a phase margin and "
+                   "a delay margin PM/ω at every gain crossover (that delay is an extra "
+                   "one the controller does not know: its window stays τ), the stability "
+                   f"margin min|1 + L|; crossings searched in {band[0]:g}-{band[1]:g} rad/s")
     if args.json:
-        print(dumps({"margins": out, "method": method,
-                     "plant": get_plant(args.plant).name}, indent=2))
+        print(dumps({"margins": out, "method": method, "loop_margins_method": loop_method,
+                     "plant": get_plant(args.plant).name, "tau": args.tau}, indent=2))
         return 0
     print(f"Delay margins ({method}):")
     for name, m in out.items():
@@ -430,6 +553,207 @@ def _cmd_margin(args) -> int:
         else:
             print(f"  {name:16s} {m['delay_margin']:.6g} s at {m['crossing_frequency']:.4g} "
                   "rad/s")
+    print(f"\nAll margins at the actuator, tau = {args.tau:g} s ({loop_method}):")
+    for name, m in out.items():
+        lm = m["loop_margins"]
+        if lm["reason"]:
+            print(f"  {name:16s} none: {lm['reason']}")
+            continue
+        print(f"  {name:16s} closed loop {'stable' if lm['stable'] else 'UNSTABLE'} at "
+              f"tau = {args.tau:g} s")
+        listed = [g for g in lm["gain_margins"] if abs(g["gain_db"]) <= _LISTED_GAIN_DB]
+        more = len(lm["gain_margins"]) - len(listed)
+        gains = "; ".join(f"{g['gain']:.4g} ({g['gain_db']:+.2f} dB) at {g['omega']:.4g} rad/s"
+                          for g in listed) or "none listed"
+        if more:
+            gains += f"; and {more} more beyond ±{_LISTED_GAIN_DB:g} dB (--json)"
+        print(f"    gain margins     {gains}")
+        phases = "; ".join(f"{p['phase_deg']:.2f}° at {p['omega']:.4g} rad/s (delay margin "
+                           f"{p['delay_margin']:.4g} s)" for p in lm["phase_margins"])
+        print(f"    phase margins    {phases or 'none (no gain crossover in the band)'}")
+        if lm["stability_margin"] is not None:
+            print(f"    stability margin min|1 + L| = {lm['stability_margin']:.4g} at "
+                  f"{lm['stability_margin_frequency']:.4g} rad/s")
+    return 0
+
+
+def _cmd_roots(args) -> int:
+    from workbench.lti.linear_loop import linearize
+    from workbench.lti.spectral_roots import characteristic_roots
+    if not 1 <= args.count <= 200:
+        raise ValueError(f"count must be an integer in [1, 200] (got {args.count})")
+    loop = _loop(args)
+    roots = characteristic_roots(linearize(loop, args.tau), args.tau, count=args.count)
+    out = {**roots, "controller": args.controller, "plant": loop.plant.name,
+           "method": "Chebyshev collocation of the infinitesimal generator (Breda-Maset-"
+                     "Vermiglio), each root polished by Newton's method on det(sI - A - "
+                     "A_d e^{-s tau}), counted by the argument principle",
+           "parameters": _linear_parameters(loop, args.tau)}
+    if args.json:
+        print(dumps(out, indent=2))
+        return 0
+    ap = roots["argument_principle"]
+    print(f"Rightmost characteristic roots of {loop.controller.label} on {loop.plant.label}, "
+          f"linearised at rest, tau = {args.tau:g} s (spectral collocation of degree "
+          f"{roots['degree']}, Newton-polished):")
+    for re, im in roots["roots"]:
+        if im >= 0:
+            print(f"  {re:.6g}" + (f" ± {im:.6g}j" if im > 0 else ""))
+    if roots["verified"]:
+        verdict = "stable" if roots["stable"] else "NOT stable"
+    else:  # roots may be missing: no verdict
+        verdict = f"unverified ({roots['reason']})"
+    print(f"spectral abscissa {roots['spectral_abscissa']:.6g} 1/s: {verdict}")
+    for s in roots["spurious"]:
+        print(f"excluded: s = {s['root'][0]:g} (spurious): {s['reason']}")
+    checks = f"backward error <= {roots['residual']:.2g}"
+    if roots["characteristic_residual"] is not None:
+        checks += (f", relative |det(sI - A)F(s)| <= "
+                   f"{roots['characteristic_residual']:.2g}")
+    if ap["counted"] is not None:
+        agrees = "agrees" if ap["agrees"] else "DISAGREES"
+        checks += (f"; argument principle: {ap['counted']} roots of det with Re s > "
+                   f"{ap['sigma']:.4g}, {ap['found']} found ({agrees})")
+    else:
+        checks += f"; argument principle: {ap['reason']}"
+    print(f"checks: {checks}")
+    return 0
+
+
+#: The loops ``certify`` certifies by default: the paper's controlled loops and the
+#: baselines the linearisation supports.
+_CERTIFIED = ("adaptive", "adaptive-nocomp", "skyhook", "lqr")
+#: Largest system ``certify --system`` accepts (the LMI has (N + 3)·n rows).
+_MAX_SYSTEM_STATES = 12
+#: Largest magnitude of an entry of ``--system``'s matrices: sums, norms and the squares
+#: in the LMI blocks stay finite (1e308 + 1e308 overflows).
+_MAX_SYSTEM_ENTRY = 1e100
+
+
+def _read_system(path: str):
+    """``(A, Ad)`` from a JSON file ``{"A": [[…]], "Ad": [[…]]}`` (checked, never run)."""
+    import json
+
+    import numpy as np
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"system: {path!r} is not a readable file")
+    if file.stat().st_size > 1_000_000:
+        raise ValueError(f"system: {path!r} is larger than 1 MB")
+    try:
+        doc = json.loads(file.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"system: {path!r} is not JSON ({exc})") from None
+    if not (isinstance(doc, dict) and {"A", "Ad"} <= doc.keys()):
+        raise ValueError(f"system: {path!r} must hold an object {{\"A\": [[...]], "
+                         "\"Ad\": [[...]]}")
+    matrices = []
+    for key in ("A", "Ad"):
+        value = doc[key]
+        rows = value if isinstance(value, list) else None
+        if not (rows and all(isinstance(r, list) and len(r) == len(rows) for r in rows)
+                and all(isinstance(v, int | float) and not isinstance(v, bool)
+                        and math.isfinite(v) for r in rows for v in r)):
+            raise ValueError(f"system: {key} must be a square list of lists of finite "
+                             f"numbers, 1 to {_MAX_SYSTEM_STATES} rows")
+        matrices.append(np.array(rows, dtype=float))
+    a, ad = matrices
+    if a.shape != ad.shape or not 1 <= a.shape[0] <= _MAX_SYSTEM_STATES:
+        raise ValueError(f"system: A and Ad must have one shape, n × n with n in "
+                         f"[1, {_MAX_SYSTEM_STATES}] (got {a.shape} and {ad.shape})")
+    largest = max(float(np.max(np.abs(a))), float(np.max(np.abs(ad))))
+    if largest > _MAX_SYSTEM_ENTRY:
+        raise ValueError(f"system: entries of A and Ad must have magnitude <= "
+                         f"{_MAX_SYSTEM_ENTRY:g} (got {largest:g}; larger ones overflow "
+                         "A + Ad and the LMI blocks)")
+    return a, ad
+
+
+def _orders_table(orders: dict) -> list[str]:
+    rows = ["| order | bound [s] | verified | solver status | SDPs | time [s] |",
+            "|---:|---:|---|---|---:|---:|"]
+    for n, b in orders.items():
+        bound = "—" if b["bound"] is None else f"{b['bound']:.6g}"
+        status = b["status"] or "—"
+        if b.get("lifted_from") is not None:
+            status += f" (order {b['lifted_from']}'s certificate, lifted)"
+        rows.append(f"| {n} | {bound} | {'yes' if b['verified'] else 'no'} | "
+                    f"{status} | {b['solves']} | {b['seconds']:.2f} |")
+    return rows
+
+
+def _without_certificates(doc: dict) -> dict:
+    """The per-order results without their matrices (the library keeps them)."""
+    return {**doc, "orders": {n: {k: v for k, v in b.items() if k != "certificate"}
+                              for n, b in doc.get("orders", {}).items()}}
+
+
+def _cmd_certify(args) -> int:
+    from workbench.lti.delay_certificate import MAX_ORDER, certified_bound, certify_loop
+    from workbench.lti.linear_loop import linearize
+    if not 0 <= args.order <= MAX_ORDER:
+        raise ValueError(f"order must be an integer in [0, {MAX_ORDER}] (got {args.order})")
+    if not 1e-6 <= args.rtol <= 0.1:
+        raise ValueError(f"rtol must be in [1e-06, 0.1] (got {args.rtol})")
+    orders = range(0, args.order + 1)
+    method = ("Bessel-Legendre LMI hierarchy (Seuret-Gouaisbaut), orders "
+              f"0-{args.order}, bisection to rtol {args.rtol:g}, cvxpy with Clarabel (SCS "
+              "fallback); every certificate verified after solving (eigenvalues of each "
+              "block with a relative margin) and valid for every constant delay in "
+              "(0, bound]")
+    if args.system is not None:
+        if args.controller is not None:
+            raise ValueError("--controller: not with --system (the system file is the "
+                             "whole equation; certify either loops or one system)")
+        a, ad = _read_system(args.system)
+        doc = certified_bound(a, ad, orders=orders, rtol=args.rtol)
+        doc = {**_without_certificates(doc), "method": method, "system": args.system}
+        if args.json:
+            print(dumps(doc, indent=2))
+            return 0
+        shown = "none" if doc["bound"] is None else f"{doc['bound']:.6g} s"
+        print(f"Certified delay bound of {args.system} ({method}):")
+        print("\n".join(_orders_table(doc["orders"])))
+        exact = (f"{doc['exact_margin']:.6g} s" if doc["exact_margin"] is not None
+                 else f"none ({doc['exact_reason']})")
+        print(f"bound {shown} (order {doc['order']}); exact delay margin {exact}"
+              + (f"; {doc['reason']}" if doc["reason"] else ""))
+        return 0
+    names = args.controller.split(",") if args.controller else list(_CERTIFIED)
+    certificates = {}
+    for name in names:
+        loop = _loop(args, name)
+        try:
+            linear = linearize(loop)
+        except ValueError as exc:  # a law the linearisation refuses: no certificate
+            certificates[name] = {"bound": None, "order": None, "verified": False,
+                                  "exact_margin": None, "reason": str(exc), "orders": {}}
+            continue
+        certificates[name] = _without_certificates(certify_loop(linear, orders, args.rtol))
+    doc = {"certificates": certificates, "method": method, "plant": args.plant}
+    if args.json:
+        print(dumps(doc, indent=2))
+        return 0
+    print(f"Certified delay bounds of the loops linearised at rest ({method}):")
+    head = " | ".join(f"order {n}" for n in orders)
+    print(f"| controller | {head} | bound [s] | exact margin [s] | bound / exact |")
+    print("|---|" + "---:|" * (len(orders) + 3))
+    for name, c in certificates.items():
+        cells = []
+        for n in orders:
+            b = c["orders"].get(n)
+            cells.append("—" if b is None or b["bound"] is None else f"{b['bound']:.6g}")
+        bound = "—" if c["bound"] is None else f"{c['bound']:.6g}"
+        exact = "—" if c["exact_margin"] is None else f"{c['exact_margin']:.6g}"
+        ratio = "—" if c.get("ratio") is None else f"{c['ratio']:.5f}"
+        print(f"| {name} | {' | '.join(cells)} | {bound} | {exact} | {ratio} |")
+    for name, c in certificates.items():
+        seconds = sum(b["seconds"] for b in c["orders"].values())
+        notes = [f"{seconds:.1f} s"]
+        notes += [f"order {n}: {b['reason']}" for n, b in c["orders"].items() if b["reason"]]
+        if c["bound"] is None and c["reason"]:
+            notes.append(c["reason"])
+        print(f"- {name}: " + "; ".join(notes))
     return 0
 
 
@@ -440,10 +764,16 @@ def _cmd_compare(args) -> int:
         for name in names:
             get_controller(name)  # a bad name: one error line before any work
     if args.out is not None:
-        from workbench.core.output_file import check_writable_target
-        check_writable_target(Path(args.out))
+        from workbench.study.exports import check_output_file
+        check_output_file(args.out, "out")
+    if args.csv is not None:
+        _check_csv_target(args.csv)
     comparison = compare(names, plant=args.plant, backend=args.backend,
                          progress=not args.json and sys.stderr.isatty())
+    if args.csv is not None:
+        from workbench.core.output_file import write_file
+        write_file(args.csv, lambda handle: handle.write(comparison.to_csv()), name="csv")
+        print(f"wrote {args.csv}", file=sys.stderr)
     if args.out is not None:
         import matplotlib.pyplot as plt
 
@@ -490,7 +820,8 @@ def _cmd_sweep(args) -> int:
     spec = SweepSpec(controllers=names, plant=args.plant, road=args.road,
                      backend=args.backend, axes=axes, random=random,
                      samples=args.samples or 0, sampler=args.sampler,
-                     sample_seed=args.sample_seed or 0, seeds=seeds, fixed=fixed)
+                     sample_seed=args.sample_seed or 0, seeds=seeds, fixed=fixed,
+                     reference=args.reference or "")
     count = validate_sweep(spec)
     print(f"sweep: {count} runs ({' × '.join(f'{k} {len(v)}' for k, v in spec.dims().items())}"
           f"), backend {args.backend}", file=sys.stderr)
@@ -519,6 +850,38 @@ def _cmd_sweep(args) -> int:
         return 0
     print(f"wrote {args.out}: {count} runs, dims {summary['dims']}, {summary['diverged']} "
           f"diverged, {summary['seconds']:.1f} s")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    from workbench.study.gain_fit import (
+        DEFAULT_BUDGET,
+        MAX_BUDGET,
+        check_targets,
+        fit_gains,
+        write_fit,
+    )
+    budget = DEFAULT_BUDGET
+    if args.budget is not None:  # one message for every bad budget: fit_gains's
+        try:
+            budget = int(args.budget)
+        except ValueError:
+            raise ValueError(f"budget must be an integer in [4, {MAX_BUDGET}] (got "
+                             f"{args.budget!r})") from None
+    # Before minutes of work, not after: one path for both, a file calibrate did not
+    # write, an unwritable directory.
+    check_targets(args.out, args.samples)
+    # Progress goes to stderr, the JSON to stdout: it follows stderr's terminal only.
+    progress = sys.stderr.isatty()
+    fit = fit_gains(budget, args.seed, sampler=args.sampler, starts=args.starts,
+                    local_evaluations=args.local_evaluations, workers=args.workers,
+                    progress=progress)
+    if args.out is not None or args.samples is not None:
+        write_fit(fit, args.out, args.samples, command="workbench " + " ".join(args.argv))
+    if args.json:
+        print(dumps(fit.as_dict(), indent=2))
+        return 0
+    print(fit.to_markdown(), end="")
     return 0
 
 
@@ -601,12 +964,17 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--repeat", type=_repeat, default=1,
                    help="run N times; report the median wall time per run")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.add_argument("--out", metavar="FILE", help="also write the time series (t, states, "
+                   "q, u, u_applied, the controller's signals, the outputs): FILE.csv "
+                   "(header 'name [unit]') or FILE.nc (NetCDF, units as attributes)")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("table3", help="the paper's Table 3 beside the workbench's")
     p.add_argument("--backend", default="python", choices=["python", "casadi", "c"])
     p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.add_argument("--csv", metavar="FILE.csv", help="also write the cells (with the "
+                   "ISO 2631-1 comfort metrics) as CSV")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_table3)
 
@@ -630,8 +998,14 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
                    "replaced on a rerun; other files kept)")
     _add_controller_options(p)
     _add_run_options(p, with_road=False, with_backend=False)
-    p.add_argument("--verify", action="store_true", help="build and run the demo (double "
-                   "and float) and compare with the python backend")
+    p.add_argument("--precision", default="double", choices=["double", "float"],
+                   help="the controller's real type (default double; float on an MCU with a "
+                   "single-precision FPU, e.g. Cortex-M4F)")
+    p.add_argument("--target", default="host", choices=["host", "cortex-m4f"],
+                   help="cortex-m4f: also cross-compile the controller (arm-none-eabi-gcc) "
+                   "and report its size, stack per step and any double-precision helper")
+    p.add_argument("--verify", action="store_true", help="build and run the demo and compare "
+                   "with the python backend")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_codegen)
 
@@ -648,17 +1022,57 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
                    "Fig. 3, and the claims of Section 3.1)")
     p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
     p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.add_argument("--out", metavar="FILE.csv", help="also write the responses as a long "
+                   "table controller,model,output,omega,magnitude,phase_deg (model exact or "
+                   "pade; omega [rad/s], magnitude per metre of road, phase unwrapped [deg])")
+    p.add_argument("--plot", metavar="FILE", help="also write a Bode figure (magnitude and "
+                   "phase rows): FILE.png or FILE.svg")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_freq)
 
-    p = sub.add_parser("margin", help="delay margin of each controller (exact delay)")
+    p = sub.add_parser("margin", help="delay margin of each controller (exact delay), and "
+                       "every gain, phase and delay margin of the loop at the actuator")
     p.add_argument("--controller", default=None, help="controller(s), comma-separated "
                    "(default: adaptive,adaptive-nocomp); laws the linearisation does not "
                    "support are an error")
+    p.add_argument("--tau", type=_real, default=0.01, help="actuator delay [s] of the "
+                   "loop whose classical margins are reported (default 0.01; the exact "
+                   "delay margin does not depend on it)")
+    p.add_argument("--omega-min", type=_real, default=1e-2, help="lowest frequency "
+                   "searched for crossings [rad/s] (default 0.01)")
+    p.add_argument("--omega-max", type=_real, default=1e4, help="highest frequency "
+                   "searched for crossings [rad/s] (default 10000)")
     p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_margin)
+
+    p = sub.add_parser("roots", help="rightmost characteristic roots of a linearised loop "
+                       "(spectral discretisation, Newton, argument principle)")
+    _add_controller_options(p)
+    p.add_argument("--tau", type=_real, default=0.01, help="delay [s], in (0, 100] "
+                   "(actuator delay and compensation window; default 0.01; beyond a few "
+                   "tens of seconds the roots are marked unverified)")
+    p.add_argument("--count", type=int, default=8, help="roots to report (default 8)")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    _add_parameter_options(p, plugins)
+    p.set_defaults(func=_cmd_roots)
+
+    p = sub.add_parser("certify", help="certified delay bounds: Lyapunov-Krasovskii LMIs "
+                       "(Bessel-Legendre hierarchy), verified after solving")
+    p.add_argument("--controller", default=None, help="controllers, comma-separated "
+                   f"(default: {','.join(_CERTIFIED)})")
+    p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
+    p.add_argument("--system", default=None, metavar="FILE.json",
+                   help='instead: any x\' = A x + Ad x(t - tau) from {"A": [[...]], '
+                   '"Ad": [[...]]}')
+    p.add_argument("--order", type=int, default=2, help="highest Bessel-Legendre order N "
+                   "(0 Jensen, 1 Wirtinger, ...; orders 0..N are reported; default 2)")
+    p.add_argument("--rtol", type=_real, default=1e-4, help="relative width of the "
+                   "bisection's last bracket (default 1e-4)")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    _add_parameter_options(p, plugins)
+    p.set_defaults(func=_cmd_certify)
 
     p = sub.add_parser("compare", help="every controller on the bump and the C road: "
                        "comfort, travel, tyre load, constraints, delay margin")
@@ -668,6 +1082,9 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--backend", default=None, choices=["python", "casadi", "c"],
                    help="simulation backend (default c if a C compiler is installed)")
     p.add_argument("--out", default=None, help="also write the figure to this PNG file")
+    p.add_argument("--csv", metavar="FILE.csv", help="also write the table (one row per "
+                   "controller and road: every metric, the comfort band, the delay margin) "
+                   "as CSV")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=_cmd_compare)
 
@@ -694,7 +1111,10 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--sample-seed", type=_seed, help="seed of the sampler (default 0)")
     p.add_argument("--seed", type=_seed, help="seed of an iso-* road, as in simulate (a "
                    "dimension 'seed' of one value)")
-    p.add_argument("--seeds", help="road seeds A:B (A <= seed < B) or A,B,…: a dimension")
+    p.add_argument("--seeds", help="road seeds A:B (A <= seed < B) or A,B,…: a dimension "
+                   "(a negative start: --seeds=-1:3)")
+    p.add_argument("--reference", help="x1r(t) [m] of every run, as in simulate (an "
+                   "expression in t; default 0)")
     p.add_argument("--tau", type=_real, help="actuator delay [s] (default 0.01)")
     p.add_argument("--dt", type=_real, help="RK4 step [s] (default 1e-4)")
     p.add_argument("--control-period", type=_real, help="controller period [s] (default dt)")
@@ -710,6 +1130,29 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="a JSON summary on stdout")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("calibrate", help="the Table 2 inverse problem: the controller "
+                       "parameters closest to Table 3's controlled cells, the floor, the "
+                       "sensitivities (minutes)")
+    p.add_argument("--budget", default=None,
+                   help="points of the global stage, 4-131072 (6 runs each; default 8192: "
+                   "2-4 min on a 2-core machine, 21 min when it is shared)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the sampler (default 0)")
+    p.add_argument("--sampler", default="sobol", choices=["sobol", "lhs"],
+                   help="scipy.stats.qmc sampler of the global stage (default sobol)")
+    p.add_argument("--starts", type=_seed, default=2, help="local refinements per reading "
+                   "of Eq. 6 (default 2)")
+    p.add_argument("--local-evaluations", type=_seed, default=None,
+                   help="objective evaluations per local refinement (default "
+                   "min(200, max(20, budget/16)))")
+    p.add_argument("--workers", type=_positive_int, help="threads (default: cores)")
+    p.add_argument("--out", help="also write the result with its provenance (command, "
+                   "version, git commit, source hash, date) as JSON; an existing file is "
+                   "replaced only if it is a previous calibrate output")
+    p.add_argument("--samples", help="also write the global samples (.npz; as --out, and "
+                   "not the same file); both files are written or neither")
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("baselines", help="search the baselines' defaults again by their "
                        "criterion (minutes; the defaults in the code came from this)")

@@ -430,7 +430,10 @@ def _lanes_source(functions) -> str:
     common to the lanes of a call."""
     from workbench.codegen.lane_code import lane_function
     shared = {"wb_parameters": (), "wb_control": (1,), "wb_step": (2,)}
-    lanes = "\n".join(lane_function(functions[name], f"{name}_lanes", common)
+    # A lane keeps no samples: the law's logged signals (wb_control's output 2) are not
+    # computed.
+    written = {"wb_parameters": None, "wb_control": (0, 1), "wb_step": None}
+    lanes = "\n".join(lane_function(functions[name], f"{name}_lanes", common, written[name])
                       for name, common in shared.items())
     return lanes + "\n" + template("simulate_lanes.c")
 

@@ -70,7 +70,8 @@ def _literal(value: float) -> str:
     return f"({text})"
 
 
-def lane_function(function, name: str, shared: tuple[int, ...] = ()) -> str:
+def lane_function(function, name: str, shared: tuple[int, ...] = (),
+                  outputs: tuple[int, ...] | None = None) -> str:
     """C source of ``function`` over lanes (module docstring).
 
     Parameters
@@ -81,6 +82,10 @@ def lane_function(function, name: str, shared: tuple[int, ...] = ()) -> str:
         The C function's name.
     shared : tuple of int
         Indices of the inputs common to every lane (not laid out per lane).
+    outputs : tuple of int, optional
+        The outputs to write (default all); the others are not computed (the compiler
+        drops what only they need), and ``out[i]`` of an output not written may be any
+        pointer.
 
     Returns
     -------
@@ -109,7 +114,8 @@ def lane_function(function, name: str, shared: tuple[int, ...] = ()) -> str:
             body.append(f"w{outs[0]} = {where};")
         elif op == ca.OP_OUTPUT:
             i, r = outs
-            body.append(f"out{i}[{r} * lanes + j] = w{args[0]};")
+            if outputs is None or i in outputs:
+                body.append(f"out{i}[{r} * lanes + j] = w{args[0]};")
         elif op == ca.OP_CONST:
             body.append(f"w{outs[0]} = {_literal(function.instruction_constant(k))};")
         elif op in operations:
@@ -123,7 +129,8 @@ def lane_function(function, name: str, shared: tuple[int, ...] = ()) -> str:
     # restrict: the caller's arrays do not overlap, so the lanes may run as SIMD slots.
     declarations = [f"  const double* restrict in{i} = in[{i}];"
                     for i in range(function.n_in())]
-    declarations += [f"  double* restrict out{i} = out[{i}];" for i in range(function.n_out())]
+    declarations += [f"  double* restrict out{i} = out[{i}];" for i in range(function.n_out())
+                     if outputs is None or i in outputs]
     # Every work variable is written before it is read (the instruction list is in order).
     locals_ = ", ".join(f"w{i}" for i in range(work)) if work else ""
     lines = [f"static void {name}(int lanes, const double* const* in, double* const* out) {{",
