@@ -461,7 +461,7 @@ def check_eq18_theta_tilde(derived: sp.Expr | None = None) -> Check:
             f"v = θ̃²/(2r), so with α the constant of Eq. 14 (a supremum over A, > 0) "
             f"−2λv + α − v̇ = {sp.sstr(gap)}, negative exactly when θ̃² > "
             f"{sp.sstr(threshold[0]) if len(threshold) == 1 else threshold} (sympy: "
-            f"{sp.sstr(fails_beyond)} with thetatilde2 = θ̃²): Eq. 18 fails for λ > 0 "
+            f"{sp.sstr(fails_beyond.subs(square, THETA_TILDE**2))}): Eq. 18 fails for λ > 0 "
             "wherever the estimation error exceeds √(rα/λ) — the second direction, beside "
             "∫u (eq19), in which no decay rate exists, only a bounded region. The usual "
             "repair is a bound, not a decay: if θ̂(0) ∈ [θ_min, θ_max] the projection (and "
