@@ -90,7 +90,10 @@ def _start_chromium(profile: Path) -> tuple[subprocess.Popen, str]:
             "about:blank"]
     if hasattr(os, "geteuid") and os.geteuid() == 0:
         argv.insert(1, "--no-sandbox")  # Chromium refuses to run its sandbox as root
-    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Its own process group: Chromium's helpers (zygote, renderers, crash handler) are
+    # stopped with it, and none writes into the profile after the test removed it.
+    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
     port_file = profile / "DevToolsActivePort"
     end = time.monotonic() + 60
     while time.monotonic() < end and process.poll() is None:
@@ -98,9 +101,23 @@ def _start_chromium(profile: Path) -> tuple[subprocess.Popen, str]:
             port, path = port_file.read_text().split()
             return process, f"ws://127.0.0.1:{port}{path}"
         time.sleep(0.1)
-    process.kill()
-    process.wait()
+    _stop(process)
     pytest.fail("chromium did not open its DevTools port within 60 s")
+
+
+def _stop(process: subprocess.Popen) -> None:
+    """Chromium and every helper process it started (its process group), waited for."""
+    import signal
+    for signum in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(process.pid, signum)
+        except ProcessLookupError:
+            break
+        try:
+            process.wait(10)
+        except subprocess.TimeoutExpired:
+            continue
+        time.sleep(0.2)  # the group's other members leave after the leader
 
 
 async def _inspect(pages: list[tuple[str, Path | None]], ws: str
@@ -189,7 +206,7 @@ def test_index_in_headless_chromium(short_report, tmp_path_factory, capsys):
     index = short_report / "index.html"
     screenshot = _artifacts(tmp_path_factory) / "report-index.png"
     notebook_pages = [short_report / n.replace(".ipynb", ".html") for n in NOTEBOOKS]
-    with tempfile.TemporaryDirectory() as profile:
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:
         process, ws = _start_chromium(Path(profile))
         try:
             (page, errors), *pages = asyncio.run(_inspect(
@@ -198,12 +215,7 @@ def test_index_in_headless_chromium(short_report, tmp_path_factory, capsys):
             notebooks = {p.name: seen for p, (seen, _) in zip(notebook_pages, pages,
                                                               strict=True)}
         finally:
-            process.terminate()
-            try:
-                process.wait(10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+            _stop(process)
     with capsys.disabled():  # shown without -s: where a CI user finds the screenshot
         print(f"\nscreenshot of the report's index: {screenshot}")
     assert page["title"].startswith("Verification report")
