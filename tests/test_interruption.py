@@ -8,7 +8,14 @@ import time
 
 import pytest
 
-from workbench.core.interruption import Interrupted, deferred_signals, exit_status, signal_handlers
+from workbench.core.interruption import (
+    Interrupted,
+    _handler,
+    checkpoint,
+    deferred_signals,
+    exit_status,
+    signal_handlers,
+)
 
 
 def test_handlers_raise_once_then_only_record():
@@ -136,3 +143,25 @@ def test_an_interrupt_a_library_swallowed_still_ends_the_command(capsys, monkeyp
     monkeypatch.setattr(cli, "_cmd_derive", swallowing)  # build_parser looks it up
     assert cli.main(["derive"]) == 143
     assert capsys.readouterr().err.strip() == "error: interrupted (SIGTERM)"
+
+
+def test_an_interrupt_in_an_unraisable_context_is_silent_and_still_ends(capsys):
+    # A signal landing in a weakref callback (the import machinery has them) cannot
+    # propagate; Python would print its traceback. It is recorded: checkpoint() raises it.
+    import weakref
+
+    class Thing:
+        pass
+
+    def callback(_):
+        _handler(signal.SIGTERM, None)
+
+    with signal_handlers():
+        thing = Thing()
+        ref = weakref.ref(thing, callback)
+        del thing
+        assert ref() is None
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and "Interrupted" not in err, err
+        with pytest.raises(Interrupted):
+            checkpoint()

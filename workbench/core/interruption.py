@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 
 __all__ = ["Interrupted", "checkpoint", "deferred_signals", "exit_status", "received",
@@ -72,11 +73,26 @@ def signal_handlers():
         return
     _received.clear()
     previous = {s: signal.signal(s, _handler) for s in _SIGNALS}
+    hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable(hook)
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _unraisable(hook):
+    """``sys.unraisablehook`` that is silent about :class:`Interrupted`: a signal that
+    lands in a weakref callback or a ``__del__`` (e.g. inside the import machinery) cannot
+    propagate, and Python would print its traceback; it is recorded all the same, and the
+    next :func:`checkpoint` ends the command with its one line. Anything else goes to
+    ``hook``."""
+    def quiet(unraisable) -> None:
+        if not isinstance(unraisable.exc_value, Interrupted):
+            hook(unraisable)
+    return quiet
 
 
 @contextlib.contextmanager
