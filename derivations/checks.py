@@ -17,6 +17,7 @@ polynomial in the parameters, so the condition is exact, not a sufficient bound.
 
 from __future__ import annotations
 
+import ast
 import itertools
 from dataclasses import asdict, dataclass, field
 
@@ -72,10 +73,33 @@ class Check:
         if (self.verdict == "holds-if") != (self.condition is not None):
             raise ValueError("a condition is given exactly for a 'holds-if' verdict")
         if self.condition is not None:
-            sp.sympify(self.condition)  # must parse
+            _check_condition_syntax(self.condition)
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+#: What a condition may be made of: a sympy-printed relation (``sp.sstr``) of names and
+#: numbers — checked as Python syntax by ``ast``, never evaluated (no ``sympify``).
+_CONDITION_NODES = (ast.Expression, ast.Compare, ast.BinOp, ast.UnaryOp, ast.BoolOp,
+                    ast.Call, ast.Name, ast.Constant, ast.Load, ast.operator, ast.unaryop,
+                    ast.cmpop, ast.boolop)
+_CONDITION_CALLS = {"Eq", "Ne", "And", "Or", "Not", "sqrt", "Abs", "Min", "Max"}
+
+
+def _check_condition_syntax(condition: str) -> None:
+    """``ValueError`` unless ``condition`` is a relation in sympy's printed syntax."""
+    try:
+        tree = ast.parse(condition, mode="eval")
+    except SyntaxError:
+        raise ValueError(f"condition does not parse: {condition!r}") from None
+    for node in ast.walk(tree):
+        bad = not isinstance(node, _CONDITION_NODES) or (
+            isinstance(node, ast.Call) and not (isinstance(node.func, ast.Name)
+                                                and node.func.id in _CONDITION_CALLS))
+        if bad:
+            raise ValueError(f"condition may hold names, numbers, arithmetic, comparisons "
+                             f"and {', '.join(sorted(_CONDITION_CALLS))} only: {condition!r}")
 
 
 def identity_verdict(difference: sp.Expr) -> bool:

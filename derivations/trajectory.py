@@ -16,6 +16,7 @@ import sympy as sp
 
 from workbench.controllers import backstepping as bs
 from workbench.controllers import controller as law_inputs
+from workbench.core.expression import as_expression
 from workbench.models import quarter_car as model
 
 __all__ = [
@@ -76,7 +77,9 @@ def along_trajectory(expr: sp.Expr, estimate_varies: bool = False) -> sp.Expr:
                model.q: _q_t(t), model.qdot: sp.diff(_q_t(t), t)}
     if estimate_varies:
         mapping[bs.theta_hat] = theta_hat_t(t)
-    return sp.sympify(expr).xreplace(mapping)
+    if not isinstance(expr, sp.MatrixBase):  # an expression or a number; text refused
+        expr = as_expression(expr, "expression")
+    return expr.xreplace(mapping)
 
 
 def time_derivative(expr_t: sp.Expr) -> sp.Expr:

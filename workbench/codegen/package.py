@@ -196,8 +196,12 @@ def memory_bounds(update, values) -> tuple[float, float]:
     bound. A value outside is one the law never produces (``wb_controller_reset`` refuses
     it: a θ̂ of 0 divides by zero in the command and would fault every later period)."""
     import sympy as sp
+
+    from workbench.core.expression import as_expression
     low, high, expression = -math.inf, math.inf, update
-    values = {sp.sympify(k): sp.sympify(v) for k, v in values.items()}
+    # Symbols and numbers only (a string is refused, never parsed).
+    values = {as_expression(k, "memory bound"): as_expression(v, "memory bound")
+              for k, v in values.items()}
     while isinstance(expression, sp.Min | sp.Max):
         numbers, others = [], []
         for argument in expression.args:

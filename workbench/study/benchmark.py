@@ -138,7 +138,7 @@ def _jitcdde(samples_every: int = 10) -> dict | None:
 
     def lower(expr, delayed=False, extra=None):
         e = as_expression(expr, "expression").xreplace(values).xreplace(signals)
-        converted = se.sympify(e)
+        converted = se.sympify(e)  # a sympy object (as_expression above), not text
         mapping = {se.Symbol(f"Y{i}"): (y(i, t - tau) if delayed else y(i)) for i in range(6)}
         mapping.update(extra or {})
         return converted.subs(mapping)
