@@ -26,7 +26,7 @@ from typing import IO
 
 from workbench.core.interruption import deferred_signals
 
-__all__ = ["check_writable_target", "write_file"]
+__all__ = ["check_writable_target", "discard", "temporary_file", "write_file"]
 
 _KINDS = ((stat.S_ISLNK, "symbolic link"), (stat.S_ISDIR, "directory"),
           (stat.S_ISFIFO, "FIFO"), (stat.S_ISCHR, "character device"),
@@ -70,6 +70,28 @@ def write_file(path: str | Path, write: Callable[[IO], object], *, binary: bool 
         If the target is not a regular file or cannot be written (one line).
     """
     path = Path(path)
+    tmp = temporary_file(path, write, binary=binary, name=name)
+    try:
+        with deferred_signals():
+            check_writable_target(path, name)  # again: something may have appeared
+            os.replace(tmp, path)
+    except OSError as exc:
+        discard(tmp)
+        raise ValueError(f"{name}: cannot write {path} ({exc.strerror or exc})") from None
+    except BaseException:
+        discard(tmp)
+        raise
+    return path
+
+
+def temporary_file(path: str | Path, write: Callable[[IO], object], *, binary: bool = False,
+                   name: str = "out") -> str:
+    """The first half of :func:`write_file`: a complete, synced temporary file next to
+    ``path`` (same file system) written by ``write(handle)``, with the mode the target will
+    have; returns its name. The caller moves it into place (``os.replace``) or removes
+    it with :func:`discard` — e.g. to put several files in place together. On any failure
+    it is removed; ``ValueError`` as :func:`write_file`."""
+    path = Path(path)
     existing = check_writable_target(path, name)
     directory = path.parent if str(path.parent) else Path(".")
     try:
@@ -91,20 +113,18 @@ def write_file(path: str | Path, write: Callable[[IO], object], *, binary: bool 
             umask = os.umask(0)
             os.umask(umask)
             os.chmod(tmp, 0o666 & ~umask)
-        with deferred_signals():
-            check_writable_target(path, name)  # again: something may have appeared
-            os.replace(tmp, path)
     except OSError as exc:
-        _remove(tmp)
+        discard(tmp)
         raise ValueError(f"{name}: cannot write {path} ({exc.strerror or exc})") from None
     except BaseException:
-        _remove(tmp)
+        discard(tmp)
         raise
-    return path
+    return tmp
 
 
-def _remove(tmp: str) -> None:
+def discard(path: str | Path) -> None:
+    """Remove a file if it is there (a temporary file, on a failure path)."""
     try:
-        os.unlink(tmp)
+        os.unlink(path)
     except FileNotFoundError:
         pass

@@ -127,7 +127,7 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
         pairwise by numpy there).
     """
     from workbench.codegen.compiler import build_library
-    from workbench.sim.casadi_loop import parameter_vector, sizes
+    from workbench.sim.casadi_loop import sizes
     from workbench.sim.roads import make_road
     from workbench.sim.simulation import Reference, _road_samples
 
@@ -139,9 +139,7 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     if not isinstance(reference, Reference):
         reference = Reference(0 if reference is None else reference)
     samples = _road_samples(road, settings)
-    per = settings.steps_per_control
-    control_times = np.arange(-(-settings.steps // per)) * settings.control_period
-    refs = np.ascontiguousarray(np.vstack(reference.evaluate(control_times)))
+    refs = reference.at_control_instants(settings)
     library = build_library(loops[0])
     n = sizes(loops[0])
     plant = loops[0].plant
@@ -156,13 +154,14 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     for first in range(0, len(loops), lanes):
         part = loops[first:first + lanes]
         runs.extend(_call(library, part, road, samples.matrix, refs, settings, n, outputs,
-                          bounded, tracked, parameter_vector))
+                          bounded, tracked))
     return runs
 
 
-def _call(library, loops, road, roads, refs, settings, n, outputs, bounded, tracked,
-          parameter_vector) -> list[LaneRun]:
+def _call(library, loops, road, roads, refs, settings, n, outputs, bounded, tracked
+          ) -> list[LaneRun]:
     """One call of ``wb_simulate_lanes`` over ``loops``."""
+    from workbench.sim.casadi_loop import parameter_vector
     lanes = len(loops)
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     p = np.ascontiguousarray(np.stack([parameter_vector(loop) for loop in loops], axis=1))

@@ -102,6 +102,13 @@ class Reference:
     def is_zero(self) -> bool:
         return self.expression == 0
 
+    def at_control_instants(self, settings: SimulationSettings) -> np.ndarray:
+        """``(x1r, ẋ1r, ẍ1r)`` at the start of every control period of a run with
+        ``settings``: a contiguous 3 × periods array, what every backend reads."""
+        periods = -(-settings.steps // settings.steps_per_control)
+        times = np.arange(periods) * settings.control_period
+        return np.ascontiguousarray(np.vstack(self.evaluate(times)))
+
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x1r, ẋ1r, ẍ1r)`` at the times ``t``; ``ValueError`` where not finite.
 
@@ -504,8 +511,7 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
 
     samples = _road_samples(road, settings)
     per = settings.steps_per_control
-    control_times = np.arange(-(-settings.steps // per)) * settings.control_period
-    ref = np.vstack(reference.evaluate(control_times))  # 3 × periods, before the clock
+    ref = reference.at_control_instants(settings)  # before the clock
     run = BACKENDS[backend](loop)
     start = time.perf_counter()
     out = run(samples, ref)

@@ -1105,45 +1105,6 @@ def check_targets(out=None, samples=None) -> None:
                              "exist or is not writable)")
 
 
-def _temporary(path, write, binary: bool, name: str) -> str:
-    """A complete, synced temporary file next to ``path`` written by ``write(handle)``,
-    with the mode the target will have; returns its name."""
-    import os
-    import stat
-    import tempfile
-    from pathlib import Path
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    except OSError as exc:
-        raise ValueError(f"{name}: cannot write {path} ({exc.strerror})") from None
-    try:
-        with os.fdopen(fd, "wb" if binary else "w",
-                       **({} if binary else {"newline": "", "encoding": "utf-8"})) as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        try:
-            mode = stat.S_IMODE(os.lstat(path).st_mode)
-        except FileNotFoundError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
-    except BaseException:
-        _unlink(tmp)
-        raise
-    return tmp
-
-
-def _unlink(path) -> None:
-    import contextlib
-    import os
-    with contextlib.suppress(FileNotFoundError):
-        os.unlink(path)
-
-
 def write_fit(fit: GainFit, out=None, samples=None, command: str = "") -> dict:
     """Write the result (JSON, with its provenance: command, version, commit, source hash,
     date) to ``out`` and the global samples (NumPy ``.npz``: ``unit``, and per reading of
@@ -1155,6 +1116,7 @@ def write_fit(fit: GainFit, out=None, samples=None, command: str = "") -> dict:
 
     from workbench.core.interruption import deferred_signals
     from workbench.core.json_output import dumps
+    from workbench.core.output_file import discard, temporary_file
     check_targets(out, samples)
     provenance = _provenance(command, fit)
     writes = []
@@ -1174,7 +1136,7 @@ def write_fit(fit: GainFit, out=None, samples=None, command: str = "") -> dict:
     backups: dict = {}
     try:
         for path, write, binary, name in writes:
-            temporaries.append(_temporary(path, write, binary, name))
+            temporaries.append(temporary_file(path, write, binary=binary, name=name))
         with deferred_signals():
             check_targets(out, samples)  # again: something may have appeared meanwhile
             done = []
@@ -1194,12 +1156,12 @@ def write_fit(fit: GainFit, out=None, samples=None, command: str = "") -> dict:
                     if path in backups:
                         os.replace(backups.pop(path), path)
                     elif not existed:
-                        _unlink(path)
+                        discard(path)
                 raise ValueError(f"cannot write {exc.filename or ''} ({exc.strerror or exc})"
                                  ) from None
     finally:
         for tmp in [*temporaries, *backups.values()]:
-            _unlink(tmp)
+            discard(tmp)
     return provenance
 
 

@@ -387,9 +387,7 @@ def validate(spec: SweepSpec) -> int:
             if all(i == 0 for i in index[1:]):
                 loop, _ = _build(spec, controller, params, seed)  # the law, once each
                 if spec.reference:  # finite and within bounds on this grid (else ValueError)
-                    settings = loop.settings
-                    periods = -(-settings.steps // settings.steps_per_control)
-                    _reference(spec).evaluate(np.arange(periods) * settings.control_period)
+                    _reference(spec).at_control_instants(loop.settings)
             else:
                 _check_numbers(spec, controller, params, seed)
         except ValueError as exc:
