@@ -24,8 +24,16 @@ from workbench.controllers.controller import u as command_symbol
 from workbench.controllers.lqr import LQR, LQR_PREDICTOR, LqrParameters, lqr_gain, zoh
 from workbench.controllers.skyhook import SKYHOOK, SkyhookParameters
 from workbench.core.params import SimulationSettings, Vehicle
-from workbench.models.actuator_lag import ActuatorVehicle, quarter_car_actuator
-from workbench.models.quarter_car import quarter_car
+from workbench.models.actuator_lag import ActuatorVehicle
+from workbench.models.registry import get_plant
+
+
+def quarter_car():
+    return get_plant("quarter-car")
+
+
+def quarter_car_actuator():
+    return get_plant("quarter-car-actuator")
 
 # --- the quarter car typed in (not from the plant's sympy) -------------------------------
 
@@ -186,7 +194,8 @@ def test_lqr_law_is_minus_k_x(plant_name, rng):
     law = LQR.law(plant)
     k = lqr_gain(plant, vehicle(), LqrParameters())
     np.testing.assert_array_equal(law.reported["gain"], k)
-    command = sp.lambdify(plant.states, law.command)
+    # The gain is a symbol per entry whose number is the law's value.
+    command = sp.lambdify(plant.states, law.command.xreplace(law.values))
     for _ in range(3):
         x = rng.standard_normal(len(plant.states)) * 0.01
         scale = np.abs(k) @ np.abs(x)  # the terms cancel: an absolute tolerance
@@ -204,9 +213,8 @@ def test_lqr_without_state_weights_commands_nothing():
 
 def test_lqr_gain_refuses_a_riccati_solution_that_does_not_stabilise(monkeypatch):
     """A solver's answer is only used if the loop it closes is stable."""
-    from workbench.controllers import lqr as module
-    solve = module.linalg.solve_continuous_are
-    monkeypatch.setattr(module.linalg, "solve_continuous_are",
+    solve = linalg.solve_continuous_are
+    monkeypatch.setattr(linalg, "solve_continuous_are",
                         lambda *args, **kwargs: -solve(*args, **kwargs))
     with pytest.raises(ValueError, match="does not stabilise"):
         lqr_gain(quarter_car(), Vehicle(), LqrParameters())
@@ -342,17 +350,25 @@ def test_predictor_without_delay_is_lqr():
 def test_skyhook_command(plant_name, rng):
     plant = PLANTS[plant_name][0]()
     law = SKYHOOK.law(plant, params=SkyhookParameters(c_sky=1234.5))
-    command = sp.lambdify(plant.states, law.command)
+    command = sp.lambdify(plant.states, law.command.xreplace(law.values))
     x = rng.standard_normal(len(plant.states))
     assert command(*x) == pytest.approx(-1234.5 * x[1], rel=1e-15)
-    # Only the body velocity is read; the force opposes it.
-    assert law.command.free_symbols == {plant.states[1]}
+    # Only the body velocity (and the damping's own symbol) is read; the force opposes it.
+    assert law.command.free_symbols - set(law.values) == {plant.states[1]}
     assert command(*np.eye(len(plant.states))[1]) < 0
     assert law.memory == ()
 
 
 def test_skyhook_zero_is_passive():
-    assert SKYHOOK.law(quarter_car(), params=SkyhookParameters(c_sky=0.0)).is_passive
+    """c_sky = 0 commands no force: the command is 0 at every state, and the loop's
+    linearisation has no feedback (the delay margin then has the reason "passive")."""
+    from workbench.closed_loop import ClosedLoop
+    from workbench.lti.linear_loop import linearize
+    from workbench.lti.margins import delay_margin
+    law = SKYHOOK.law(quarter_car(), params=SkyhookParameters(c_sky=0.0))
+    assert law.command.xreplace(law.values) == 0
+    linear = linearize(ClosedLoop.build("skyhook", params=SkyhookParameters(c_sky=0.0)))
+    assert linear.is_passive and delay_margin(linear)["reason"] == "passive"
 
 
 # --- delay margins, confirmed by simulation on either side -------------------------------

@@ -9,14 +9,15 @@ law, the discrete update and the Lyapunov candidate of Eq. 13) are written here 
 the quarter car's symbols; the checks in ``derivations/`` import the same objects. The
 law reads the four sampled states, the reference and the window integral ``I`` and keeps
 one memory value, the estimate ``θ̂`` of ``θ = 1/m_s`` (Eq. 11), with its parameters in
-:class:`workbench.core.params.ControllerGains`.
+:class:`workbench.core.params.ControllerGains`. The controllers themselves are declared,
+without sympy, in :mod:`workbench.controllers.adaptive`.
 
 Examples
 --------
 >>> virtual_control_rate()
 k1*x1r_dot - k1*zdot_s + x1r_ddot
->>> from workbench.models.quarter_car import quarter_car
->>> ADAPTIVE.law(quarter_car()).memory
+>>> from workbench.models.registry import get_plant
+>>> law_structure(get_plant("quarter-car"), True, True, "estimate").memory
 (theta_hat,)
 """
 
@@ -27,8 +28,7 @@ from functools import lru_cache
 
 import sympy as sp
 
-from workbench.controllers.controller import Controller, I, Law, T_c, u, x1r, x1r_ddot, x1r_dot
-from workbench.core.params import ControllerGains
+from workbench.controllers.law import I, Law, T_c, u, x1r, x1r_ddot, x1r_dot
 from workbench.models.quarter_car import (
     STATES,
     f_cs,
@@ -42,11 +42,10 @@ from workbench.models.quarter_car import (
 )
 
 __all__ = [
-    "ADAPTIVE", "ADAPTIVE_NOCOMP", "GAINS", "PASSIVE", "ControlExpressions",
-    "adaptive_law", "adaptive_rate_raw", "control_expressions", "control_law",
-    "discrete_adaptive_update", "e1", "e2", "error_e1", "error_e2", "k1", "k2",
-    "lyapunov_candidate", "r", "theta_hat", "theta_hat_rate", "theta_max", "theta_min",
-    "virtual_control", "virtual_control_rate",
+    "GAINS", "ControlExpressions", "adaptive_law", "adaptive_rate_raw",
+    "control_expressions", "control_law", "discrete_adaptive_update", "e1", "e2", "error_e1",
+    "error_e2", "k1", "k2", "law_structure", "lyapunov_candidate", "r", "theta_hat",
+    "theta_hat_rate", "theta_max", "theta_min", "virtual_control", "virtual_control_rate",
 ]
 
 # Controller (Eqs. 9-12) and adaptation (Eq. 11).
@@ -210,32 +209,23 @@ def control_expressions(active: bool, compensation: bool,
     return ControlExpressions(error_e1(), e2_expr, u_expr, adaptive_law(e2_expr, u_expr))
 
 
-# --- The three cases as Controllers -------------------------------------------------------
+# --- The three cases' law structure ------------------------------------------------------
 
-def _build(active: bool, compensation: bool):
-    def build(plant, plant_params, gains: ControllerGains, settings) -> Law:
-        missing = set(STATES) - set(plant.states)
-        if missing:
-            raise ValueError(f"the paper's controllers read z_s, zdot_s, z_u, zdot_u; plant "
-                             f"{plant.name} has no {', '.join(sorted(map(str, missing)))}")
-        exprs = control_expressions(active, compensation, gains.e2_theta)
-        values = {symbol: getattr(gains, name) for name, symbol in GAINS.items()}
-        if gains.e2_theta == "true":  # the oracle: e2 with the true θ (Eq. 6 as printed)
-            values[theta] = plant.values(plant_params)[theta]
-        signals = {"theta_hat": theta_hat, "e1": exprs.e1, "e2": exprs.e2}
-        true_theta = plant.values(plant_params)[theta]
-        warnings = ()
-        if active and not gains.theta_min <= true_theta <= gains.theta_max:
-            warnings = (f"theta = 1/m_s = {true_theta:.6g} 1/kg lies outside [theta_min, "
-                        f"theta_max] = [{gains.theta_min:.6g}, {gains.theta_max:.6g}] "
-                        "(Eq. 3): the estimate cannot reach it",)
-        if not active:  # nothing adapts: θ̂ stays at θ̂(0)
-            return Law(command=exprs.u, memory=(theta_hat,), initial=(gains.theta_hat0,),
-                       update=(theta_hat,), signals=signals, values=values)
-        return Law(command=exprs.u, memory=(theta_hat,), initial=(gains.theta_hat0,),
-                   update=(_update(compensation, gains.e2_theta),), signals=signals,
-                   values=values, warnings=warnings)
-    return build
+def law_structure(plant, active: bool, compensation: bool, e2_theta: str) -> Law:
+    """The law of one of the paper's three cases on ``plant``, its gains as the symbols of
+    :data:`GAINS` (their numbers and θ̂(0) come from
+    :mod:`workbench.controllers.adaptive`'s ``numbers``): ``structure`` of the
+    controllers ``passive``, ``adaptive`` and ``adaptive-nocomp``."""
+    missing = set(STATES) - set(plant.states)
+    if missing:
+        raise ValueError(f"the paper's controllers read z_s, zdot_s, z_u, zdot_u; plant "
+                         f"{plant.name} has no {', '.join(sorted(map(str, missing)))}")
+    exprs = control_expressions(active, compensation, e2_theta)
+    signals = {"theta_hat": theta_hat, "e1": exprs.e1, "e2": exprs.e2}
+    # Nothing adapts in the passive case: θ̂ stays at θ̂(0).
+    update = _update(compensation, e2_theta) if active else theta_hat
+    return Law(command=exprs.u, memory=(theta_hat,), initial=(0.0,), update=(update,),
+               signals=signals, parameters=tuple(GAINS.values()))
 
 
 @lru_cache(maxsize=16)
@@ -244,14 +234,3 @@ def _update(compensation: bool, e2_theta: str) -> sp.Expr:
     u: computed once), per case (cached, as :func:`control_expressions`)."""
     exprs = control_expressions(True, compensation, e2_theta)
     return discrete_adaptive_update().xreplace({theta_hat_rate: adaptive_law(exprs.e2, u)})
-
-
-PASSIVE = Controller("passive", "Passive", _build(False, False), ControllerGains,
-                     "no actuator force (u = 0): the paper's case (c)")
-ADAPTIVE = Controller("adaptive", "Adaptive, with delay compensation", _build(True, True),
-                      ControllerGains, "adaptive backstepping, Eqs. 5-12, with the "
-                      "compensation integral in e2 (Eq. 6): the paper's case (a)")
-ADAPTIVE_NOCOMP = Controller("adaptive-nocomp", "Adaptive, without delay compensation",
-                             _build(True, False), ControllerGains,
-                             "adaptive backstepping without the compensation integral: "
-                             "the paper's case (b)")

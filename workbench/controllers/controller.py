@@ -1,29 +1,29 @@
-"""The controller interface: a sampled-data law as sympy data.
+"""The controller interface: a sampled-data law, declared without sympy.
 
-At control instant ``k`` (time ``t_k = k·T_c``) a law may read
+A :class:`Controller` declares its name, its parameters (a validated dataclass) and how it
+makes its law (:class:`workbench.controllers.law.Law`, sympy data: the command, the memory
+update, the logged signals) for a plant. Two forms:
 
-* the sampled plant states (the plant's own state symbols),
-* the reference ``x1r`` and its derivatives ``x1r_dot``, ``x1r_ddot`` (:data:`REFERENCE`),
-* the window integral ``I_k = T_c·(u_{k−d} + … + u_{k−1})`` (:data:`I`; Eq. 6, exact under
-  the hold),
-* the command reaching the plant in this period, ``u_{k−d}`` (the plant's actuator
-  symbol; for ``d = 0`` it is the period's own command, unknown when the law runs, and is
-  passed as 0 — a law that needs it must handle ``d = 0`` itself),
-* its own memory ``m_k`` (symbols it declares), and the constant ``T_c`` (:data:`T_c`).
+* **structure and numbers** (the built-in controllers): ``structure(plant, params,
+  settings)`` returns the law's expressions with its numbers as symbols (the same for
+  every parameter set of one structure: sympy, derived once and cached), and
+  ``numbers(plant, plant_params, params, settings)`` returns a :class:`LawNumbers` —
+  the number of each symbol by name, the initial memory, what to report, warnings —
+  in plain Python (a new parameter set costs microseconds, no sympy). A law designed on
+  the plant (LQR) reads the plant's Jacobians at rest there
+  (:meth:`workbench.models.plant.Plant.linearization`, generated code);
+* **build** (the simplest plug-in): ``build(plant, plant_params, params, settings)``
+  returns the whole law with its numbers, every time (sympy at every new parameter set).
 
-It returns the command ``u_k = g(…)``, the memory update ``m_{k+1} = h(…, u_k)`` (the
-command enters as the symbol :data:`u`) and named signals to log (which may also use
-``u``). A :class:`Controller` declares its parameters (a validated dataclass) and builds
-its :class:`Law` for a plant, the plant's numbers, its own numbers and the simulation
-settings (so a law may be designed on the plant: LQR, a predictor).
+Everything a law may read, and the symbols ``u``, ``I``, ``x1r``…, ``T_c``, are in
+:mod:`workbench.controllers.law` (also importable from here, for plug-ins written
+against this module).
 
 Examples
 --------
 >>> from workbench.controllers.registry import get_controller
->>> from workbench.models.quarter_car import quarter_car
->>> law = get_controller("lqr").law(quarter_car())
->>> law.memory, sorted(law.reported)
-((), ['gain'])
+>>> get_controller("skyhook").parameter_names()
+('c_sky',)
 """
 
 from __future__ import annotations
@@ -31,25 +31,25 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
-from functools import lru_cache
+from typing import TYPE_CHECKING
 
-import sympy as sp
-
-from workbench.core.expression import as_expression
 from workbench.core.params import Parameters, SimulationSettings
 
-__all__ = ["REFERENCE", "Controller", "I", "Law", "NoParameters", "T_c", "u", "x1r",
-           "x1r_ddot", "x1r_dot"]
+if TYPE_CHECKING:  # imported lazily by __getattr__ below (sympy)
+    from workbench.controllers.law import REFERENCE, I, Law, T_c, u, x1r, x1r_ddot, x1r_dot
 
-#: The command u_k of the period (in memory updates and logged signals).
-u = sp.Symbol("u", real=True)
-#: Window integral I_k = ∫_{t_k−τ}^{t_k} u ds = T_c·Σ_{i=1..d} u_{k−i} (Eq. 6).
-I = sp.Symbol("I", real=True)  # noqa: E741
-#: Reference x1r(t) of the sprung-mass position and its first two derivatives (Eq. 5).
-x1r, x1r_dot, x1r_ddot = sp.symbols("x1r x1r_dot x1r_ddot", real=True)
-REFERENCE = (x1r, x1r_dot, x1r_ddot)
-#: Control period T_c [s].
-T_c = sp.Symbol("T_c", positive=True)
+__all__ = ["REFERENCE", "Controller", "I", "Law", "LawNumbers", "NoParameters", "T_c", "u",
+           "x1r", "x1r_ddot", "x1r_dot"]
+
+#: Names re-exported lazily from :mod:`workbench.controllers.law` (sympy).
+_LAW_NAMES = ("REFERENCE", "I", "Law", "T_c", "u", "x1r", "x1r_ddot", "x1r_dot")
+
+
+def __getattr__(name: str):
+    if name in _LAW_NAMES:
+        from workbench.controllers import law
+        return getattr(law, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -57,169 +57,82 @@ class NoParameters(Parameters):
     """The parameters of a controller that has none."""
 
 
-@lru_cache(maxsize=4096)
-def _free_symbols(expr: sp.Expr) -> frozenset:
-    """``expr.free_symbols``, once per expression: a sweep builds a law per point, and the
-    laws of one structure share their expressions (sympy recomputes the set per call)."""
-    return frozenset(expr.free_symbols)
-
-
-#: Keys of the laws that passed :meth:`Law.check` (symbols and the plant's identity).
-_CHECKED: set = set()
-
-
-@lru_cache(maxsize=4096)
-def _has_non_finite(expr: sp.Expr) -> bool:
-    """Whether ``expr`` holds nan or an infinity (once per expression, as above)."""
-    return bool(expr.has(sp.nan, sp.zoo, sp.oo, -sp.oo))
-
-
-@dataclass(frozen=True, eq=False)
-class Law:
-    """One controller built for one plant (see the module docstring).
+@dataclass(frozen=True)
+class LawNumbers:
+    """The numbers of one law at one parameter set (plain Python).
 
     Attributes
     ----------
-    command : sympy.Expr
-        ``u_k``, in the readable signals and the memory.
-    memory : tuple of sympy.Symbol
-        ``m_k`` (empty for a static law).
+    values : Mapping[str, float]
+        The number of each of the law's own parameter symbols, by the symbol's name.
     initial : tuple of float
-        ``m_0``.
-    update : tuple of sympy.Expr
-        ``m_{k+1}``, may contain :data:`u`.
-    signals : Mapping[str, sympy.Expr]
-        Logged signals (held over the period), may contain :data:`u`.
-    values : Mapping[sympy.Symbol, float]
-        Numbers of the law's own parameter symbols (substituted by every backend). Numbers
-        that vary with the law's parameters or the plant's belong here, as symbols in the
-        expressions: the expressions (the law's *structure*) are then the same for every
-        parameter set, and the compiled backends build one library for the structure and
-        pass the numbers at run time (:func:`workbench.sim.casadi_loop.structure`); the
-        sympy part can be built once and cached. A law with literal numbers
-        (``sp.Float(c)·x``) still works: the compiled backends lift its Floats into the
-        runtime parameters too (:func:`workbench.sim.casadi_loop.lifted_law`), but a
-        number that changes the shape of an expression (a zero, which sympy drops; one in
-        an exponent) compiles once per parameter set.
+        The initial memory ``m_0``.
     reported : Mapping[str, object]
-        Numbers computed when the law was built (e.g. an LQR gain), for the JSON.
+        Numbers computed for this parameter set (an LQR gain), for the JSON.
     warnings : tuple of str
-        What makes this law doubtful on this plant (an assumption it is built on that
-        the plant's numbers violate), one sentence each; every run repeats them.
+        What makes this law doubtful on this plant, one sentence each.
     """
 
-    command: sp.Expr
-    memory: tuple[sp.Symbol, ...] = ()
+    values: Mapping[str, float] = field(default_factory=dict)
     initial: tuple[float, ...] = ()
-    update: tuple[sp.Expr, ...] = ()
-    signals: Mapping[str, sp.Expr] = field(default_factory=dict)
-    values: Mapping[sp.Symbol, float] = field(default_factory=dict)
     reported: Mapping[str, object] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "command", as_expression(self.command, "law: command"))
-        object.__setattr__(self, "memory", tuple(self.memory))
-        object.__setattr__(self, "initial", tuple(float(v) for v in self.initial))
-        object.__setattr__(self, "update", tuple(as_expression(e, "law: update")
-                                                 for e in self.update))
-        object.__setattr__(self, "signals", {k: as_expression(v, f"law: signal {k}")
-                                             for k, v in self.signals.items()})
-        object.__setattr__(self, "values", dict(self.values))
-        if not (len(self.memory) == len(self.initial) == len(self.update)):
-            raise ValueError(f"law: {len(self.memory)} memory symbols, {len(self.initial)} "
-                             f"initial values and {len(self.update)} updates must agree")
-        if u in _free_symbols(self.command):
-            raise ValueError("law: the command cannot depend on itself (the symbol u)")
-        bad = [f"{s} = {v!r}" for s, v in self.values.items() if not math.isfinite(float(v))]
-        bad += [f"initial {s} = {v!r}" for s, v in zip(self.memory, self.initial, strict=True)
-                if not math.isfinite(v)]
+        values = {str(k): float(v) for k, v in self.values.items()}
+        initial = tuple(float(v) for v in self.initial)
+        bad = [f"{k} = {v!r}" for k, v in values.items() if not math.isfinite(v)]
+        bad += [f"initial memory {v!r}" for v in initial if not math.isfinite(v)]
         if bad:
             raise ValueError(f"law: numbers must be finite (got {', '.join(bad)})")
-        for what, exprs in (("command", [self.command]), ("update", self.update),
-                            ("signals", list(self.signals.values()))):
-            if any(_has_non_finite(e) for e in exprs):
-                raise ValueError(f"law: its {what} has a non-finite constant (nan or oo)")
-
-    @property
-    def is_passive(self) -> bool:
-        """Whether the law commands no force at all (``u ≡ 0``)."""
-        return self.command == 0
-
-    def readable(self, plant) -> tuple[sp.Symbol, ...]:
-        """Every symbol the law may read on ``plant`` (its inputs, in the backends' order:
-        states, reference, I, u_{k−d}, memory)."""
-        return (*plant.states, *REFERENCE, I, plant.actuator, *self.memory)
-
-    def check(self, plant, plant_params, name: str) -> None:
-        """``ValueError`` if an expression reads a symbol it may not (or has no value).
-
-        Besides its inputs a law may use its own parameter symbols and the plant's (the
-        nominal numbers a model-based law is designed with, e.g. the spring of Eq. 12).
-        A law passes or fails by its symbols alone, so a pass is remembered (a sweep builds
-        one law per point, all of one structure).
-        """
-        plant_symbols = frozenset(plant.values(plant_params))
-        key = (id(plant), plant.states, plant.actuator, self.command, self.update,
-               tuple(self.signals.items()), self.memory, frozenset(self.values), plant_symbols)
-        if key in _CHECKED:
-            return
-        self._check(plant, plant_symbols, name)
-        if len(_CHECKED) >= 4096:
-            _CHECKED.clear()
-        _CHECKED.add(key)
-
-    def _check(self, plant, plant_symbols, name: str) -> None:
-        inputs = {*plant.states, *REFERENCE, I, plant.actuator}
-        parameters = {T_c, u, *self.values, *plant_symbols}
-        memory = list(self.memory)
-        if not all(isinstance(m, sp.Symbol) for m in memory) or len(set(memory)) < len(memory):
-            raise ValueError(f"controller {name}: its memory must be distinct sympy Symbols "
-                             f"(got {memory})")
-        clash = sorted(str(m) for m in memory if m in inputs | parameters)
-        if clash:
-            raise ValueError(f"controller {name}: its memory symbols {', '.join(clash)} are "
-                             "also inputs or parameters of the loop: name them apart")
-        allowed = {*self.readable(plant), T_c, *self.values, *plant_symbols}
-        for what, exprs in (("command", [self.command]), ("update", self.update),
-                            ("signals", list(self.signals.values()))):
-            extra = set().union(*(_free_symbols(e) for e in exprs)) - allowed
-            if what != "command":
-                extra -= {u}
-            if extra:
-                known = {str(s) for s in allowed}
-                twins = sorted(str(s) for s in extra if str(s) in known)
-                hint = (f" ({', '.join(twins)}: a symbol of that name exists with other "
-                        "assumptions — use the plant's own symbol, or sympy.Symbol(name, "
-                        "real=True))" if twins else "")
-                raise ValueError(f"controller {name}: its {what} reads "
-                                 f"{', '.join(sorted(map(str, extra)))}, which is neither "
-                                 "a readable signal of the plant nor a parameter with a "
-                                 f"value{hint}")
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "initial", initial)
+        object.__setattr__(self, "reported", dict(self.reported))
+        object.__setattr__(self, "warnings", tuple(self.warnings))
 
 
 @dataclass(frozen=True, eq=False)
 class Controller:
-    """A controller: its name, its parameters and how it builds its law for a plant.
+    """A controller: its name, its parameters and how it makes its law for a plant.
+
+    ``Controller(name, label, build, parameters, description)`` — or, instead of
+    ``build``, ``structure=`` and ``numbers=`` (see the module docstring).
 
     Attributes
     ----------
     name, label : str
         Command-line name (``--controller``) and human-readable name.
-    build : callable
+    build : callable or None
         ``build(plant, plant_params, params, settings) -> Law``.
     parameters : type
         Its :class:`workbench.core.params.Parameters` dataclass (default
         :class:`NoParameters`).
     description : str
         One sentence for ``--help`` and the docs.
+    structure : callable or None
+        ``structure(plant, params, settings) -> Law`` with the law's own numbers as the
+        symbols of its ``parameters``; it may read only what :attr:`structure_key`
+        gives of ``params`` and ``settings`` (the choices that change its expressions).
+    numbers : callable or None
+        ``numbers(plant, plant_params, params, settings) -> LawNumbers``, no sympy.
+    structure_key : callable or None
+        ``structure_key(params, settings) -> tuple``: what of the parameters and
+        settings changes the expressions (default: the values of the parameters'
+        choice fields, e.g. ``e2_theta``).
+    source_key : tuple or None
+        What identifies a controller of the workbench's own sources (the built-in ones):
+        its loops' derived forms are then cached on disk and read without sympy.
     """
 
     name: str
     label: str
-    build: Callable[..., Law]
+    build: Callable | None = None
     parameters: type = NoParameters
     description: str = ""
+    structure: Callable | None = None
+    numbers: Callable | None = None
+    structure_key: Callable | None = None
+    source_key: tuple | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -227,6 +140,18 @@ class Controller:
         if not (isinstance(self.parameters, type) and issubclass(self.parameters, Parameters)):
             raise ValueError(f"controller {self.name}: parameters must be a Parameters "
                              "dataclass (workbench.core.params.Parameters)")
+        split = (self.structure is not None, self.numbers is not None)
+        if self.build is not None and any(split):
+            raise ValueError(f"controller {self.name}: give build, or structure and "
+                             "numbers, not both")
+        if self.build is None and not all(split):
+            raise ValueError(f"controller {self.name}: give build, or both structure and "
+                             "numbers")
+
+    @property
+    def split(self) -> bool:
+        """Whether it is declared by ``structure`` and ``numbers``."""
+        return self.build is None
 
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(f.name for f in fields(self.parameters))
@@ -241,28 +166,102 @@ class Controller:
                              f"{self.parameters.__name__} cannot be built with their "
                              f"defaults ({exc})") from exc
 
-    def law(self, plant, plant_params: Parameters | None = None,
-            params: Parameters | None = None,
-            settings: SimulationSettings | None = None) -> Law:
-        """The law on ``plant`` (defaults for everything not given), checked."""
+    def key_of(self, params: Parameters, settings: SimulationSettings) -> tuple:
+        """What of ``params`` and ``settings`` changes the law's expressions."""
+        if self.structure_key is not None:
+            return tuple(self.structure_key(params, settings))
+        return tuple((name, getattr(params, name)) for name in type(params).choices)
+
+    def _defaults(self, plant, plant_params, params, settings):
         plant_params = plant_params if plant_params is not None else plant.parameters()
         params = params if params is not None else self.default_parameters()
         settings = settings if settings is not None else SimulationSettings()
         if not isinstance(params, self.parameters):
             raise ValueError(f"controller {self.name}: parameters must be a "
                              f"{self.parameters.__name__} (got {type(params).__name__})")
+        return plant_params, params, settings
+
+    def _call(self, what: str, function, *args):
+        """``function(*args)``, its failures one ValueError naming the controller."""
         try:
-            law = self.build(plant, plant_params, params, settings)
+            return function(*args)
         except ValueError as exc:
             message = str(exc)
             raise ValueError(message if self.name in message else
                              f"controller {self.name}: {message}") from exc
         except Exception as exc:  # a plug-in's own bug: say whose, in one line
             first = (str(exc).splitlines() or [""])[0]
-            raise ValueError(f"controller {self.name}: building its law raised "
+            raise ValueError(f"controller {self.name}: {what} raised "
                              f"{type(exc).__name__}: {first}") from exc
+
+    def law_numbers(self, plant, plant_params: Parameters | None = None,
+                    params: Parameters | None = None,
+                    settings: SimulationSettings | None = None) -> LawNumbers:
+        """The :class:`LawNumbers` on ``plant`` (no sympy for a split controller; a
+        ``build`` controller builds its law)."""
+        plant_params, params, settings = self._defaults(plant, plant_params, params, settings)
+        if not self.split:
+            law = self.law(plant, plant_params, params, settings)
+            return LawNumbers({str(k): v for k, v in law.values.items()}, law.initial,
+                              law.reported, law.warnings)
+        numbers = self._call("its numbers", self.numbers, plant, plant_params, params,
+                             settings)
+        if not isinstance(numbers, LawNumbers):
+            raise ValueError(f"controller {self.name}: numbers must return a LawNumbers "
+                             f"(got {type(numbers).__name__})")
+        return numbers
+
+    def law_structure(self, plant, params: Parameters | None = None,
+                      settings: SimulationSettings | None = None):
+        """The law's expressions with its numbers as symbols (a split controller only),
+        checked, once per plant and :meth:`key_of`."""
+        if not self.split:
+            raise ValueError(f"controller {self.name}: declared by build, it has no "
+                             "structure apart from its numbers")
+        params = params if params is not None else self.default_parameters()
+        settings = settings if settings is not None else SimulationSettings()
+        return _structure(self, plant, self.key_of(params, settings), params, settings)
+
+    def law(self, plant, plant_params: Parameters | None = None,
+            params: Parameters | None = None,
+            settings: SimulationSettings | None = None):
+        """The whole law on ``plant`` (defaults for everything not given), checked."""
+        from workbench.controllers.law import Law
+        plant_params, params, settings = self._defaults(plant, plant_params, params, settings)
+        if self.split:
+            structure = self.law_structure(plant, params, settings)
+            numbers = self.law_numbers(plant, plant_params, params, settings)
+            if len(numbers.initial) != len(structure.memory):
+                raise ValueError(f"controller {self.name}: {len(numbers.initial)} initial "
+                                 f"memory values for {len(structure.memory)} memory symbols")
+            return structure.with_numbers(numbers)
+        law = self._call("building its law", self.build, plant, plant_params, params,
+                         settings)
         if not isinstance(law, Law):
             raise ValueError(f"controller {self.name}: build must return a Law "
                              f"(got {type(law).__name__})")
-        law.check(plant, plant_params, self.name)
+        law.check(plant, self.name)
         return law
+
+
+#: Checked law structures by (controller, plant, key of the choices).
+_STRUCTURES: dict[tuple, object] = {}
+
+
+def _structure(controller: Controller, plant, key: tuple, params, settings):
+    """The checked law structure of ``controller`` on ``plant`` for ``key`` (``params`` and
+    ``settings`` are any parameter set of that key), built once per key."""
+    from workbench.controllers.law import Law
+    memo = (id(controller), id(plant), key)
+    found = _STRUCTURES.get(memo)
+    if found is not None and found[0] is controller and found[1] is plant:
+        return found[2]
+    law = controller._call("its structure", controller.structure, plant, params, settings)
+    if not isinstance(law, Law):
+        raise ValueError(f"controller {controller.name}: structure must return a Law "
+                         f"(got {type(law).__name__})")
+    law.check(plant, controller.name)
+    if len(_STRUCTURES) >= 1024:
+        _STRUCTURES.clear()
+    _STRUCTURES[memo] = (controller, plant, law)  # the objects keep their ids unique
+    return law

@@ -23,9 +23,13 @@
   every k, with n memory values instead of a buffer of d commands. The recursion only
   realises the finite sum; its rounding errors are propagated by ``A_d``, whose
   eigenvalues lie inside the unit circle because the passive car is damped, so they do
-  not accumulate. With ``d = 0`` it is ``lqr``. Its numbers (``K``, ``K·A_d^d``, ``A_d``,
-  ``A_d^d B_d``, ``B_d``) are symbols with values, so its expressions are the same for
-  every parameter set (built once per plant; one compiled library for all).
+  not accumulate. With ``d = 0`` it is ``lqr``.
+
+Both are declared by structure and numbers (:mod:`workbench.controllers.controller`): the
+gain (and the predictor's ``K·A_d^d``, ``A_d``, ``A_d^d B_d``, ``B_d``) are symbols, so the
+expressions are the same for every parameter set (derived once per plant, one compiled
+library for all), and a new parameter set costs one Riccati solve from the plant's
+generated Jacobians (scipy, imported then), no sympy.
 
   The prediction is exact for the linear plant with no road. The road is not predicted
   (the law cannot read it): over the horizon the model sees ``q = 0``, so a wheel at
@@ -38,23 +42,20 @@
 
 Examples
 --------
->>> from workbench.models.quarter_car import quarter_car
->>> law = LQR.law(quarter_car())
->>> len(law.reported["gain"])
+>>> from workbench.models.registry import get_plant
+>>> numbers = LQR.law_numbers(get_plant("quarter-car"))
+>>> len(numbers.reported["gain"])
 4
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import ClassVar
 
 import numpy as np
-import sympy as sp
-from scipy import linalg
 
-from workbench.controllers.controller import Controller, Law, u
+from workbench.controllers.controller import Controller, LawNumbers
 from workbench.core.params import Interval, Parameters, delay_steps
 
 __all__ = ["LQR", "LQR_PREDICTOR", "LqrParameters", "lqr_gain", "zoh"]
@@ -116,8 +117,9 @@ def lqr_gain(plant, plant_params, params: LqrParameters) -> np.ndarray:
 
 def _gain(plant, lin: dict, params: LqrParameters) -> np.ndarray:
     """:func:`lqr_gain` from the plant's linearisation ``lin`` (computed once per law)."""
+    from scipy import linalg  # the Riccati solver: only when a gain is designed
     a, b = lin["a"], lin["b"][:, None]
-    rows = [list(plant.outputs).index(name) for name in COST_OUTPUTS]
+    rows = [list(plant.output_names).index(name) for name in COST_OUTPUTS]
     c, d = lin["c"][rows], lin["d_u"][rows][:, None]
     w = np.diag([params.w_acc, params.w_travel, params.w_tire])
     q, n = c.T @ w @ c, c.T @ w @ d
@@ -141,6 +143,7 @@ def _gain(plant, lin: dict, params: LqrParameters) -> np.ndarray:
 def zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation ``(A_d, B_d)`` over ``period`` (one matrix
     exponential of the augmented ``[[A, B], [0, 0]]``)."""
+    from scipy import linalg
     n = a.shape[0]
     m = np.zeros((n + 1, n + 1))
     m[:n, :n], m[:n, n] = a, b
@@ -148,77 +151,88 @@ def zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.nda
     return e[:n, :n], e[:n, n]
 
 
-def _floats(values) -> list[sp.Float]:
-    return [sp.Float(float(v), 17) for v in values]
+def _gain_names(n: int) -> tuple[str, ...]:
+    return tuple(f"lqr_gain_{i}" for i in range(n))
 
 
-def _build_lqr(plant, plant_params, params, settings) -> Law:
-    # The gain as literal Floats: u = −K x reads as numbers (the compiled backends lift
-    # them into their runtime parameters, workbench.sim.casadi_loop.lifted_law, so a new
-    # gain does not recompile).
+def _lqr_structure(plant, params, settings):
+    import sympy as sp
+
+    from workbench.controllers.law import Law
+    # The gain as symbols (lqr_gain_0, …): the expressions are the same for every weight
+    # and plant number, so one compiled library serves them all.
+    gain = [sp.Symbol(name, real=True) for name in _gain_names(len(plant.states))]
+    command = -sum((g * x for g, x in zip(gain, plant.states, strict=True)), sp.Integer(0))
+    return Law(command=command, parameters=tuple(gain))
+
+
+def _lqr_numbers(plant, plant_params, params, settings) -> LawNumbers:
     k = lqr_gain(plant, plant_params, params)
-    command = -sum((g * x for g, x in zip(_floats(k), plant.states, strict=True)),
-                   sp.Integer(0))
-    return Law(command=command, reported={"gain": [float(v) for v in k]})
+    return LawNumbers(values=dict(zip(_gain_names(k.size), map(float, k), strict=True)),
+                      reported={"gain": [float(v) for v in k]})
 
 
-@dataclass(frozen=True)
-class _PredictorSymbols:
-    """The symbols of the predictor's numbers for ``n`` states (its ``values``' keys)."""
+def _predictor_names(n: int) -> dict[str, tuple[str, ...]]:
+    """The names of the predictor's numbers for ``n`` states ("predictor_" apart from a
+    plant's symbols): K, K·A_d^d (the gain on the sampled state), A_d (row by row),
+    A_d^d B_d (the weight of the command leaving), B_d."""
+    def row(name):
+        return tuple(f"predictor_{name}_{i}" for i in range(n))
+    return {"gain": row("K"), "ahead": row("KA"),
+            "a_d": sum((row(f"A_d_{i}") for i in range(n)), ()), "leaving": row("AB"),
+            "b_d": row("B_d")}
 
-    gain: tuple[sp.Symbol, ...]       # K
-    ahead: tuple[sp.Symbol, ...]      # K·A_d^d, the gain on the sampled state
-    a_d: tuple[tuple[sp.Symbol, ...], ...]
-    leaving: tuple[sp.Symbol, ...]    # A_d^d B_d, the weight of the command leaving
-    b_d: tuple[sp.Symbol, ...]
 
+def _predictor_structure(plant, params, settings):
+    import sympy as sp
 
-@lru_cache(maxsize=16)
-def _predictor_expressions(states: tuple, actuator: sp.Symbol):
-    """``(symbols, memory, command, update)`` of the predictor on a plant with ``states``:
-    its numbers are symbols (:class:`_PredictorSymbols`), so the expressions are the same
-    for every parameter set (built once per plant, one compiled library per structure)."""
-    n = len(states)
-
-    def row(name):  # "predictor_" apart from a plant's symbols (loop.values merges them)
-        return tuple(sp.Symbol(f"predictor_{name}_{i}", real=True) for i in range(n))
-
-    symbols = _PredictorSymbols(row("K"), row("KA"), tuple(row(f"A_d_{i}") for i in range(n)),
-                                row("AB"), row("B_d"))
+    from workbench.controllers.law import Law, u
+    if delay_steps(settings) == 0:  # nothing to predict
+        return _lqr_structure(plant, params, settings)
+    n = len(plant.states)
+    names = _predictor_names(n)
+    symbol = {k: [sp.Symbol(name, real=True) for name in v] for k, v in names.items()}
     memory = tuple(sp.Symbol(f"prediction_{i}", real=True) for i in range(n))
     s = sp.Matrix(memory)
     # u = −K x̂_{k+d} = −(K A_d^d) x_k − K S_k.
-    command = -(sp.Matrix([symbols.ahead]) * sp.Matrix(states)
-                + sp.Matrix([symbols.gain]) * s)[0]
+    command = -(sp.Matrix([symbol["ahead"]]) * sp.Matrix(plant.states)
+                + sp.Matrix([symbol["gain"]]) * s)[0]
     # S_{k+1} = A_d S_k − A_d^d B_d u_{k−d} + B_d u_k: the oldest command leaves the
     # window, this period's enters it (u_{k−d} is the plant's actuator symbol).
-    update = (sp.Matrix(symbols.a_d) * s - sp.Matrix(symbols.leaving) * actuator
-              + sp.Matrix(symbols.b_d) * u)
-    return symbols, memory, command, tuple(update)
+    a_d = sp.Matrix(n, n, symbol["a_d"])
+    update = (a_d * s - sp.Matrix(symbol["leaving"]) * plant.actuator
+              + sp.Matrix(symbol["b_d"]) * u)
+    return Law(command=command, memory=memory, initial=(0.0,) * n, update=tuple(update),
+               parameters=tuple(s for row in symbol.values() for s in row))
 
 
-def _build_predictor(plant, plant_params, params, settings) -> Law:
+def _predictor_numbers(plant, plant_params, params, settings) -> LawNumbers:
     d = delay_steps(settings)
-    if d == 0:  # nothing to predict
-        return _build_lqr(plant, plant_params, params, settings)
+    if d == 0:
+        return _lqr_numbers(plant, plant_params, params, settings)
     lin = plant.linearization(plant_params)
     k = _gain(plant, lin, params)
     a_d, b_d = zoh(lin["a"], lin["b"], settings.control_period)
     a_dd = np.linalg.matrix_power(a_d, d)
-    symbols, memory, command, update = _predictor_expressions(tuple(plant.states),
-                                                              plant.actuator)
-    pairs = [(symbols.gain, k), (symbols.ahead, k @ a_dd),
-             (sum(symbols.a_d, ()), a_d.ravel()),  # row by row
-             (symbols.leaving, a_dd @ b_d), (symbols.b_d, b_d)]
-    values = {s: float(v) for names, numbers in pairs
-              for s, v in zip(names, numbers, strict=True)}
-    return Law(command=command, memory=memory, initial=(0.0,) * len(memory), update=update,
-               values=values, reported={"gain": [float(v) for v in k]})
+    names = _predictor_names(k.size)
+    numbers = {"gain": k, "ahead": k @ a_dd, "a_d": a_d.ravel(), "leaving": a_dd @ b_d,
+               "b_d": b_d}
+    values = {name: float(v) for key, row in names.items()
+              for name, v in zip(row, numbers[key], strict=True)}
+    return LawNumbers(values=values, initial=(0.0,) * k.size,
+                      reported={"gain": [float(v) for v in k]})
 
 
-LQR = Controller("lqr", "LQR", _build_lqr, LqrParameters,
-                 "u = −K x, K the LQR gain of the plant linearised at rest")
-LQR_PREDICTOR = Controller("lqr-predictor", "LQR with a state predictor", _build_predictor,
-                           LqrParameters, "the LQR gain on the state predicted over the "
-                           "delay with the exact discretised model (the textbook "
-                           "predictor)")
+def _predictor_key(params, settings) -> tuple:
+    return (delay_steps(settings) == 0,)
+
+
+LQR = Controller("lqr", "LQR", parameters=LqrParameters,
+                 description="u = −K x, K the LQR gain of the plant linearised at rest",
+                 structure=_lqr_structure, numbers=_lqr_numbers, source_key=("lqr",))
+LQR_PREDICTOR = Controller("lqr-predictor", "LQR with a state predictor",
+                           parameters=LqrParameters,
+                           description="the LQR gain on the state predicted over the delay "
+                           "with the exact discretised model (the textbook predictor)",
+                           structure=_predictor_structure, numbers=_predictor_numbers,
+                           structure_key=_predictor_key, source_key=("lqr-predictor",))

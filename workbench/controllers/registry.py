@@ -1,7 +1,8 @@
 """Controllers by name: the built-in ones and plug-ins from a user's file.
 
-Built-in: ``passive``, ``adaptive``, ``adaptive-nocomp`` (the paper's three cases,
-:mod:`workbench.controllers.backstepping`), ``skyhook``
+The declarations only: importing this module imports no sympy (each law's expressions are
+loaded when first needed). Built-in: ``passive``, ``adaptive``, ``adaptive-nocomp`` (the
+paper's three cases, :mod:`workbench.controllers.adaptive`), ``skyhook``
 (:mod:`workbench.controllers.skyhook`), ``lqr`` and ``lqr-predictor``
 (:mod:`workbench.controllers.lqr`). A plug-in is named ``PATH.py:NAME``: the Python file
 ``PATH.py`` is run as a module (it is the user's own code, trusted as such) and its
@@ -23,7 +24,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from workbench.controllers.backstepping import ADAPTIVE, ADAPTIVE_NOCOMP, PASSIVE
+from workbench.controllers.adaptive import ADAPTIVE, ADAPTIVE_NOCOMP, PASSIVE
 from workbench.controllers.controller import Controller
 from workbench.controllers.lqr import LQR, LQR_PREDICTOR
 from workbench.controllers.skyhook import SKYHOOK

@@ -10,9 +10,10 @@ with that state (the actuator plant too).
 
 Examples
 --------
->>> from workbench.models.quarter_car import quarter_car
->>> SKYHOOK.law(quarter_car(), params=SkyhookParameters(c_sky=1500.0)).command
--1500.0*zdot_s
+>>> from workbench.models.registry import get_plant
+>>> law = SKYHOOK.law(get_plant("quarter-car"), params=SkyhookParameters(c_sky=1500.0))
+>>> law.command, law.values
+(-c_sky*zdot_s, {c_sky: 1500.0})
 """
 
 from __future__ import annotations
@@ -20,9 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-import sympy as sp
-
-from workbench.controllers.controller import Controller, Law
+from workbench.controllers.controller import Controller, LawNumbers
 from workbench.core.params import Interval, Parameters
 
 __all__ = ["SKYHOOK", "SkyhookParameters"]
@@ -53,16 +52,22 @@ class SkyhookParameters(Parameters):
     ranges: ClassVar[dict[str, Interval]] = {"c_sky": Interval(0.0, 1e7, "N·s/m")}
 
 
-def _build(plant, plant_params, params: SkyhookParameters, settings) -> Law:
+def _structure(plant, params: SkyhookParameters, settings):
+    import sympy as sp
+
+    from workbench.controllers.law import Law
     velocity = next((s for s in plant.states if str(s) == "zdot_s"), None)
     if velocity is None:
         raise ValueError(f"skyhook reads the body velocity zdot_s; plant {plant.name} has "
                          "no state of that name")
-    # c_sky as a literal Float: the command reads as a number (c_sky = 0 is the passive
-    # law); the compiled backends lift it into their runtime parameters
-    # (workbench.sim.casadi_loop.lifted_law), so a new c_sky does not recompile.
-    return Law(command=-sp.Float(params.c_sky, 17) * velocity)
+    c_sky = sp.Symbol("c_sky", real=True)
+    return Law(command=-c_sky * velocity, parameters=(c_sky,))
 
 
-SKYHOOK = Controller("skyhook", "Skyhook damping", _build, SkyhookParameters,
-                     "u = −c_sky·ż_s: an ideal damper from the body to the sky")
+def _numbers(plant, plant_params, params: SkyhookParameters, settings) -> LawNumbers:
+    return LawNumbers(values={"c_sky": params.c_sky})
+
+
+SKYHOOK = Controller("skyhook", "Skyhook damping", parameters=SkyhookParameters,
+                     description="u = −c_sky·ż_s: an ideal damper from the body to the sky",
+                     structure=_structure, numbers=_numbers, source_key=("skyhook",))

@@ -2,7 +2,10 @@
 
 Linearisation (:func:`linearize`), from the symbolic data of a
 :class:`~workbench.closed_loop.ClosedLoop` only — nothing here asks which plant or
-controller it holds:
+controller it holds — through code generated from them once per structure (the plant's
+Jacobians, :meth:`workbench.models.plant.Plant.linearization`, and the law's at rest,
+:meth:`workbench.loop_structure.LoopStructure.law_at_rest`): a new parameter set costs
+tens of microseconds and no sympy:
 
 * the plant by :meth:`workbench.models.plant.Plant.linearization` (Jacobians at x = 0,
   u_d = 0, q = q̇ = 0; for the paper's car Eq. 2, whose cubic spring has no first-order
@@ -57,10 +60,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import sympy as sp
 
 from workbench.closed_loop import ClosedLoop
-from workbench.controllers.controller import REFERENCE, I
 
 __all__ = ["MAX_PADE_ORDER", "LinearLoop", "linearize", "pade_delay", "pade_window_integral"]
 
@@ -360,17 +361,6 @@ class LinearLoop:
         return 1 - z * self.open_loop(s) - self.k_i * window
 
 
-def _numbers(exprs, symbols, values, rest, what: str) -> np.ndarray:
-    """Jacobian of ``exprs`` in ``symbols``, ``values`` then ``rest`` substituted, floats."""
-    jacobian = sp.Matrix(list(exprs)).jacobian(sp.Matrix(list(symbols)))
-    evaluated = jacobian.xreplace(values).subs(rest).evalf()
-    try:
-        return np.array(evaluated, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{what} is not differentiable to a number at rest "
-                         f"(Jacobian {evaluated.tolist()})") from exc
-
-
 def linearize(loop: ClosedLoop, tau: float | None = None) -> LinearLoop:
     """Linearise ``loop`` at rest from its symbolic data (see the module docstring).
 
@@ -402,7 +392,7 @@ def linearize(loop: ClosedLoop, tau: float | None = None) -> LinearLoop:
     return LinearLoop(loop, value, **_at_rest(loop))
 
 
-def _check_memory_is_constant(loop: ClosedLoop, values: dict, rest: dict) -> None:
+def _check_memory_is_constant(loop: ClosedLoop, at_rest: dict) -> None:
     """``ValueError`` unless the law's memory stays at its initial value to first order.
 
     Freezing the memory is exact for the linearisation when the memory update, with the
@@ -410,46 +400,46 @@ def _check_memory_is_constant(loop: ClosedLoop, values: dict, rest: dict) -> Non
     identity in the memory and zero in the states, the reference, ``I`` and ``u_{k−d}``
     (the paper's adaptive law: a product of small signals, Eq. 11). A memory that moves
     to first order (a filter, a predictor) is a dynamic state of the loop, which this
-    model has no place for: refused, never silently frozen.
+    model has no place for: refused, never silently frozen. ``at_rest`` is
+    :meth:`~workbench.loop_structure.LoopStructure.law_at_rest` of the loop.
     """
-    law, plant, name = loop.law, loop.plant, loop.controller.name
-    updates = [loop.substituted(e) for e in law.update]
-    inputs = (*plant.states, *REFERENCE, I, plant.actuator)
-    memory = ", ".join(map(str, law.memory))
-    try:
-        moved = _numbers(updates, inputs, values, rest, f"controller {name}: its memory")
-        kept = _numbers(updates, law.memory, values, rest, f"controller {name}: its memory")
-    except ValueError as exc:
-        raise ValueError(f"controller {name}: its memory ({memory}) cannot be linearised "
-                         f"at rest ({exc})") from None
-    at_rest = [complex(e.xreplace(values).subs(rest).evalf()) for e in updates]
-    if (np.any(moved != 0) or not np.array_equal(kept, np.eye(len(law.memory)))
-            or not np.allclose(at_rest, law.initial, rtol=1e-12, atol=1e-15)):
-        raise ValueError(f"controller {name}: its memory ({memory}) is a dynamic state of "
-                         "the loop (its update moves it to first order at rest), which the "
-                         "linearisation at rest (memory frozen) cannot represent")
+    name, memory = loop.controller.name, loop.structure.memory
+    moved, kept = np.array(at_rest["moved"]), np.array(at_rest["kept"])
+    if (np.any(moved != 0) or not np.array_equal(kept, np.eye(len(memory)))
+            or not np.allclose(at_rest["update"], loop.numbers.initial, rtol=1e-12,
+                               atol=1e-15)):
+        raise ValueError(f"controller {name}: its memory ({', '.join(memory)}) is a dynamic "
+                         "state of the loop (its update moves it to first order at rest), "
+                         "which the linearisation at rest (memory frozen) cannot represent")
 
 
 @lru_cache(maxsize=64)
 def _at_rest(loop: ClosedLoop) -> dict:
-    """The matrices of ``loop`` at rest (the sympy work, once per loop; τ-independent)."""
-    law, plant, name = loop.law, loop.plant, loop.controller.name
-    values = loop.values
-    rest = {**dict.fromkeys((*plant.states, *REFERENCE, I, plant.actuator), 0),
-            **dict(zip(law.memory, law.initial, strict=True))}
-    if law.memory:
-        _check_memory_is_constant(loop, values, rest)
-    at_rest = law.command.xreplace(values).subs(rest).evalf()
-    if not (at_rest.is_number and at_rest == 0):
-        raise ValueError(f"controller {name}: its command at rest is {at_rest} N, not 0 "
-                         "(rest is no equilibrium of the loop: nothing to linearise about)")
-    row = _numbers([law.command], (*plant.states, I, plant.actuator), values, rest,
-                   f"controller {name}: the command")[0]
+    """The matrices of ``loop`` at rest (generated code of its structure; τ-independent)."""
+    structure, name = loop.structure, loop.controller.name
+    values = dict(zip(structure.parameters, loop.parameter_vector.tolist(), strict=True))
+    try:
+        at_rest = structure.law_at_rest(values, loop.numbers.initial)
+    except ValueError as exc:
+        what = (f"its memory ({', '.join(structure.memory)}) cannot be linearised at rest"
+                if structure.memory else "the command cannot be linearised at rest")
+        raise ValueError(f"controller {name}: {what} ({exc})") from None
+    if structure.memory:
+        _check_memory_is_constant(loop, at_rest)
+    if at_rest["command"] != 0:
+        raise ValueError(f"controller {name}: its command at rest is "
+                         f"{at_rest['command']:g} N, not 0 (rest is no equilibrium of the "
+                         "loop: nothing to linearise about)")
+    row = np.array(at_rest["command_row"], dtype=float)
     k, k_i, k_ud = row[:-2], float(row[-2]), float(row[-1])
+    if not np.all(np.isfinite(row)):
+        raise ValueError(f"controller {name}: the command is not differentiable to a number "
+                         f"at rest (Jacobian {row.tolist()})")
     if k_ud != 0:
         raise ValueError(f"controller {name}: its command reads the arriving command "
-                         f"u_{{k-d}} ({plant.actuator}) at rest (∂u/∂u_d = {k_ud:g}), a "
-                         "feedback the linear model u = K x + k_I·I does not have")
-    lin = plant.linearization(loop.plant_params)
+                         f"u_{{k-d}} ({loop.plant.shape.actuator}) at rest (∂u/∂u_d = "
+                         f"{k_ud:g}), a feedback the linear model u = K x + k_I·I does not "
+                         "have")
+    lin = loop.plant.linearization(loop.plant_params)
     return {**{key: lin[key] for key in ("a", "b", "e_q", "e_qd", "c", "d_u", "d_q", "d_qd")},
-            "k": k, "k_i": k_i, "outputs": plant.output_names}
+            "k": k, "k_i": k_i, "outputs": loop.plant.output_names}

@@ -91,12 +91,13 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
+from functools import lru_cache
 from itertools import pairwise
 
 import numpy as np
-from scipy import optimize
 
 from workbench.closed_loop import ClosedLoop
+from workbench.core import brent
 from workbench.lti.linear_loop import LinearLoop, linearize
 
 __all__ = ["DEFAULT_BAND", "DelayMargin", "crossing_polynomial", "delay_margin",
@@ -149,7 +150,7 @@ def _scale(p, c):
 def _mul(p, q):
     if not p or not q:
         return []
-    out = [Fraction(0)] * (len(p) + len(q) - 1)
+    out = [0 * p[0]] * (len(p) + len(q) - 1)
     for i, u in enumerate(p):
         for j, v in enumerate(q):
             out[i + j] += u * v
@@ -160,61 +161,77 @@ def _derivative(p):
     return _trim(i * p[i] for i in range(1, len(p)))
 
 
-def _value(p, x):
-    out = Fraction(0)
-    for c in reversed(p):
-        out = out * x + c
-    return out
-
-
-def _divmod(p, q):
-    p, quotient = list(p), [Fraction(0)] * max(len(p) - len(q) + 1, 1)
-    while len(p) >= len(q) and p:
-        factor, shift = p[-1] / q[-1], len(p) - len(q)
-        quotient[shift] = factor
-        p = _trim(p[:shift] + [u - factor * v for u, v in zip(p[shift:], q, strict=True)])
-    return _trim(quotient), p
-
-
-def _monic(p):
-    return _scale(p, 1 / p[-1])
-
-
-def _gcd(p, q):
-    while q:
-        p, q = q, _divmod(p, q)[1]
-    return _monic(p)
-
-
 def _even_odd(p):
     """``p(jω) = E(x) + jω·O(x)``, x = ω²."""
-    even, odd = [Fraction(0)] * (len(p) // 2 + 1), [Fraction(0)] * (len(p) // 2 + 1)
+    even, odd = [0] * (len(p) // 2 + 1), [0] * (len(p) // 2 + 1)
     for power, value in enumerate(p):
         (odd if power % 2 else even)[power // 2] += (-1) ** (power // 2) * value
     return _trim(even), _trim(odd)
 
 
-def _plant_polynomials(loop: LinearLoop):
-    """Exact ``D = det(sI − A)`` and ``N = K adj(sI − A) b`` (Faddeev–LeVerrier, n × n)."""
-    a = [[Fraction(float(v)) for v in row] for row in np.asarray(loop.a, dtype=float)]
-    b = [Fraction(float(v)) for v in np.asarray(loop.b, dtype=float)]
-    k = [Fraction(float(v)) for v in np.asarray(loop.k, dtype=float)]
-    n = len(a)
-    d, num = [Fraction(1)], []
-    adj_b = b  # B_i b, B_0 = I, B_i = A B_{i−1} + c_i I: adj(sI − A) = Σ B_i s^{n−1−i}
-    m = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+def _dyadic(values) -> tuple[list[int], int]:
+    """Integers ``m_i`` and one ``E >= 0`` with ``values_i = m_i / 2**E`` exactly (every
+    float is a dyadic rational)."""
+    ratios = [float(v).as_integer_ratio() for v in values]
+    exponent = max((den.bit_length() - 1 for _, den in ratios), default=0)
+    return [num << (exponent - den.bit_length() + 1) for num, den in ratios], exponent
+
+
+@lru_cache(maxsize=8)  # a LinearLoop is frozen and hashed by identity
+def _integer_plant(loop: LinearLoop):
+    """``(D̂, N̂, S)``: integer polynomials (lowest power first) with ``D̂ = S·det(sI − A)``
+    and ``N̂ = S·K adj(sI − A) b`` for one power of two ``S`` (Faddeev–LeVerrier in
+    integers: with ``A = Ã/2^E``, Ã integer, it divides exactly — its ``c_i`` are the
+    integer coefficients of ``det(tI − Ã)`` — and ``D``'s coefficient of ``s^{n−i}`` is
+    ``c_i/2^{iE}``, ``N``'s of ``s^{n−1−i}`` is ``K M_i b/2^{iE}``)."""
+    n = loop.n
+    flat, e = _dyadic(np.asarray(loop.a, dtype=float).ravel())
+    a = [flat[i * n:(i + 1) * n] for i in range(n)]
+    b, e_b = _dyadic(np.asarray(loop.b, dtype=float))
+    k, e_k = _dyadic(np.asarray(loop.k, dtype=float))
+    m = [[int(i == j) for j in range(n)] for i in range(n)]  # M_0 = I
+    c, kmb = [1], []
     for step in range(1, n + 1):
-        num.append(sum((u * v for u, v in zip(k, adj_b, strict=True)), Fraction(0)))
-        am = [[sum((a[i][r] * m[r][j] for r in range(n)), Fraction(0)) for j in range(n)]
-              for i in range(n)]
-        c = -sum(am[i][i] for i in range(n)) / step
-        d.append(c)
-        m = [[am[i][j] + (c if i == j else 0) for j in range(n)] for i in range(n)]
-        adj_b = [sum((m[i][j] * b[j] for j in range(n)), Fraction(0)) for i in range(n)]
-    return _trim(d[::-1]), _trim(num[::-1])
+        mb = [sum(m[i][j] * b[j] for j in range(n)) for i in range(n)]
+        kmb.append(sum(k[i] * mb[i] for i in range(n)))
+        am = [[sum(a[i][r] * m[r][j] for r in range(n)) for j in range(n)] for i in range(n)]
+        coefficient, remainder = divmod(-sum(am[i][i] for i in range(n)), step)
+        if remainder:  # impossible for an integer matrix: a bug, not an input
+            raise ArithmeticError("Faddeev-LeVerrier division is not exact")
+        c.append(coefficient)
+        m = [[am[i][j] + (coefficient if i == j else 0) for j in range(n)]
+             for i in range(n)]
+    # S = 2^{nE + e_b + e_k}: D̂'s coefficient of s^{n−i} is c_i·2^{(n−i)E + e_b + e_k},
+    # N̂'s of s^{n−1−i} is K̃ M_i b̃·2^{(n−i)E}.
+    d = [c[i] << ((n - i) * e + e_b + e_k) for i in range(n + 1)][::-1]
+    num = [kmb[i] << ((n - i) * e) for i in range(n)][::-1]
+    return _trim(d), _trim(num), n * e + e_b + e_k
+
+
+def _plant_polynomials(loop: LinearLoop):
+    """Exact ``D = det(sI − A)`` and ``N = K adj(sI − A) b`` (lists of Fractions, lowest
+    power first), from :func:`_integer_plant`."""
+    d, num, scale = _integer_plant(loop)
+    return [Fraction(v, 1 << scale) for v in d], [Fraction(v, 1 << scale) for v in num]
+
+
+def _integer_crossing_polynomial(loop: LinearLoop) -> list[int]:
+    """A positive multiple of ``Q(x)`` with integer coefficients (lowest power first): the
+    crossing polynomial of the module docstring from :func:`_integer_plant`, with
+    ``k_I = m/2^{e_I}`` multiplied through by ``2^{e_I}``."""
+    d, num, _ = _integer_plant(loop)
+    ed, od = _even_odd(d)
+    en, on = _even_odd(num)
+    x = [0, 1]
+    q = _add(_mul(ed, ed), _mul(x, _mul(od, od)))
+    q = _add(q, _scale(_add(_mul(en, en), _mul(x, _mul(on, on))), -1))
+    cross = _add(_mul(od, en), _scale(_mul(ed, on), -1))
+    (m_i,), e_i = _dyadic([loop.k_i])
+    return _add(_scale(q, 1 << e_i), _scale(cross, 2 * m_i))
 
 
 def _exact_crossing_polynomial(loop: LinearLoop):
+    """``Q(x)`` exactly (Fractions, lowest power first; the module docstring)."""
     d, n = _plant_polynomials(loop)
     ed, od = _even_odd(d)
     en, on = _even_odd(n)
@@ -234,45 +251,140 @@ def crossing_polynomial(loop: LinearLoop) -> np.ndarray:
     return np.array([float(c) for c in _exact_crossing_polynomial(loop)])
 
 
+# --- exact signs at floating-point points -------------------------------------------------
+
+class _Exact:
+    """A polynomial with rational coefficients, kept as integers over one positive
+    denominator, whose sign is evaluated exactly at any float by integer Horner (a float
+    is ``m/2^k``: ``2^{k·deg}·p(m/2^k)`` is an integer of the same sign)."""
+
+    __slots__ = ("coefficients", "degree")
+
+    def __init__(self, p) -> None:
+        denominator = 1
+        for c in p:
+            denominator = denominator * c.denominator // math.gcd(denominator, c.denominator)
+        self.coefficients = [int(c * denominator) for c in p]  # lowest power first
+        # (integers: denominator 1, the coefficients themselves)
+        self.degree = len(p) - 1
+
+    def sign(self, x: float) -> int:
+        if not self.coefficients:
+            return 0
+        m, den = x.as_integer_ratio()
+        k = den.bit_length() - 1
+        value = self.coefficients[-1]
+        for i in range(self.degree - 1, -1, -1):
+            value = value * m + (self.coefficients[i] << (k * (self.degree - i)))
+        return (value > 0) - (value < 0)
+
+
 # --- exact isolation of the positive roots ------------------------------------------------
 
-def _sturm_chain(p):
+def _content(p) -> int:
+    """The gcd of the integer coefficients of ``p`` (positive; 1 for the zero polynomial)."""
+    g = 0
+    for c in p:
+        g = math.gcd(g, c)
+    return g or 1
+
+
+def _pseudo_remainder(a: list[int], b: list[int]) -> tuple[list[int], int]:
+    """``(r, sign)``: ``|lc(b)|^k·rem(a, b) = sign·r`` for some k ≥ 0, r integer and
+    primitive (``rem`` the remainder over the rationals): the sign of the true remainder
+    is kept, the integers stay small."""
+    r, lead, flips = list(a), b[-1], 1
+    while len(r) >= len(b) and r:
+        factor, shift = r[-1], len(r) - len(b)
+        r = [lead * v for v in r]  # lc(b)·r: multiplies the remainder by lc(b)
+        if lead < 0:
+            flips = -flips
+        for i, v in enumerate(b):
+            r[shift + i] -= factor * v
+        r = _trim(r)
+    content = _content(r)
+    return [v // content for v in r], flips
+
+
+def _exact_quotient(a: list[int], b: list[int]) -> list[int]:
+    """``a / b`` for integer polynomials where b divides a and is primitive (Gauss's lemma:
+    the quotient is then an integer polynomial, and every division below is exact)."""
+    r, quotient = list(a), [0] * (len(a) - len(b) + 1)
+    while r and len(r) >= len(b):
+        shift = len(r) - len(b)
+        factor, remainder = divmod(r[-1], b[-1])
+        if remainder:
+            raise ArithmeticError("inexact polynomial division")
+        quotient[shift] = factor
+        for i, v in enumerate(b):
+            r[shift + i] -= factor * v
+        r = _trim(r)
+    if r:
+        raise ArithmeticError("inexact polynomial division")
+    return _trim(quotient)
+
+
+def _square_free(q: list[int]) -> list[int]:
+    """``q / gcd(q, q′)``: the same distinct roots, each simple (integers, primitive)."""
+    a, b = q, _derivative(q)
+    while b:
+        a, b = b, _pseudo_remainder(a, b)[0]
+    g = [v // _content(a) for v in a]
+    return _exact_quotient([v // _content(q) for v in q], g)
+
+
+def _sturm_chain(p: list[int]):
+    """The Sturm sequence of ``p``: p, p′, then −rem of the two before, each scaled by a
+    positive number (signs kept), as :class:`_Exact` polynomials."""
     chain = [p, _derivative(p)]
     while chain[-1]:
-        remainder = _divmod(chain[-2], chain[-1])[1]
+        remainder, sign = _pseudo_remainder(chain[-2], chain[-1])
         if not remainder:
             break
-        chain.append(_scale(remainder, -1 / abs(remainder[-1])))  # positive factor: signs kept
-    return [c for c in chain if c]
+        chain.append([-sign * v for v in remainder])
+    return [_Exact(c) for c in chain if c]
 
 
-def _variations(chain, x) -> int:
-    signs = [s for s in ((_value(c, x) > 0) - (_value(c, x) < 0) for c in chain) if s]
+def _variations(chain, x: float) -> int:
+    signs = [s for s in (c.sign(x) for c in chain) if s]
     return sum(1 for u, v in pairwise(signs) if u != v)
 
 
-def _geometric_mid(lo: Fraction, hi: Fraction) -> Fraction | None:
+def _geometric_mid(lo: float, hi: float) -> float | None:
     """A float between lo and hi, half-way in log (None when none is left strictly inside)."""
-    flo, fhi = float(lo), float(hi)
-    for mid in (math.sqrt(flo) * math.sqrt(fhi), flo / 2 + fhi / 2):
-        if lo < (exact := Fraction(mid)) < hi:
-            return exact
+    for mid in (math.sqrt(lo) * math.sqrt(hi), lo / 2 + hi / 2):
+        if lo < mid < hi:
+            return mid
     return None
 
 
+def _outward(bound: Fraction, up: bool) -> float:
+    """``bound`` as a float rounded away from the roots it bounds (down for a lower bound,
+    up for an upper one)."""
+    value = float(bound)
+    if up and Fraction(value) < bound:
+        value = math.nextafter(value, math.inf)
+    if not up and Fraction(value) > bound:
+        value = math.nextafter(value, 0.0)
+    return value
+
+
 def _isolate(q):
-    """``(intervals, square-free part)``: disjoint ``(lo, hi)``, each holding exactly one
-    distinct positive root of ``q`` (bounds clipped to the float range: x = ω² beyond
+    """``(intervals, square-free part)``: disjoint float ``(lo, hi)``, each holding exactly
+    one distinct positive root of ``q`` (bounds clipped to the float range: x = ω² beyond
     1e±300 is no frequency)."""
     q = q[next(i for i, c in enumerate(q) if c):]  # roots at x = 0 are not crossings
     if len(q) <= 1:
-        return [], q
-    square_free = _divmod(q, _gcd(q, _derivative(q)))[0]
+        return [], _Exact(q)
+    square_free = _square_free(q)
     chain = _sturm_chain(square_free)
+    exact = chain[0]
     coeffs = [abs(c) for c in square_free]
-    lo = coeffs[0] / (coeffs[0] + max(coeffs[1:])) / 2
-    hi = (1 + max(c / coeffs[-1] for c in coeffs[:-1])) * 2
-    lo, hi = max(lo, Fraction(1e-300)), min(hi, Fraction(1e300))
+    if len(coeffs) <= 1:  # q a power of x times a constant: no positive root
+        return [], exact
+    lo = _outward(Fraction(coeffs[0], coeffs[0] + max(coeffs[1:])) / 2, up=False)
+    hi = _outward((1 + max(Fraction(c, coeffs[-1]) for c in coeffs[:-1])) * 2, up=True)
+    lo, hi = max(lo, 1e-300), min(hi, 1e300)
     stack, found = [(lo, hi, _variations(chain, lo), _variations(chain, hi))], []
     while stack:
         a, b, va, vb = stack.pop()
@@ -280,32 +392,34 @@ def _isolate(q):
             found.append((a, b))
         elif va - vb > 1:
             m = _geometric_mid(a, b)
-            while m is not None and _value(square_free, m) == 0:  # keep ends off the roots
+            while m is not None and exact.sign(m) == 0:  # keep ends off the roots
                 m = _geometric_mid(m, b)
             if m is None:  # roots closer than the float spacing: one crossing
                 found.append((a, b))
                 continue
             vm = _variations(chain, m)
             stack += [(a, m, va, vm), (m, b, vm, vb)]
-    return sorted(found), square_free
+    return sorted(found), exact
 
 
-def _narrow(square_free, lo: Fraction, hi: Fraction) -> tuple[Fraction, Fraction, Fraction]:
-    """Bisect on the exact sign of the square-free part down to one float step.
+def _narrow(square_free: _Exact, lo: float, hi: float, until=None
+            ) -> tuple[float, float, float | None]:
+    """Bisect on the exact sign of the square-free part, down to one float step or until
+    ``until(lo, hi)`` is true.
 
-    Returns ``(lo, hi, root)``: a bracket still holding only this root, and the root (exact
-    when a bisection point hits it, else the bracket's middle).
+    Returns ``(lo, hi, root)``: a bracket still holding only this root, and the root when
+    a bisection point hits it exactly (else ``None``).
     """
-    sign_lo = _value(square_free, lo) > 0
-    while (m := _geometric_mid(lo, hi)) is not None:
-        value = _value(square_free, m)
+    sign_lo = square_free.sign(lo)
+    while (until is None or not until(lo, hi)) and (m := _geometric_mid(lo, hi)) is not None:
+        value = square_free.sign(m)
         if value == 0:
             return lo, hi, m
-        if (value > 0) == sign_lo:
+        if value == sign_lo:
             lo = m
         else:
             hi = m
-    return lo, hi, (lo + hi) / 2
+    return lo, hi, None
 
 
 # --- the crossing function on the state space ----------------------------------------------
@@ -317,12 +431,41 @@ def _h(omega: float, loop: LinearLoop) -> float:
 
 
 def _polish(loop: LinearLoop, omega: float, lo: float, hi: float) -> float:
-    """The root of h nearest ``omega`` in (lo, hi), by brentq once h changes sign."""
+    """The root of h nearest ``omega`` in (lo, hi), by Brent's method once h changes sign."""
     for delta in (1e-14, 1e-12, 1e-10, 1e-8, 1e-6):
         a, b = max(omega * (1 - delta), lo), min(omega * (1 + delta), hi)
         if a < b and _h(a, loop) * _h(b, loop) < 0:
-            return optimize.brentq(_h, a, b, args=(loop,), xtol=1e-300, rtol=4 * _EPS)
+            return brent.root(lambda w: _h(w, loop), a, b, xtol=1e-300, rtol=4 * _EPS)
     return omega
+
+
+def _root_of_h(loop: LinearLoop, square_free: _Exact, lo: float, hi: float,
+               below: int, above: int) -> float:
+    """The crossing frequency whose x = ω² lies alone in ``(lo, hi)``, where the exact
+    crossing polynomial has the signs ``below`` and ``above``.
+
+    A root where Q changes sign: the exact bisection narrows the bracket to a relative
+    width of 1e-6, until h, in floating point, changes sign across it as Q does; Brent's
+    method on h then finds the root to rounding. A root of even multiplicity (no sign
+    change), or one whose floating-point signs keep disagreeing with the exact ones, is
+    bisected exactly down to one float step, then polished on h."""
+    def agrees(a: float, b: float) -> bool:
+        if b - a > 1e-6 * b:
+            return False
+        ha, hb = _h(math.sqrt(a), loop), _h(math.sqrt(b), loop)
+        return (ha > 0) == (below > 0) and (hb > 0) == (above > 0) and ha * hb < 0
+
+    if below * above < 0:
+        a, b, root = _narrow(square_free, lo, hi, until=agrees)
+        if root is None and agrees(a, b):
+            return brent.root(lambda w: _h(w, loop), math.sqrt(a), math.sqrt(b),
+                              xtol=1e-300, rtol=4 * _EPS)
+    else:
+        a, b, root = lo, hi, None
+    if root is None:
+        a, b, root = _narrow(square_free, a, b)
+        root = root if root is not None else a / 2 + b / 2
+    return _polish(loop, math.sqrt(root), math.sqrt(lo), math.sqrt(hi))
 
 
 def _crossing(loop: LinearLoop, omega: float, direction: str) -> dict:
@@ -335,16 +478,15 @@ def _crossing(loop: LinearLoop, omega: float, direction: str) -> dict:
 
 def _axis_crossings(loop: LinearLoop) -> list[dict]:
     """Every crossing s = jω, ω > 0 (module docstring, points 1-3)."""
-    q = _exact_crossing_polynomial(loop)
+    q = _integer_crossing_polynomial(loop)
     intervals, square_free = _isolate(q)
+    exact_q = _Exact(q)
     crossings = []
     for lo, hi in intervals:
-        a, b, root = _narrow(square_free, lo, hi)
-        below, above = _value(q, a), _value(q, b)
+        below, above = exact_q.sign(lo), exact_q.sign(hi)
         direction = ("destabilising" if below < 0 < above else
                      "stabilising" if below > 0 > above else "tangent")
-        omega = math.sqrt(float(root))
-        omega = _polish(loop, omega, math.sqrt(float(lo)), math.sqrt(float(hi)))
+        omega = _root_of_h(loop, square_free, lo, hi, below, above)
         crossings.append(_crossing(loop, omega, direction))
     return crossings
 
@@ -473,8 +615,8 @@ def _roots_of(function, grid: np.ndarray, values: np.ndarray) -> list[float]:
     """Roots of a real ``function`` of ω where ``values`` (at ``grid``) change sign."""
     out = []
     for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
-        out.append(optimize.brentq(function, grid[i], grid[i + 1], xtol=1e-300,
-                                   rtol=4 * _EPS))
+        out.append(brent.root(function, grid[i], grid[i + 1], xtol=1e-300,
+                              rtol=4 * _EPS))
     out += [float(w) for w in grid[values == 0]]
     return sorted(out)
 
@@ -570,13 +712,12 @@ def loop_margins(loop: LinearLoop, band: tuple[float, float] = DEFAULT_BAND,
                               "delay_margin": math.radians(pm % 360.0) / w})
     distance = np.abs(1 + values)
     k = int(np.argmin(distance))
-    nearest = optimize.minimize_scalar(
+    nearest_x, nearest_fun = brent.minimum(
         lambda w: abs(1 + complex(loop_at_actuator(loop, 1j * w)[0])),
-        bounds=(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]), method="bounded",
-        options={"xatol": 1e-12 * grid[k]})
+        grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)], xtol=1e-12 * grid[k])
     out = {**empty, "gain_margins": gain_margins, "phase_margins": phase_margins,
-           "stability_margin": float(min(nearest.fun, distance[k])),
-           "stability_margin_frequency": float(nearest.x if nearest.fun <= distance[k]
+           "stability_margin": float(min(nearest_fun, distance[k])),
+           "stability_margin_frequency": float(nearest_x if nearest_fun <= distance[k]
                                                else grid[k])}
     if gain_margins:
         best = min(gain_margins, key=lambda g: abs(g["gain_db"]))

@@ -2,12 +2,15 @@
 
 :func:`with_actuator_lag` turns a plant whose actuator force enters its right-hand side
 directly into one where that force is a new state ``f_a`` driven, through a first-order
-lag of bandwidth ``ω_a`` [rad/s], by the delayed command. :func:`quarter_car_actuator` is
-the paper's quarter car so extended (5 states), parameters :class:`ActuatorVehicle`.
+lag of bandwidth ``ω_a`` [rad/s], by the delayed command. The built-in
+``quarter-car-actuator`` (:mod:`workbench.models.registry`) is the paper's quarter car so
+extended (5 states), parameters :class:`ActuatorVehicle`. Nothing here imports sympy until
+the source is asked for.
 
 Examples
 --------
->>> plant = quarter_car_actuator()
+>>> from workbench.models.registry import get_plant
+>>> plant = get_plant("quarter-car-actuator")
 >>> plant.state_names
 ('z_s', 'zdot_s', 'z_u', 'zdot_u', 'f_a')
 >>> plant.rhs[4]
@@ -17,20 +20,12 @@ omega_a*(-f_a + u_delayed)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import ClassVar
 
-import sympy as sp
-
 from workbench.core.params import VEHICLE_RANGES, Interval, Vehicle
-from workbench.models.plant import Plant
-from workbench.models.quarter_car import quarter_car
+from workbench.models.plant import Plant, PlantModel
 
-__all__ = ["ActuatorVehicle", "f_a", "omega_a", "quarter_car_actuator", "with_actuator_lag"]
-
-#: Actuator force state [N] and bandwidth [rad/s].
-f_a = sp.Symbol("f_a", real=True)
-omega_a = sp.Symbol("omega_a", positive=True)
+__all__ = ["ActuatorVehicle", "lag_model", "with_actuator_lag"]
 
 
 @dataclass(frozen=True)
@@ -50,28 +45,35 @@ class ActuatorVehicle(Vehicle):
         **VEHICLE_RANGES, "omega_a": Interval(0.0, 1e5, "rad/s", open_low=True)}
 
 
-def with_actuator_lag(plant: Plant, name: str, label: str, parameters: type) -> Plant:
-    """``plant`` with its actuator input replaced by the state ``f_a`` of a first-order lag
-    from the delayed command (the plant's own actuator symbol stays the input)."""
-    force = {plant.actuator: f_a}
-    base_values = plant.values
+def lag_model(base: PlantModel) -> PlantModel:
+    """The source of ``base`` behind the lag: the force state ``f_a`` (appended to the
+    states) replaces the actuator input in its expressions; the actuator symbol stays the
+    input, ``omega_a`` is a new parameter symbol."""
+    import sympy as sp
+    f_a = sp.Symbol("f_a", real=True)
+    omega_a = sp.Symbol("omega_a", positive=True)
+    force = {base.actuator: f_a}
+    return PlantModel(
+        states=(*base.states, f_a), actuator=base.actuator, road=base.road,
+        rhs=(*(e.xreplace(force) for e in base.rhs), omega_a * (base.actuator - f_a)),
+        outputs={k: e.xreplace(force) for k, e in base.outputs.items()},
+        symbols={**base.symbols, "omega_a": omega_a}, bounded=base.bounded,
+        tracked=base.tracked)
 
-    def values(params):
-        return {**base_values(params), omega_a: params.omega_a}
+
+def with_actuator_lag(plant: Plant, name: str, label: str, parameters: type,
+                      source_key: tuple | None = None) -> Plant:
+    """``plant`` behind a first-order lag from the delayed command (:func:`lag_model`);
+    ``parameters`` must extend ``plant.parameters`` with ``omega_a``. ``source_key`` as
+    :attr:`Plant.source_key` (give one only for a plant of the workbench's own sources)."""
+    base_numbers = plant.numbers
+
+    def numbers(params) -> dict[str, float]:
+        return {**base_numbers(params), "omega_a": params.omega_a}
+
     return Plant(
-        name=name, label=label, states=(*plant.states, f_a), actuator=plant.actuator,
-        road=plant.road,
-        rhs=(*(e.xreplace(force) for e in plant.rhs), omega_a * (plant.actuator - f_a)),
-        outputs={k: e.xreplace(force) for k, e in plant.outputs.items()},
-        parameters=parameters, values=values, bounded=plant.bounded,
-        static_load=plant.static_load, tracked=plant.tracked,
-        travel_limit=plant.travel_limit,
+        name=name, label=label, parameters=parameters, numbers=numbers,
+        model=lambda: lag_model(plant.symbolic), static_load=plant.static_load,
+        travel_limit=plant.travel_limit, source_key=source_key,
         description=f"{plant.description}; the force through a first-order actuator "
                     "ḟ_a = ω_a(u(t − τ) − f_a)")
-
-
-@lru_cache(maxsize=1)
-def quarter_car_actuator() -> Plant:
-    """The paper's quarter car behind a first-order actuator (5 states)."""
-    return with_actuator_lag(quarter_car(), "quarter-car-actuator",
-                             "Quarter car with a first-order actuator", ActuatorVehicle)

@@ -9,8 +9,9 @@ Signals (all ``sympy.Symbol``, real): states ``x = (z_s, zdot_s, z_u, zdot_u)`` 
 ``u_delayed`` = u(t − τ). Parameters are symbols too (:data:`PARAMETERS`), with the
 numbers of :class:`workbench.core.params.Vehicle`.
 
-Two plants are built here: :func:`quarter_car` (the paper's; the spring law is a
-parameter of the builder, the cubic spring of the paper by default) and, by
+The source of two plants (their declarations, without sympy, are in
+:mod:`workbench.models.registry`): :func:`quarter_car_model` (the paper's; the spring law
+is a parameter, the cubic spring of the paper by default) and, by
 :mod:`workbench.models.actuator_lag`, the same car behind a first-order actuator.
 
 Examples
@@ -29,12 +30,17 @@ from functools import lru_cache
 import sympy as sp
 
 from workbench.core.params import Vehicle
-from workbench.models.plant import Plant
+from workbench.models.plant import Plant, PlantModel
+from workbench.models.quarter_car_declaration import (
+    quarter_car_declaration,
+    vehicle_numbers,
+)
 
 __all__ = [
-    "PARAMETERS", "STATES", "c_s", "c_u", "delta_s", "dynamic_tire_force", "f_cs", "f_cu",
-    "f_ks", "f_ku", "k_s", "k_u", "m_s", "m_u", "newton_residuals", "plant_rhs", "q",
-    "qdot", "quarter_car", "suspension_force_f", "t", "theta", "u_delayed", "vehicle_values",
+    "PARAMETERS", "STATES", "SYMBOLS", "c_s", "c_u", "delta_s", "dynamic_tire_force", "f_cs",
+    "f_cu", "f_ks", "f_ku", "k_s", "k_u", "m_s", "m_u", "newton_residuals", "plant_rhs", "q",
+    "qdot", "quarter_car", "quarter_car_model", "suspension_force_f", "t", "theta",
+    "u_delayed", "vehicle_values",
     "z_s", "z_u", "zdot_s", "zdot_u",
 ]
 
@@ -135,9 +141,12 @@ def plant_rhs(spring: Callable[[sp.Expr], sp.Expr] = f_ks,
 
 def vehicle_values(vehicle: Vehicle) -> dict[sp.Symbol, float]:
     """The numbers of :data:`PARAMETERS` and of ``θ = 1/m_s`` for a :class:`Vehicle`."""
-    values = {symbol: getattr(vehicle, name) for name, symbol in PARAMETERS.items()}
-    values[theta] = 1.0 / vehicle.m_s
-    return values
+    numbers = vehicle_numbers(vehicle)
+    return {symbol: numbers[name] for name, symbol in SYMBOLS.items()}
+
+
+#: Every parameter symbol of the source, θ included, by the name of its number.
+SYMBOLS = {**PARAMETERS, "theta": theta}
 
 
 def outputs(force: sp.Expr = u_delayed, spring: Callable[[sp.Expr], sp.Expr] = f_ks,
@@ -148,21 +157,24 @@ def outputs(force: sp.Expr = u_delayed, spring: Callable[[sp.Expr], sp.Expr] = f
             "tire_load": dynamic_tire_force(), "tire_deflection": z_u - q}
 
 
+def quarter_car_model(spring: Callable[[sp.Expr], sp.Expr] = f_ks) -> PlantModel:
+    """The symbolic source of the quarter car (Eq. 2) with ``spring`` as the suspension
+    spring force (default :func:`f_ks`, the paper's cubic spring)."""
+    return PlantModel(states=STATES, actuator=u_delayed, road=(q, qdot),
+                      rhs=tuple(plant_rhs(spring)), outputs=outputs(spring=spring),
+                      symbols=SYMBOLS, bounded=(z_s, z_u), tracked=z_s)
+
+
 @lru_cache(maxsize=8)
 def quarter_car(spring: Callable[[sp.Expr], sp.Expr] = f_ks, name: str = "quarter-car",
                 label: str = "Quarter car (cubic spring)") -> Plant:
     """The paper's quarter car (Eq. 2) as a :class:`Plant`, parameters :class:`Vehicle`.
 
-    ``spring`` replaces the cubic suspension spring :func:`f_ks` (e.g. a linear one for
-    a study); the actuator force acts between the masses, delayed (``u_delayed``).
-    Built once per spring (cached): the same object is returned, so the compiled forms
-    cached on it are reused.
+    A plant of its own, whose derived forms are keyed by its expressions (derived with
+    sympy in each process): for the paper's car use the built-in
+    ``workbench.models.registry.get_plant("quarter-car")``, whose forms are cached on disk.
+    ``spring`` replaces the cubic suspension spring :func:`f_ks` (e.g. a linear one for a
+    study). Built once per spring (cached), so the compiled forms cached on it are reused.
     """
-    return Plant(
-        name=name, label=label, states=STATES, actuator=u_delayed, road=(q, qdot),
-        rhs=tuple(plant_rhs(spring)), outputs=outputs(spring=spring), parameters=Vehicle,
-        values=vehicle_values, bounded=(z_s, z_u),
-        static_load=lambda vehicle: vehicle.static_tire_load, tracked=z_s,
-        travel_limit=lambda vehicle: vehicle.z_max,
-        description="Eq. 2: sprung and unsprung mass, spring and damper, tyre; the "
-                    "actuator force u(t − τ) between the masses")
+    return quarter_car_declaration(name, label, lambda: quarter_car_model(spring),
+                                   source_key=None)

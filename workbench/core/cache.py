@@ -1,0 +1,270 @@
+"""The workbench's on-disk cache: derived artefacts keyed by content, verified on load.
+
+What the symbolic model yields once per structure — a compiled library, generated
+numeric code, filter coefficients — is kept under one root, ``$WORKBENCH_CACHE`` or
+``$XDG_CACHE_HOME/suspension-workbench`` (default ``~/.cache/suspension-workbench``), so
+that the next command of the same structure costs a file read instead of a derivation.
+Each kind of artefact has a :class:`Store`, a subdirectory of the root. An entry is two
+files: the artefact ``NAME`` and its record ``NAME.record`` (JSON: the name, the size and
+the SHA-256 of the artefact's bytes), the record written after the artefact. The name
+carries the key, a hash of everything the artefact is derived from (the caller computes
+it), so a changed source is a new name, never a stale hit.
+
+The cache heals itself: an entry is used only if both files are regular files (``lstat``:
+a directory, FIFO, symlink or device at either path is not read, and never blocks), the
+artefact is no larger than the store allows, and its bytes match the record. Anything
+else is removed and treated as missing; the caller derives the artefact again and
+:meth:`Store.save` writes it (to a temporary file in the store, renamed into place with
+the signals of :mod:`workbench.core.interruption` held back, so an interrupt leaves
+either the old entry or the new one, and never a temporary file). The bytes returned by
+:meth:`Store.load` are those that were verified: an entry replaced while a command runs
+cannot change what it already read.
+
+An unusable root (not a directory, cannot be created or written: a read-only home, a file
+in its place) falls back to a temporary directory for the process, removed at exit, with
+one ``warning:`` line on stderr per unusable path.
+
+Examples
+--------
+>>> import os, tempfile
+>>> os.environ["WORKBENCH_CACHE"] = tempfile.mkdtemp()
+>>> store = Store("example")
+>>> store.load("answer-1") is None
+True
+>>> _ = store.save("answer-1", b"42")
+>>> store.load("answer-1")
+b'42'
+"""
+
+from __future__ import annotations
+
+import atexit
+import hashlib
+import json
+import os
+import shutil
+import stat
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = ["TMP_PREFIX", "Store", "cache_root", "digest"]
+
+#: Prefix of the temporary entries made while writing (never read as artefacts).
+TMP_PREFIX = ".tmp-"
+#: Format version of the records.
+_RECORD_FORMAT = 1
+#: Largest record read [B] (a record is ~200 B; anything larger is not ours).
+_MAX_RECORD_BYTES = 4096
+
+_fallback_root: Path | None = None  # the process's temporary root, created once
+_warned: set[str] = set()  # unusable roots already reported on stderr
+
+
+def digest(data: bytes) -> str:
+    """SHA-256 of ``data``, hex."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def configured_root() -> Path:
+    """The root the environment asks for (it may not be usable: :func:`cache_root`)."""
+    return Path(os.environ.get("WORKBENCH_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
+        "suspension-workbench"))
+
+
+def unusable_reason(path: Path) -> str | None:
+    """Why ``path`` cannot hold a cache directory (``None``: it can). Creates it if
+    missing, then creates (and removes) a file in it: permissions alone do not tell (root,
+    a read-only mount)."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:  # exists and is not a directory (nor a link to one)
+        return "not a directory"
+    except OSError as exc:
+        return f"cannot create it: {exc.strerror or exc}"
+    try:
+        handle, probe = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".probe", dir=path)
+    except OSError as exc:
+        return f"cannot write in it: {exc.strerror or exc}"
+    try:
+        os.close(handle)
+    finally:
+        os.unlink(probe)
+    return None
+
+
+def _temporary_root() -> Path:
+    """The process's temporary root: created once, removed at interpreter exit."""
+    global _fallback_root
+    if _fallback_root is None or not _fallback_root.is_dir():
+        _fallback_root = Path(tempfile.mkdtemp(prefix="workbench-cache-"))
+        atexit.register(shutil.rmtree, str(_fallback_root), ignore_errors=True)
+    return _fallback_root
+
+
+def cache_root() -> Path:
+    """The usable cache root: the configured one, else the process's temporary one.
+
+    An unusable configured root is reported once per path on stderr:
+    ``warning: compile cache <path> is not usable (<reason>); using a temporary one``.
+    """
+    path = configured_root()
+    reason = unusable_reason(path)
+    if reason is None:
+        return path
+    if str(path) not in _warned:
+        _warned.add(str(path))
+        print(f"warning: compile cache {path} is not usable ({reason}); using a temporary one",
+              file=sys.stderr)
+    return _temporary_root()
+
+
+def _remove(path: Path) -> None:
+    """Remove whatever is at ``path`` (a file, link, FIFO or directory of ours)."""
+    try:
+        info = os.lstat(path)
+    except FileNotFoundError:
+        return
+    except OSError:
+        return
+    try:
+        if stat.S_ISDIR(info.st_mode):
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            os.unlink(path)
+    except OSError:
+        pass  # a cache that cannot be mended is only slower: the caller derives again
+
+
+def _read_regular(path: Path, limit: int) -> bytes | None:
+    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes, read
+    without following a link and without blocking; ``None`` otherwise (absent, a
+    directory, FIFO, device, link, too large, unreadable)."""
+    try:
+        info = os.lstat(path)
+    except OSError:
+        return None
+    if not stat.S_ISREG(info.st_mode) or info.st_size > limit:
+        return None
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    try:
+        handle = os.open(path, flags)
+    except OSError:
+        return None
+    try:
+        if not stat.S_ISREG(os.fstat(handle).st_mode):  # replaced since the lstat
+            return None
+        chunks, total = [], 0
+        while True:
+            chunk = os.read(handle, 1 << 20)
+            if not chunk:
+                break
+            total += len(chunk)
+            if total > limit:
+                return None
+            chunks.append(chunk)
+        return b"".join(chunks)
+    except OSError:
+        return None
+    finally:
+        os.close(handle)
+
+
+class Store:
+    """One kind of artefact in the cache: the subdirectory ``kind`` of :func:`cache_root`.
+
+    Parameters
+    ----------
+    kind : str
+        Subdirectory name (``"forms"``, ``"filters"``, …).
+    max_bytes : int
+        Largest artefact accepted on load [B]; a larger file there is not ours.
+    """
+
+    def __init__(self, kind: str, max_bytes: int = 64 << 20) -> None:
+        if not kind or "/" in kind or kind.startswith("."):
+            raise ValueError(f"cache store kind must be a plain name (got {kind!r})")
+        self.kind = kind
+        self.max_bytes = max_bytes
+
+    def directory(self) -> Path:
+        """The store's directory (created; under the temporary root if the configured
+        root or this subdirectory cannot be used)."""
+        root = cache_root()
+        path = root / self.kind
+        if unusable_reason(path) is None:
+            return path
+        _remove(path)  # e.g. a file or a dangling link where the directory belongs
+        if unusable_reason(path) is None:
+            return path
+        fallback = _temporary_root() / self.kind
+        fallback.mkdir(parents=True, exist_ok=True)
+        return fallback
+
+    def load(self, name: str) -> bytes | None:
+        """The artefact ``name`` if its entry is sound (see the module docstring), else
+        ``None`` — and an unsound entry is removed."""
+        _check_name(name)
+        directory = self.directory()
+        path, record_path = directory / name, directory / f"{name}.record"
+        data = _read_regular(path, self.max_bytes)
+        record_bytes = _read_regular(record_path, _MAX_RECORD_BYTES)
+        if data is not None and record_bytes is not None:
+            try:
+                record = json.loads(record_bytes)
+            except ValueError:
+                record = None
+            if (isinstance(record, dict) and record.get("format") == _RECORD_FORMAT
+                    and record.get("name") == name and record.get("size") == len(data)
+                    and record.get("sha256") == digest(data)):
+                return data
+        if data is not None or record_bytes is not None or _exists(path) or _exists(
+                record_path):
+            _remove(path)
+            _remove(record_path)
+        return None
+
+    def save(self, name: str, data: bytes) -> Path:
+        """Write the artefact ``name`` and its record (atomically, see the module
+        docstring); returns its path. A write that fails (a full disk, a read-only
+        cache) leaves nothing behind and raises nothing: the caller has the artefact in
+        memory, and the next command derives it again."""
+        from workbench.core.interruption import deferred_signals
+        _check_name(name)
+        directory = self.directory()
+        path, record_path = directory / name, directory / f"{name}.record"
+        record = json.dumps({"format": _RECORD_FORMAT, "name": name, "size": len(data),
+                             "sha256": digest(data)}).encode()
+        written = []
+        try:
+            for content in (data, record):
+                handle, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, dir=directory)
+                written.append(tmp)
+                with os.fdopen(handle, "wb") as stream:
+                    stream.write(content)
+            with deferred_signals():
+                for tmp, target in zip(written, (path, record_path), strict=True):
+                    if os.path.isdir(target) and not os.path.islink(target):
+                        _remove(target)  # os.replace cannot replace a directory
+                    os.replace(tmp, target)
+                written.clear()
+        except OSError:
+            pass  # a full disk, a read-only cache: the artefact stays in memory only
+        finally:
+            for tmp in written:
+                _remove(Path(tmp))
+        return path
+
+
+def _exists(path: Path) -> bool:
+    try:
+        os.lstat(path)
+    except OSError:
+        return False
+    return True
+
+
+def _check_name(name: str) -> None:
+    if not name or "/" in name or name.startswith(".") or name.endswith(".record"):
+        raise ValueError(f"cache entry name must be a plain file name (got {name!r})")

@@ -1,0 +1,100 @@
+"""What a derived artefact is derived from, as one hash computable without sympy or casadi.
+
+The numeric forms of a built-in plant and controller (generated code, a compiled library)
+depend on the workbench's own sources — the symbolic models, the laws, the generators, the
+C templates — and on the tools that turned them into code (sympy, casadi, numpy, Python).
+:func:`derivation_key` hashes all of that and the caller's description of the structure:
+equal keys, the same artefact; any edit of any source file or any other tool version, a
+new key. Conservative on purpose: a key that misses a dependency would serve a stale
+artefact (a wrong number), a key that covers too much only recompiles once.
+
+Nothing here imports the tools: their versions are read from the names of their
+installed ``*.dist-info`` directories (``importlib.metadata`` costs ~50 ms; this ~1 ms),
+and a tool installed without one (a source checkout) is identified by the size and
+modification time of its ``__init__.py``.
+
+Examples
+--------
+>>> len(derivation_key("plant", "quarter-car"))
+32
+>>> derivation_key("a") == derivation_key("a") != derivation_key("b")
+True
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+__all__ = ["TOOLS", "derivation_key", "package_digest", "tool_versions"]
+
+#: The tools whose versions change the derived artefacts.
+TOOLS = ("sympy", "casadi", "numpy")
+#: Source files of the package that derived artefacts may depend on.
+_SOURCE_SUFFIXES = (".py", ".c", ".h")
+
+
+@lru_cache(maxsize=1)
+def package_digest() -> str:
+    """SHA-256 over every ``.py``, ``.c`` and ``.h`` file of the installed ``workbench``
+    package (relative path and bytes, in path order), once per process."""
+    root = Path(__file__).resolve().parents[1]
+    files = sorted(p for p in root.rglob("*") if p.suffix in _SOURCE_SUFFIXES
+                   and "__pycache__" not in p.parts and p.is_file())
+    h = hashlib.sha256()
+    for path in files:
+        h.update(path.relative_to(root).as_posix().encode() + b"\0")
+        h.update(path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+@lru_cache(maxsize=8)
+def _distributions(site: str) -> dict[str, str]:
+    """``{normalised name: version}`` of the ``*.dist-info`` directories in ``site``."""
+    found = {}
+    try:
+        entries = os.listdir(site)
+    except OSError:
+        return found
+    for entry in entries:
+        if entry.endswith(".dist-info"):
+            name, _, version = entry[:-len(".dist-info")].partition("-")
+            found[name.lower().replace("_", "-")] = version
+    return found
+
+
+@lru_cache(maxsize=1)
+def tool_versions() -> tuple[tuple[str, str], ...]:
+    """``((tool, version), …)`` for :data:`TOOLS` and Python, without importing them."""
+    out = [("python", sys.version)]
+    for tool in TOOLS:
+        spec = importlib.util.find_spec(tool) if tool not in sys.modules else \
+            sys.modules[tool].__spec__
+        origin = getattr(spec, "origin", None)
+        if not origin:
+            out.append((tool, "absent"))
+            continue
+        init = Path(origin)
+        version = _distributions(str(init.parent.parent)).get(tool)
+        if version is None:
+            try:
+                info = init.stat()
+                version = f"unversioned {init} {info.st_size} {info.st_mtime_ns}"
+            except OSError:
+                version = f"unversioned {init}"
+        out.append((tool, version))
+    return tuple(out)
+
+
+def derivation_key(*parts) -> str:
+    """A 32-hex-digit key of ``parts`` (their ``repr``), the package's sources and the
+    tools' versions: the name of an artefact derived from exactly these."""
+    h = hashlib.sha256()
+    h.update(package_digest().encode())
+    h.update(repr(tool_versions()).encode())
+    h.update(repr(parts).encode())
+    return h.hexdigest()[:32]
