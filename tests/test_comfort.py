@@ -266,3 +266,20 @@ def test_the_bumps_label_does_not_follow_the_run_length():
     steady = comfort(metrics, 20.0)
     assert steady["basic_method_sufficient"] and steady["labels"] == steady["rms_bands"]
     assert steady["label"] == "fairly uncomfortable / uncomfortable"
+
+
+def test_compiled_weighting_is_sosfilt(rng):
+    """wk_filter runs the recurrence as compiled C when a compiler is there: it must be
+    scipy's sosfilt. Both are the same double operations in the same order, so they agree
+    to rounding: 1e-12 of the largest output (the filter's gain is O(1), its poles well
+    inside the unit circle, so rounding errors do not grow along the signal)."""
+    from scipy.signal import sosfilt
+
+    from workbench.sim.comfort import _sos_library
+    if _sos_library() is None:
+        pytest.skip("no C compiler: wk_filter is sosfilt itself")
+    x = rng.standard_normal(50_000)
+    for dt in (1e-4, 1e-3):
+        expected = sosfilt(np.array(wk_sections(dt)), x)
+        np.testing.assert_allclose(wk_filter(x, dt), expected, rtol=0,
+                                   atol=1e-12 * np.max(np.abs(expected)))

@@ -10,7 +10,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: Layers, lowest first: a module may import its own layer and the ones below.
 LAYERS = [("workbench.core",), ("workbench.models", "workbench.controllers"),
-          ("workbench.closed_loop",),
+          ("workbench.closed_loop", "workbench.loop_structure"),
           ("workbench.sim", "workbench.lti", "workbench.codegen", "derivations"),
           ("workbench.study",), ("workbench.cli", "workbench.launcher")]
 

@@ -149,3 +149,25 @@ def test_fft_and_direct_evaluation_agree_when_the_period_grid_is_too_big(monkeyp
     direct = road.sample(1e-3, 2000)
     np.testing.assert_allclose(direct[0], fft[0], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(direct[1], fft[1], rtol=1e-9, atol=1e-10)
+
+
+def test_bump_code_is_its_expressions():
+    """Bump.evaluate runs generated code of bump_expressions with the numbers as symbols;
+    it must equal the expressions with this bump's numbers substituted (Bump.symbolic),
+    evaluated by sympy's own lambdify, on a grid through both ends and the jumps.
+
+    To rounding of the phase: sympy distributes the Float ω over ``t − start`` in the
+    substituted form (``ω·t − ω·start``, a cancellation near the start) where the code
+    computes ``ω·(t − start)``; either errs by a few ulps of ``ω·t``, so the absolute
+    tolerance is 8 ε·ω·max(t) times the height (and ω times that for q̇)."""
+    import sympy as sp
+    bump = Bump(height=0.03, start=0.5, length=0.4)
+    t = np.concatenate([np.linspace(0.0, 1.5, 3001), [0.5, 0.9, 0.5 + 1e-12]])
+    symbol = sp.Symbol("t", real=True)
+    q, right, left = (sp.lambdify(symbol, e, modules="numpy") for e in bump.symbolic())
+    omega = np.pi / bump.length
+    atol = 8 * np.finfo(float).eps * omega * t.max() * bump.height
+    for side, rate in (("right", right), ("left", left)):
+        values, rates = bump.evaluate(t, side)
+        np.testing.assert_allclose(values, q(t), rtol=0, atol=atol)
+        np.testing.assert_allclose(rates, rate(t), rtol=0, atol=atol * omega)

@@ -61,6 +61,7 @@ Examples
 
 from __future__ import annotations
 
+import ctypes
 import math
 from functools import lru_cache
 
@@ -212,10 +213,40 @@ def wk_sections(dt: float) -> np.ndarray:
 
 def wk_filter(signal, dt: float) -> np.ndarray:
     """``signal`` (sampled every ``dt`` s, at rest before its first sample) weighted by Wk:
-    ``scipy.signal.sosfilt(wk_sections(dt), signal)``, zero initial state."""
-    from scipy.signal import sosfilt
-    # sosfilt wants writable coefficients; the cached ones are read-only.
-    return sosfilt(np.array(wk_sections(dt)), np.asarray(signal, dtype=float))
+    ``scipy.signal.sosfilt(wk_sections(dt), signal)``, zero initial state.
+
+    The recurrence runs as compiled C (``workbench/codegen/c/sos_filter.c``, the same
+    direct form II transposed, built once into the compile cache) when a C compiler is
+    there: importing ``scipy.signal`` costs more than a whole compiled run. Without one,
+    ``scipy.signal.sosfilt`` itself."""
+    sections = np.ascontiguousarray(wk_sections(dt), dtype=float)
+    x = np.ascontiguousarray(signal, dtype=float)
+    library = _sos_library()
+    if library is None:
+        from scipy.signal import sosfilt
+        return sosfilt(np.array(sections), x)  # sosfilt wants writable coefficients
+    y = np.empty_like(x)
+    double_p = ctypes.POINTER(ctypes.c_double)
+    status = library.wb_sos_filter(x.size, sections.shape[0],
+                                   sections.ctypes.data_as(double_p),
+                                   x.ctypes.data_as(double_p), y.ctypes.data_as(double_p))
+    if status != 0:
+        raise ValueError(f"wk_filter: {sections.shape[0]} sections refused by the filter")
+    return y
+
+
+@lru_cache(maxsize=1)
+def _sos_library():
+    """The compiled filter (``None`` without a usable C compiler: then scipy's)."""
+    from workbench.codegen.compiler import CompilerError, load_shared, template
+    try:
+        library = load_shared(template("sos_filter.c"), "wb_sos_filter")
+    except CompilerError:
+        return None
+    library.wb_sos_filter.restype = ctypes.c_int
+    library.wb_sos_filter.argtypes = [ctypes.c_long, ctypes.c_int,
+                                      *[ctypes.POINTER(ctypes.c_double)] * 3]
+    return library
 
 
 def comfort_labels(weighted_rms: float) -> list[str]:

@@ -46,6 +46,7 @@ __all__ = [
     "Bump",
     "IsoRoad",
     "Road",
+    "bump_expressions",
     "iso_period",
     "make_road",
 ]
@@ -150,38 +151,26 @@ class Bump(Road):
         return self.start
 
     def symbolic(self):
-        """Eq. 20 in sympy: ``(q, q̇ right limit, q̇ left limit)`` as functions of ``t``.
+        """Eq. 20 in sympy: ``(q, q̇ right limit, q̇ left limit)`` as functions of ``t``,
+        this bump's numbers as Floats (:func:`bump_expressions`).
 
-        The single definition of the bump: :meth:`evaluate` and the generated C of the
-        embedded demo both come from it. Times within rounding of an end (a grid ``j·h``
-        never hits 1.25 exactly) count as the end. Returns three ``sympy.Expr``.
+        The generated C of the embedded demo comes from it, :meth:`evaluate` from the same
+        expressions with the numbers as symbols (generated code, cached). Returns three
+        ``sympy.Expr``.
         """
-        import sympy as sp  # only when a bump is evaluated: keeps `workbench --help` fast
+        import sympy as sp  # only when the expressions are asked for
         t = sp.Symbol("t", real=True)
-        start, length, height = (sp.Float(v, 17) for v in (self.start, self.length,
-                                                          self.height))
-        end = start + length
-        omega = sp.pi / length
-        tol = sp.Float(1e-9, 17) * max(sp.Integer(1), end)
-        at_start, at_end = sp.Abs(t - start) <= tol, sp.Abs(t - end) <= tol
-        inside = (t > start) & (t < end)
-        q = sp.Piecewise((0, at_start | at_end), (height * sp.sin(omega * (t - start)), inside),
-                         (0, True))
-        # One-sided values at the two jumps of q̇ (q itself is continuous, 0 at both ends).
-        rate = height * omega * sp.cos(omega * (t - start))
-        right = sp.Piecewise((rate.subs(t, start), at_start), (0, at_end), (rate, inside),
-                             (0, True))
-        left = sp.Piecewise((0, at_start), (rate.subs(t, end), at_end), (rate, inside),
-                            (0, True))
-        return q, right, left
+        return bump_expressions(t, *(sp.Float(v, 17) for v in (self.start, self.length,
+                                                                 self.height)))
 
     def evaluate(self, t, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
         _check_side(side)
         t = np.asarray(t, dtype=float)
-        q, right, left = _bump_functions(self)
-        return (np.broadcast_to(q(t), t.shape).astype(float),
-                np.broadcast_to((right if side == "right" else left)(t), t.shape)
-                .astype(float))
+        values = {"t": t, "start": self.start, "length": self.length, "height": self.height}
+        with np.errstate(all="ignore"):  # numpy.select evaluates every branch
+            q, rate = _bump_functions()["right" if side == "right" else "left"](values)
+        return (np.broadcast_to(q, t.shape).astype(float),
+                np.broadcast_to(rate, t.shape).astype(float))
 
     def as_dict(self) -> dict:
         return {"name": self.name, "height": self.height, "start": self.start,
@@ -330,11 +319,46 @@ def iso_period(duration: float | None) -> float:
     return float(math.ceil(duration))
 
 
-@lru_cache(maxsize=8)
-def _bump_functions(bump: Bump):
+def bump_expressions(t, start, length, height):
+    """Eq. 20 — the one definition of the bump: ``(q, q̇ right limit, q̇ left limit)`` in
+    ``t`` for the sympy numbers or symbols ``start``, ``length``, ``height``.
+
+    Times within rounding of an end (a grid ``j·h`` never hits 1.25 exactly) count as the
+    end; q is continuous (0 at both ends), q̇ jumps at both."""
     import sympy as sp
-    t = sp.Symbol("t", real=True)
-    return tuple(sp.lambdify(t, e, modules="numpy") for e in bump.symbolic())
+    end = start + length
+    omega = sp.pi / length
+    tol = sp.Float(1e-9, 17) * sp.Max(sp.Integer(1), end)
+    at_start, at_end = sp.Abs(t - start) <= tol, sp.Abs(t - end) <= tol
+    inside = (t > start) & (t < end)
+    q = sp.Piecewise((0, at_start | at_end), (height * sp.sin(omega * (t - start)), inside),
+                     (0, True))
+    rate = height * omega * sp.cos(omega * (t - start))
+    right = sp.Piecewise((rate.subs(t, start), at_start), (0, at_end), (rate, inside),
+                         (0, True))
+    left = sp.Piecewise((0, at_start), (rate.subs(t, end), at_end), (rate, inside),
+                        (0, True))
+    return q, right, left
+
+
+def _bump_source() -> str:
+    import sympy as sp
+
+    from workbench.core.numeric_code import Function, python_source
+    t, start, length, height = sp.symbols("t start length height", real=True)
+    q, right, left = bump_expressions(t, start, length, height)
+    return python_source([Function("right", [q, right]), Function("left", [q, left])],
+                         modules="numpy")
+
+
+@lru_cache(maxsize=1)
+def _bump_functions() -> dict:
+    """The bump as generated numpy code of ``t`` and its numbers (derived from
+    :func:`bump_expressions` once, cached on disk: no sympy to evaluate it)."""
+    from workbench.core.cache import Store
+    from workbench.core.numeric_code import load_functions
+    from workbench.core.source_digest import derivation_key
+    return load_functions(Store("forms"), f"bump-{derivation_key('bump')}.py", _bump_source)
 
 
 def make_road(name: str, speed: float | None = None, seed: int | None = None,
