@@ -11,6 +11,8 @@ Run: ``python -m derivations.control_adaptation``.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import sympy as sp
 
 from derivations.checks import Check, identity_verdict, main
@@ -43,16 +45,19 @@ def paper_e2_dot() -> sp.Expr:
     return -bs.k2 * E2 - E1 - THETA_TILDE * FU
 
 
+@lru_cache(maxsize=4)
 def f_plus_u(estimate: bool = False) -> sp.Expr:
     """``f(z, t) + u(t)`` under Eq. 12, in the error coordinates."""
     return error_coordinates(along_trajectory(wb.suspension_force_f() + law_inputs.u,
                                               estimate_varies=estimate), estimate)
 
 
+@lru_cache(maxsize=4)
 def closed_loop(estimate: bool = False) -> tuple[sp.Expr, sp.Expr]:
     """Derived ``(ė1, ė2)`` in the error coordinates, with ``FU`` for ``f + u``.
 
-    ``estimate`` selects the implementable e2 (θ̂(t) in Eq. 6).
+    ``estimate`` selects the implementable e2 (θ̂(t) in Eq. 6). Derived once per case
+    (cached: sympy expressions are immutable, and several checks start from it).
     """
     e1_dot = error_coordinates(time_derivative(e1_t()), estimate)
     e2_dot = error_coordinates(time_derivative(e2_t(estimate)), estimate)

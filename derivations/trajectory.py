@@ -12,6 +12,8 @@ derivatives come from :func:`workbench.models.quarter_car.plant_rhs` (Eq. 2) wit
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import sympy as sp
 
 from workbench.controllers import backstepping as bs
@@ -103,6 +105,7 @@ J, THETA_TILDE, DELTA_U, FU, THETA_HAT_DOT = sp.symbols(
     "J thetatilde Deltau FU thetahat_dot", real=True)
 
 
+@lru_cache(maxsize=64)
 def error_coordinates(expr_t: sp.Expr, estimate: bool = False) -> sp.Expr:
     """Rewrite a closed-loop time expression in the error coordinates.
 
