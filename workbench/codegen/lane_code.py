@@ -14,8 +14,10 @@ intermediates in local variables — so the compiler vectorises it (a lane per S
 and every lane computes exactly what the scalar function computes (with the same
 floating-point contraction setting: ``-std=c99`` keeps ``-ffp-contract=off``).
 
-Branch-free selects where casadi's C calls a function: ``fmin``/``fmax`` as comparisons
-with C99's NaN rule (a NaN argument yields the other), ``if_else_zero`` as ``c ? x : 0``.
+Branch-free selects where casadi's C calls a function: ``fmin``/``fmax`` as two selects
+with C99's NaN rule (a NaN argument yields the other), ``if_else_zero`` as ``c ? x : 0``;
+compiled with ``-fno-trapping-math`` (no FP trap is ever enabled: the results are the same
+IEEE operations), gcc if-converts and vectorises them.
 Operations without a vector form (``pow``, ``exp``, …) stay calls to ``math.h``: correct,
 only not vectorised. An operation this module does not know is a ``ValueError`` naming it
 (the caller then runs single lanes).
@@ -55,12 +57,21 @@ def _operations() -> dict[int, str]:
         "NE": "({a}!={b}?1.:0.)", "NOT": "({a}==0.?1.:0.)",
         "AND": "(({a}!=0.)&({b}!=0.)?1.:0.)", "OR": "(({a}!=0.)|({b}!=0.)?1.:0.)",
         "IF_ELSE_ZERO": "({a}!=0.?{b}:0.)",
-        # C99 fmin/fmax (casadi's C calls them): a NaN argument yields the other one.
-        "FMIN": "(({b}!={b}||{a}<{b})?{a}:{b})", "FMAX": "(({b}!={b}||{a}>{b})?{a}:{b})",
         "SIGN": "({a}<0.?-1.:({a}>0.?1.:{a}))",
     }
     return {getattr(ca, f"OP_{name}"): text for name, text in table.items()
             if hasattr(ca, f"OP_{name}")}
+
+
+def _selects() -> dict[int, str]:
+    """casadi's ``fmin``/``fmax`` (C99: a NaN argument yields the other one) as two selects
+    through the temporary ``t``: the ordered minimum or maximum, then the NaN rule. One
+    select with ``||`` is a branch, and gcc does not if-convert a select that both
+    compares ``b`` with itself and with ``a``: this form vectorises (with
+    ``-fno-trapping-math``), and is the same function."""
+    import casadi as ca
+    return {ca.OP_FMIN: "t = ({a}<{b}?{a}:{b}); {o} = ({b}!={b}?{a}:t);",
+            ca.OP_FMAX: "t = ({a}>{b}?{a}:{b}); {o} = ({b}!={b}?{a}:t);"}
 
 
 def _literal(value: float) -> str:
@@ -102,7 +113,7 @@ def lane_function(function, name: str, shared: tuple[int, ...] = (),
     if sparse:  # rows are nonzeros here: a sparse argument would be misread
         raise ValueError(f"{function.name()}: lanes need dense arguments "
                          f"({', '.join(sparse)} sparse)")
-    operations = _operations()
+    operations, selects = _operations(), _selects()
     names = {v: k for k, v in vars(ca).items() if k.startswith("OP_") and isinstance(v, int)}
     body = []
     for k in range(function.n_instructions()):
@@ -118,6 +129,9 @@ def lane_function(function, name: str, shared: tuple[int, ...] = (),
                 body.append(f"out{i}[{r} * lanes + j] = w{args[0]};")
         elif op == ca.OP_CONST:
             body.append(f"w{outs[0]} = {_literal(function.instruction_constant(k))};")
+        elif op in selects:
+            body.append(selects[op].format(a=f"w{args[0]}", b=f"w{args[1]}",
+                                           o=f"w{outs[0]}"))
         elif op in operations:
             a = f"w{args[0]}"
             b = f"w{args[1]}" if len(args) > 1 else ""
@@ -139,7 +153,10 @@ def lane_function(function, name: str, shared: tuple[int, ...] = (),
              "#pragma GCC ivdep",
              "  for (j = 0; j < lanes; ++j) {"]
     if locals_:
-        lines.append(f"    double {locals_};")
+        lines.append(f"    double {locals_}, t;")
+    else:
+        lines.append("    double t;")
+    lines.append("    (void)t;")
     lines += [f"    {statement}" for statement in body]
     lines += ["  }", "}", ""]
     return "\n".join(lines)
