@@ -7,7 +7,10 @@
 * the lane form of a casadi Function against casadi's own evaluation, exactly, for every
   operation the lane code writes as a select (fmin/fmax with C99's NaN rule, logic,
   comparisons, if_else) and for the math.h calls;
-* the batch splits into calls of ``LANES`` lanes and refuses mixed structures.
+* the batch splits into calls of ``LANES`` lanes and refuses mixed structures;
+* its memory (the road and the reference, shared; each call's rings) is estimated — the
+  estimate holds the measured peak — and a batch beyond the budget is refused before it
+  allocates anything.
 """
 
 import ctypes
@@ -22,6 +25,7 @@ from workbench.closed_loop import ClosedLoop
 from workbench.codegen.compiler import load_shared
 from workbench.codegen.lane_code import lane_function
 from workbench.controllers.registry import CONTROLLERS
+from workbench.core.memory import BUDGET_ENV
 from workbench.core.params import SimulationSettings
 from workbench.models.registry import PLANTS, get_plant
 from workbench.sim import batch
@@ -121,6 +125,59 @@ def test_mixed_structures_are_refused():
         simulate_batch([ClosedLoop.build("adaptive"), short], "bump")
     assert simulate_batch([], "bump") == []
     assert get_plant("quarter-car").output_names  # the outputs the reductions follow
+
+
+def test_a_batch_is_refused_before_it_allocates(monkeypatch):
+    # The batch sampled the road and the reference at every step without asking the
+    # budget (a sweep of 1e8-step runs died allocating 1.49 GiB; simulate refused them).
+    monkeypatch.setenv(BUDGET_ENV, "10M")
+    loop = ClosedLoop.build("skyhook", settings=SimulationSettings(duration=100.0))
+    with pytest.raises(ValueError, match=r"^duration/dt: a batch of 1 runs of 1000000 RK4 "
+                                         r"steps with delays of up to 100 control periods "
+                                         r"needs about 0\.242 GiB"):
+        simulate_batch([loop], "bump")
+
+
+def test_long_delay_lines_split_the_calls_and_are_counted(monkeypatch):
+    # A call's delay lines are max d rows of its lanes: 128 lanes of τ = 1000 s at a
+    # 0.1 ms period were 10 GB in one call, uncounted.
+    assert batch.lanes_per_call(10_000, 10_000_000) == 1
+    assert batch.lanes_per_call(10_000, 100) == batch.LANES
+    assert batch.lanes_per_call(10_000, 100_000) == batch.RING_BYTES // 800_000
+    needed, parameters = batch.batch_bytes(100, 100, 100, 10_000_000, 128)
+    assert parameters == "tau/control_period" and 8e7 <= needed < 8.2e7 + 128 * 8192
+    base = ClosedLoop.build("skyhook")
+    loops = [base.replace(settings=SimulationSettings(duration=0.01, tau=1000.0))] * 2
+    monkeypatch.setenv(BUDGET_ENV, "50M")  # one lane per call: 80 MB
+    with pytest.raises(ValueError, match=r"^tau/control_period: a batch of 2 runs of 100 RK4 "
+                                         r"steps with delays of up to 10000000 control"):
+        simulate_batch(loops, "bump")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("road, reference, lanes, tau", [
+    ("bump", None, 1, 0.01), ("iso-c", "0.01*sin(2*pi*t)", 1, 0.01), ("bump", None, 40, 0.5)])
+def test_the_estimate_holds_a_batchs_peak(road, reference, lanes, tau):
+    import tracemalloc
+    base = ClosedLoop.build("adaptive")
+    # Beyond the road-sample cache (1e6 steps): the batch samples its own road.
+    loops = [base.replace(plant_params=base.plant_params.replace(m_s=250.0 + i),
+                          settings=SimulationSettings(duration=101.0, tau=tau))
+             for i in range(lanes)]
+    road = make_road(road, duration=101.0)
+    simulate_batch([loops[0].replace(settings=SimulationSettings(duration=0.1, tau=tau))],
+                   road, reference)  # compiled and imported before the measurement
+    tracemalloc.start()
+    try:
+        simulate_batch(loops, road, reference)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    s = loops[0].settings
+    needed, parameters = batch.batch_bytes(s.steps, s.steps, min(10_000, s.steps),
+                                           loops[0].delay_steps, lanes)
+    assert parameters == "duration/dt"
+    assert peak <= needed <= 3 * peak, (peak / s.steps, needed / s.steps)
 
 
 # --- the lane code of one Function ---------------------------------------------------------

@@ -8,7 +8,12 @@ contract, exactly the operations of the single compiled run (``wb_simulate``) in
 order, evaluated side by side by SIMD instructions, with the GIL released (ctypes). A lane
 keeps no samples, only the one-pass :class:`workbench.sim.metrics.Reductions` of its run,
 from which :func:`workbench.sim.metrics.metrics_from_reductions` gives the same metrics as
-``simulate(...).metrics()`` — the memory of a batch does not grow with the duration.
+``simulate(...).metrics()`` — a lane's memory does not grow with the duration. What does
+is shared by the lanes: the road at the RK4 stage times and the reference at the control
+instants; :func:`batch_bytes` estimates a batch's peak (those, and each call's delay and
+comfort-window rings, which grow with τ and 1 s/dt) and :func:`simulate_batch` refuses one
+that exceeds the memory budget before it allocates anything
+(:func:`workbench.core.memory.require_fits`).
 
 Examples
 --------
@@ -38,14 +43,16 @@ from workbench.sim.metrics import (
     mtvv_window_samples,
 )
 
-__all__ = ["LANES", "LaneRun", "simulate_batch"]
+__all__ = ["LANES", "LaneRun", "batch_bytes", "lanes_per_call", "simulate_batch"]
 
 #: Lanes per call of the C loop: the lanes' state and parameters (~0.4 kB each for the
 #: paper's loop) stay in the core's L2 cache; longer batches are split into calls of this
-#: many (fewer when the comfort window's ring would exceed :data:`RING_BYTES`).
+#: many (fewer when the comfort window's ring or the delay lines would exceed
+#: :data:`RING_BYTES`).
 LANES = 128
 #: Most bytes of one call's comfort-window ring (``window`` rows of lanes: 10,000 samples
-#: of 1 s at dt = 1e-4 s, 80 kB a lane).
+#: of 1 s at dt = 1e-4 s, 80 kB a lane), and of its delay lines (``max d`` rows of lanes);
+#: a single lane may need more (then a call has one lane, and :func:`batch_bytes` counts it).
 RING_BYTES = 64 * 2**20
 #: Second-order sections of the comfort weighting the C loop applies (``WB_SECTIONS``).
 SECTIONS = 4
@@ -108,6 +115,41 @@ def _common(loops) -> tuple:
     return key, settings
 
 
+def lanes_per_call(window_rows: int, ring_rows: int) -> int:
+    """Lanes of one call of the C loop whose comfort window holds ``window_rows`` samples
+    and whose delay lines ``ring_rows`` commands: :data:`LANES`, fewer so that neither
+    ring exceeds :data:`RING_BYTES` (at least one)."""
+    return max(1, min(LANES, RING_BYTES // (8 * max(1, window_rows)),
+                      RING_BYTES // (8 * max(1, ring_rows))))
+
+
+def batch_bytes(steps: int, periods: int, window_rows: int, delay: int, lanes: int
+                ) -> tuple[float, str]:
+    """Peak bytes of a batch of ``lanes`` runs of ``steps`` RK4 steps, ``periods`` control
+    periods, a comfort window of ``window_rows`` samples and delays of at most ``delay``
+    control periods, and the parameters that size it (``"duration/dt"`` or, when the
+    delay lines dominate, ``"tau/control_period"``).
+
+    The road and the reference are sampled once for all lanes
+    (:data:`~workbench.core.memory.BYTES_PER_BATCH_STEP`,
+    :data:`~workbench.core.memory.BYTES_PER_CONTROL_PERIOD`); each call of
+    :func:`lanes_per_call` lanes allocates its rings (8 bytes per row and lane); every
+    lane keeps :data:`~workbench.core.memory.BYTES_PER_LANE`.
+    """
+    from workbench.core.memory import (
+        BYTES_PER_BATCH_STEP,
+        BYTES_PER_CONTROL_PERIOD,
+        BYTES_PER_LANE,
+    )
+    ring_rows = max(1, delay)
+    per_call = min(lanes, lanes_per_call(window_rows, ring_rows))
+    shared = BYTES_PER_BATCH_STEP * steps + BYTES_PER_CONTROL_PERIOD * periods
+    rings = 8.0 * per_call * (max(1, window_rows) + ring_rows)
+    delay_lines = 8.0 * per_call * ring_rows
+    parameters = "tau/control_period" if delay_lines > shared else "duration/dt"
+    return shared + rings + BYTES_PER_LANE * lanes, parameters
+
+
 def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     """Run ``loops`` (one structure, duration and control period) on one road.
 
@@ -127,6 +169,7 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
         pairwise by numpy there).
     """
     from workbench.codegen.compiler import build_library
+    from workbench.core.memory import require_fits
     from workbench.sim.casadi_loop import sizes
     from workbench.sim.roads import make_road
     from workbench.sim.simulation import Reference, _road_samples
@@ -138,6 +181,12 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     road = make_road(road, duration=settings.duration) if isinstance(road, str) else road
     if not isinstance(reference, Reference):
         reference = Reference(0 if reference is None else reference)
+    rows = min(mtvv_window_samples(settings.dt), settings.steps)
+    ring_rows = max(1, max(loop.delay_steps for loop in loops))
+    periods = -(-settings.steps // settings.steps_per_control)
+    needed, parameters = batch_bytes(settings.steps, periods, rows, ring_rows, len(loops))
+    require_fits(needed, parameters, f"a batch of {len(loops)} runs of {settings.steps} RK4 "
+                 f"steps with delays of up to {ring_rows} control periods")
     samples = _road_samples(road, settings)
     refs = reference.at_control_instants(settings)
     library = build_library(loops[0])
@@ -149,8 +198,7 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
         bounded[plant.states.index(state)] = 1
     tracked = -1 if plant.tracked is None else plant.states.index(plant.tracked)
     runs: list[LaneRun] = []
-    rows = min(mtvv_window_samples(settings.dt), settings.steps)
-    lanes = max(1, min(LANES, RING_BYTES // (8 * rows)))
+    lanes = lanes_per_call(rows, ring_rows)
     for first in range(0, len(loops), lanes):
         part = loops[first:first + lanes]
         runs.extend(_call(library, part, road, samples.matrix, refs, settings, n, outputs,
