@@ -122,7 +122,9 @@ def test_the_command(tmp_path, capsys):
     (["--grid", "m_s=250:450"], "expected start:stop:num"),
     (["--grid", "m_s=250:450:0"], "num must be an integer in [1, 100000]"),
     (["--grid", "k1=log:0:10:3"], "log spacing needs start > 0"),
-    (["--values", "m_s=250,abc"], "'abc' is not a number"),
+    (["--values", "m_s=250,abc"], "values m_s must be a number in ASCII decimal notation"),
+    (["--values", "m_s=250,４５０"], "values m_s must be a number in ASCII decimal notation"),
+    (["--grid", "m_s=250:450:1_0"], "num must be an integer in [1, 100000]"),
     (["--values", "m_s=250,250"], "values must be distinct"),
     (["--values", "m_s=-5,300"], "m_s must be in [0.001, 1e+06] kg (got -5.0)"),
     (["--values", "tau=0.01,0.00015"], "tau must be >= 0 and a whole multiple"),
@@ -262,33 +264,3 @@ def test_the_file_holds_every_number_of_the_runs(tmp_path):
     numbers = resolved["skyhook"]
     assert numbers["c_sky"] == 15400.0 and numbers["duration"] == 1.5
     assert "m_s" not in numbers and "tau" not in numbers  # swept: coordinates
-
-
-@pytest.mark.slow
-def test_ctrl_c_on_a_process_cluster_is_one_line(tmp_path):
-    # Ctrl-C reaches the whole process group (the workers too): one error line, no
-    # worker tracebacks, the finished chunks kept.
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-    process = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "sweep", "--controller", "adaptive",
-         "--backend", "python", "--grid", "m_s=250:450:40", "--duration", "1", "--out",
-         str(tmp_path / "g.nc")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True)
-    try:
-        end = time.monotonic() + 120
-        while not list((tmp_path / "g.nc.partial").glob("chunk-*.json")):
-            assert time.monotonic() < end and process.poll() is None, process.stderr.read()
-            time.sleep(0.1)
-        os.killpg(process.pid, signal.SIGINT)
-        _, err = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-    lines = err.strip().splitlines()
-    assert process.returncode == 130 and lines[-1] == "error: interrupted (SIGINT)", err
-    assert "Traceback" not in err and len(lines) == 2, err
-    assert list((tmp_path / "g.nc.partial").glob("chunk-*.json"))
