@@ -1,13 +1,16 @@
 """The compile cache of the c backend: compiler failures, unusable caches, healing, sanitizers."""
 
+import contextlib
 import hashlib
 import json
 import os
 import re
+import shlex
 import shutil
 import signal
 import subprocess
 import sys
+import textwrap
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -66,16 +69,31 @@ def leftovers(path: Path) -> list[str]:
 
 
 def compile_calls(monkeypatch) -> list:
-    """Spy on subprocess.run: the compilations (``-shared``) it was asked for."""
-    calls, real_run = [], subprocess.run
+    """Spy on the compiler's runs: the compilations (``-shared``) it was asked for."""
+    calls, real_run = [], codegen._run
 
     def spy(cmd, *a, **k):
         if "-shared" in cmd:
             calls.append(cmd)
         return real_run(cmd, *a, **k)
 
-    monkeypatch.setattr(subprocess, "run", spy)
+    monkeypatch.setattr(codegen, "_run", spy)
     return calls
+
+
+def running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (a zombie writes nothing)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as handle:
+            state = handle.read().rpartition(b")")[2].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in (b"Z", b"X")
+
+
+def sound_entry(library: Path, key: str) -> bool:
+    """The cache entry of ``library`` is two regular files whose record vouches for it."""
+    return codegen._cached_library(library, key)[0] is not None
 
 
 def loop_for(name="adaptive", gains=None, settings=SETTINGS):
@@ -149,6 +167,47 @@ def test_compiler_not_found_is_a_compiler_error(monkeypatch):
         find_compiler()
 
 
+@pytest.mark.parametrize("kind", ["a wrapper first", "flags", "a quoted path"])
+def test_cc_is_split_into_shell_words(kind, cache, tmp_path, monkeypatch):
+    # CC="ccache gcc", CC="gcc -m64": split as the shell (and make) split it, every word
+    # used; the flag defines the answer, so the library proves it was built with it.
+    real = shlex.quote(find_compiler())
+    log = tmp_path / "wrapper.log"
+    if kind == "a wrapper first":  # like ccache: runs the command it is given
+        wrapper = tmp_path / "wrap"
+        wrapper.write_text(f'#!/bin/sh\necho "$@" >> {log}\nexec "$@"\n')
+        wrapper.chmod(0o755)
+        cc = f"{wrapper} {real} -DWB_ANSWER=42"
+    elif kind == "flags":
+        cc = f"{real} -DWB_ANSWER=42"
+    else:  # a compiler whose path has spaces, quoted as the shell wants it
+        folder = tmp_path / "my tools"
+        folder.mkdir()
+        (folder / "my cc").write_text(f'#!/bin/sh\nexec {real} "$@"\n')
+        (folder / "my cc").chmod(0o755)
+        cc = f"'{folder}/my cc' -DWB_ANSWER=42"
+    monkeypatch.setenv("CC", cc)
+    assert shlex.split(find_compiler()) == codegen.compiler_command()
+    assert codegen.compiler_command()[1:] == shlex.split(cc)[1:]
+    library = load_shared("int wb_answer(void) { return WB_ANSWER; }\n", "answer")
+    assert library.wb_answer() == 42
+    if kind == "a wrapper first":
+        assert "-DWB_ANSWER=42" in log.read_text() and "-shared" in log.read_text()
+    assert leftovers(cache) == []
+
+
+@pytest.mark.parametrize("cc, words", [("gcc 'unclosed", "is not a list of shell words"),
+                                       ("no-such-cc-here -O2", "looked for no-such-cc-here")])
+def test_a_bad_cc_is_one_error_line(cc, words, monkeypatch, capsys):
+    from workbench.cli import main
+    monkeypatch.setenv("CC", cc)
+    assert main(["simulate", "--backend", "c", "--duration", "0.01"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: no C compiler found") and "$CC" in err[0]
+    with pytest.raises(CompilerNotFoundError, match=re.escape(words)):
+        codegen.compiler_command()
+
+
 def test_cli_prints_one_error_line(cache, monkeypatch, capsys):
     from workbench.cli import main
     monkeypatch.setenv("CC", shutil.which("false"))
@@ -161,7 +220,7 @@ def test_cli_prints_one_error_line(cache, monkeypatch, capsys):
 # --- no leftovers ---------------------------------------------------------------------------
 
 def test_keyboard_interrupt_during_compilation_leaves_nothing(cache, monkeypatch):
-    real_run = subprocess.run
+    real_run = codegen._run
 
     def interrupted(cmd, *a, **k):
         if "-shared" in cmd:
@@ -169,50 +228,129 @@ def test_keyboard_interrupt_during_compilation_leaves_nothing(cache, monkeypatch
             raise KeyboardInterrupt
         return real_run(cmd, *a, **k)
 
-    monkeypatch.setattr(subprocess, "run", interrupted)
+    monkeypatch.setattr(codegen, "_run", interrupted)
     with pytest.raises(KeyboardInterrupt):
         run_c()
     assert list(cache.iterdir()) == []
 
 
-def test_ctrl_c_kills_the_compiler_and_leaves_nothing(cache, tmp_path, monkeypatch):
-    # A compiler that writes part of its output, then hangs: Ctrl-C (SIGINT to the main
-    # thread) must kill it and remove the partial build.
-    pid_file = tmp_path / "pid"
-    fake = tmp_path / "slowcc"
+def fake_compiler(tmp_path: Path, name: str, build: str) -> Path:
+    """A "compiler" script: ``--version`` answers at once; a build runs the shell lines
+    ``build`` with ``$out`` the -o path (its TMPDIR is the build directory)."""
+    fake = tmp_path / name
     fake.write_text("#!/bin/sh\n"
-                    'if [ "$1" = --version ]; then echo slowcc 1.0; exit 0; fi\n'
+                    f'if [ "$1" = --version ]; then echo {name} 1.0; exit 0; fi\n'
                     'while [ $# -gt 0 ]; do [ "$1" = -o ] && out=$2; shift; done\n'
-                    f'echo $$ > {pid_file}\n'
-                    'echo partial > "$out"\n'
-                    "exec sleep 60\n")
+                    + textwrap.dedent(build))
     fake.chmod(0o755)
-    monkeypatch.setenv("CC", str(fake))
+    return fake
+
+
+def straggler(tmp_path: Path) -> str:
+    """Shell lines of a fake compiler: a child like gcc's cc1, writing into the build
+    directory for a minute unless it is killed (it ignores SIGINT and SIGTERM: only SIGKILL
+    to the whole group stops it); one that was not killed writes ``tmp_path/survived``.
+    Bounded, so that a test of a compiler that does not kill it still ends."""
+    return f"""\
+        ( trap '' INT TERM; i=0
+          while [ $i -lt 1200 ]; do echo x >> "$TMPDIR/cc1.s"; sleep 0.05; i=$((i+1)); done
+          echo survived > {tmp_path / "survived"} ) &
+        straggler=$!
+        """
+
+
+def test_ctrl_c_kills_the_compiler_and_leaves_nothing(cache, tmp_path, monkeypatch):
+    # A compiler that writes part of its output, starts a child that keeps writing, then
+    # hangs: Ctrl-C (SIGINT to the main thread) must kill both and remove the partial
+    # build. The interrupt is sent when the compiler has told (through a FIFO) that it
+    # runs: nothing here depends on how fast the machine is.
+    started = tmp_path / "started"
+    os.mkfifo(started)
+    monkeypatch.setenv("CC", str(fake_compiler(tmp_path, "slowcc", straggler(tmp_path) + f"""\
+        echo partial > "$out"
+        echo "$$ $straggler" > {started}
+        exec sleep 3600
+        """)))
     main_thread = threading.main_thread().ident
+    pids: list[int] = []
 
     def interrupt_when_started():
-        for _ in range(200):
-            if pid_file.exists() and pid_file.read_text().strip():
-                break
-            threading.Event().wait(0.05)
+        with open(started) as fifo:  # blocks until the compiler has written its pids
+            pids.extend(int(p) for p in fifo.read().split())
         signal.pthread_kill(main_thread, signal.SIGINT)
 
-    timer = threading.Thread(target=interrupt_when_started, daemon=True)
-    timer.start()
-    with pytest.raises(KeyboardInterrupt) as info:
-        compile_shared("int f(void) { return 1; }\n", "slow")
-    timer.join()
-    # subprocess.run killed the compiler but, after a KeyboardInterrupt, does not wait for
-    # it (bpo-25942): reap it here through run's frame, so that no zombie (and no
-    # ResourceWarning "subprocess … is still running") outlives the test.
-    tb, process = info.tb, None
-    while tb is not None:
-        if tb.tb_frame.f_code is subprocess.run.__code__:
-            process = tb.tb_frame.f_locals["process"]
-        tb = tb.tb_next
-    assert process is not None and process.pid == int(pid_file.read_text())
-    assert process.wait(timeout=10) == -signal.SIGKILL
-    assert list(cache.iterdir()) == []
+    watcher = threading.Thread(target=interrupt_when_started, daemon=True)
+    watcher.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            compile_shared("int f(void) { return 1; }\n", "slow")
+    finally:
+        with contextlib.suppress(OSError):  # unblock the watcher if no compiler started
+            os.close(os.open(started, os.O_WRONLY | os.O_NONBLOCK))
+        watcher.join(timeout=600)  # a guard against hanging only
+    alive = [pid for pid in pids if running(pid)]
+    for pid in alive:  # before the fix the child ran on: do not leave it to the machine
+        os.kill(pid, signal.SIGKILL)
+    assert len(pids) == 2 and alive == []  # the compiler and its child: killed and gone
+    assert list(cache.iterdir()) == [] and not (tmp_path / "survived").exists()
+
+
+def test_a_killed_compiler_takes_its_children_along(cache, tmp_path, monkeypatch):
+    # gcc killed (the OOM killer, a user's kill) while its cc1 runs on: one error line,
+    # and nothing of the compiler survives to write into the cache.
+    pid_file = tmp_path / "pids"
+    monkeypatch.setenv("CC", str(fake_compiler(tmp_path, "killedcc", straggler(tmp_path) + f"""\
+        echo "$$ $straggler" > {pid_file}
+        kill -9 $$
+        """)))
+    try:
+        with pytest.raises(CompilerError) as info:
+            compile_shared("int f(void) { return 1; }\n", "killed")
+        assert "failed to build killed (killed by signal 9)" in str(info.value)
+        pids = [int(p) for p in pid_file.read_text().split()]
+        assert len(pids) == 2 and not any(running(p) for p in pids)
+        assert leftovers(cache) == [] and list(cache.iterdir()) == []
+        assert not (tmp_path / "survived").exists()
+    finally:  # before the fix the child ran on: do not leave it to the machine
+        for pid in (int(p) for p in pid_file.read_text().split()[1:]) \
+                if pid_file.exists() else ():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+
+
+def test_a_hanging_compiler_is_killed_after_the_timeout(cache, tmp_path, monkeypatch):
+    # A compiler that never finishes (it waits for a FIFO nobody writes): after
+    # COMPILE_TIMEOUT one error line, the compiler's group killed, nothing left.
+    never = tmp_path / "never"
+    os.mkfifo(never)
+    pid_file = tmp_path / "pids"
+    monkeypatch.setenv("CC", str(fake_compiler(tmp_path, "hangcc", straggler(tmp_path) + f"""\
+        echo "$$ $straggler" > {pid_file}
+        exec cat {never}
+        """)))
+    monkeypatch.setattr(codegen, "COMPILE_TIMEOUT", 1.0, raising=False)
+
+    def release():  # a guard against hanging only: lets the compiler finish (and fail)
+        with contextlib.suppress(OSError):
+            os.close(os.open(never, os.O_WRONLY | os.O_NONBLOCK))
+    guard = threading.Timer(300, release)
+    guard.start()
+    try:
+        with pytest.raises(CompilerError) as info:
+            compile_shared("int f(void) { return 1; }\n", "hang")
+        first = str(info.value).splitlines()[0]
+        assert first == f"C compiler {tmp_path / 'hangcc'} did not finish building hang " \
+            "within 1 s: killed", first
+        pids = [int(p) for p in pid_file.read_text().split()]
+        assert len(pids) == 2 and not any(running(p) for p in pids)
+        assert list(cache.iterdir()) == [] and not (tmp_path / "survived").exists()
+    finally:
+        guard.cancel()
+        release()  # a compiler the fix did not kill
+        for pid in (int(p) for p in pid_file.read_text().split()[1:]) \
+                if pid_file.exists() else ():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
 
 
 def test_concurrent_builds_of_one_key_are_safe(cache):
@@ -266,7 +404,7 @@ def test_damaged_library_is_rebuilt_once(damage, cache, monkeypatch):
     result = run_c()
     assert len(calls) == 1, "rebuilt exactly once"
     assert library.read_bytes() == good  # the same build again (gcc is deterministic)
-    assert codegen._record_problem(library, key) is None
+    assert sound_entry(library, key)
     assert_same_run(run_python(), result)
     assert leftovers(cache) == []
 
@@ -286,7 +424,7 @@ def test_library_of_another_structure_is_detected(forgery, cache, tmp_path, monk
     calls = compile_calls(monkeypatch)
     result = run_c()
     assert len(calls) == 1, "rebuilt exactly once"
-    assert codegen._record_problem(ours, key) is None
+    assert sound_entry(ours, key)
     assert leftovers(cache) == []
     # The results are those of a fresh build (another cache) and not the other set's.
     build_library.cache_clear()

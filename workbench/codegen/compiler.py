@@ -2,7 +2,10 @@
 
 * :func:`generate_c` — casadi's ``CodeGenerator`` writes C for chosen Functions of
   :func:`workbench.sim.casadi_loop.casadi_functions` (math.h only, no allocation).
-* :func:`find_compiler` — ``$CC``, else ``cc``, ``gcc``, ``clang``; a clear error if none.
+* :func:`compiler_command` — the C compiler as a command: ``$CC`` split into shell words
+  (:func:`shlex.split`, as make and the shell split it: ``CC="ccache gcc"`` or
+  ``CC="gcc -m64"`` use every word), else ``cc``, ``gcc``, ``clang``; a clear error if none.
+  :func:`find_compiler` is the same as one string.
 * :func:`library_source` — the full C source of the ``c`` backend's library for one
   structure of loop: the generated functions, which take the parameters at run time, and
   the loop template ``workbench/codegen/c/simulate.c`` in one translation unit. It does not
@@ -14,17 +17,34 @@
   parameter sets, do not recompile.
 
 The compile cache heals itself. Next to every library ``<stem>-<key>.so`` a JSON record
-``<stem>-<key>.json`` (written after the library, atomically) holds the build key and the
-size and sha256 of the library's bytes; the key is also compiled into the library
-(``const char wb_build_key[]``). A library whose bytes do not match its record, that has
-no record, that does not load or whose embedded key is not the expected one is rebuilt,
-once; a second failure is a :class:`CompilerError`. Builds happen in a temporary
-directory inside the cache and are moved into place with ``os.replace`` (atomic: a
-concurrent build of the same key sees all or nothing); nothing temporary stays in the
-cache on any exit path. An unusable cache directory (not a directory, not creatable, not
-writable) falls back to a temporary one for the process, with one warning on stderr.
-Compiler failures are one :class:`CompilerError` whose first line names the compiler and
-its first error line.
+``<stem>-<key>.json`` (written after the library) holds the build key and the size and
+sha256 of the library's bytes; the key is also compiled into the library
+(``const char wb_build_key[]``). An entry is read only if both paths are regular files
+(``lstat``, then opened without following a link and without blocking: a directory,
+FIFO, socket, device or symbolic link there is a bad entry, never a hang), no larger than
+a library of ours can be, and the bytes match the record. The library is then loaded
+**from those very bytes** (an anonymous ``memfd``, else a private copy), so a library or
+record replaced, truncated or removed between the check and the load cannot change what
+is loaded; its embedded key is checked after loading. A bad entry of any kind is rebuilt,
+once, and replaced: new files are written beside it and renamed over it with the signals
+held back (:func:`workbench.core.interruption.deferred_signals`); a symbolic link, FIFO or
+file there is replaced (its target is untouched), an empty directory removed. What cannot
+be replaced without deleting something (a directory that is not empty) or a cache that
+has become unwritable or vanished meanwhile leaves the library in the process's temporary
+cache instead, with one ``warning:`` line. A second failure is a :class:`CompilerError`.
+
+An unusable cache directory (not a directory, a FIFO, a symbolic link loop, not creatable,
+not writable) falls back to a temporary one for the process (removed at exit), with one
+warning on stderr; with no usable temporary directory either, a :class:`CompilerError`
+names ``$WORKBENCH_CACHE`` and ``$TMPDIR``.
+
+The compiler runs in a process group of its own, which is killed (every process of it,
+e.g. ``cc1`` and ``as`` under a killed ``gcc`` driver) on every way out: an interrupt, an
+error, the driver killed by a signal, or :data:`COMPILE_TIMEOUT` (a hanging compiler).
+Builds happen in a temporary directory inside the cache (the compiler's own temporary files
+too: ``TMPDIR`` points there), removed on every exit path once nothing of the compiler
+runs. Compiler failures are one :class:`CompilerError` whose first line names the compiler
+and its first error line.
 
 The embedded package of ``workbench codegen --out DIR`` is written by
 :mod:`workbench.codegen.package`; the generated C is checked against the sympy expressions
@@ -38,21 +58,31 @@ import ctypes
 import hashlib
 import json
 import os
+import secrets
+import shlex
 import shutil
+import signal
+import stat
 import subprocess
 import sys
 import tempfile
+import time
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
+from workbench.core.interruption import deferred_signals
+from workbench.core.output_file import discard
+
 __all__ = [
+    "COMPILE_TIMEOUT",
     "SPEED_FLAGS",
     "CompilerError",
     "CompilerNotFoundError",
     "build_library",
     "cache_dir",
     "compile_shared",
+    "compiler_command",
     "find_compiler",
     "first_error_line",
     "generate_c",
@@ -67,6 +97,12 @@ SPEED_FLAGS = ("-O3", "-march=native", "-std=c99", "-fPIC", "-shared")
 #: Warnings every generated or template C file must pass (issue: embedded package).
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wdouble-promotion", "-Wfloat-conversion",
                 "-Wmissing-prototypes", "-Werror")
+#: Seconds one compilation may take before the compiler is killed (a hanging compiler):
+#: the c backend's library compiles in about a second; ten minutes leave room for a large
+#: plug-in on a loaded machine.
+COMPILE_TIMEOUT = 600.0
+#: Seconds ``$CC --version`` may take (it is asked for the cache key).
+VERSION_TIMEOUT = 120.0
 
 
 class CompilerError(RuntimeError):
@@ -82,16 +118,39 @@ class CompilerNotFoundError(CompilerError):
     """No C compiler on this machine."""
 
 
-def find_compiler() -> str:
-    """Path of the C compiler: ``$CC`` if set, else the first of cc, gcc, clang."""
-    candidates = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
-    for name in candidates:
+def compiler_command() -> list[str]:
+    """The C compiler as command words: ``$CC`` if set, else the first of cc, gcc, clang.
+
+    ``$CC`` is split into shell words (:func:`shlex.split`: quotes are honoured, nothing
+    is expanded), as make does, and every word is used: ``CC="ccache gcc"``,
+    ``CC="gcc -m64"``. The first word is looked up on ``PATH``.
+    """
+    text = os.environ.get("CC", "")
+    if text.strip():
+        try:
+            words = shlex.split(text)
+        except ValueError as exc:
+            raise CompilerNotFoundError(f"no C compiler found: $CC ({text!r}) is not a list "
+                                        f"of shell words ({exc})") from None
+        path = shutil.which(words[0])
+        if path is None:
+            raise CompilerNotFoundError(
+                f"no C compiler found (looked for {words[0]}, the first word of $CC "
+                f"{text!r}); install gcc or clang, or set CC")
+        return [path, *words[1:]]
+    for name in ("cc", "gcc", "clang"):
         path = shutil.which(name)
         if path:
-            return path
-    raise CompilerNotFoundError(
-        f"no C compiler found (looked for {', '.join(candidates)}); install gcc or clang, "
-        "or set CC")
+            return [path]
+    raise CompilerNotFoundError("no C compiler found (looked for cc, gcc, clang); install "
+                                "gcc or clang, or set CC")
+
+
+def find_compiler() -> str:
+    """:func:`compiler_command` as one string: the compiler's path, or, when ``$CC`` has
+    several words, the words joined as a shell would read them (for make's ``CC``)."""
+    command = compiler_command()
+    return command[0] if len(command) == 1 else shlex.join(command)
 
 
 #: Prefix of the temporary entries a build makes in the cache (all removed on any exit).
@@ -100,9 +159,18 @@ _TMP_PREFIX = ".tmp-"
 _RECORD_FORMAT = 1
 #: Symbol of the build key compiled into every library of :func:`compile_shared`.
 _KEY_SYMBOL = "wb_build_key"
+#: Largest library [B] read from the cache (ours are well below 10 MB): a larger file at
+#: a library's path is a bad entry, not read into memory.
+_MAX_LIBRARY_BYTES = 256 << 20
+#: Largest record [B] (a record is ~200 B).
+_MAX_RECORD_BYTES = 4096
 
 _fallback_cache: Path | None = None  # the process's temporary cache, created once
-_warned_caches: set[str] = set()  # unusable caches already reported on stderr
+_warned_caches: set[str] = set()  # unusable caches and entries already reported on stderr
+#: Descriptors of the memfds libraries were loaded from, kept open while the process
+#: lives (a loaded library is never unloaded): glibc finds a library already loaded by its
+#: path name, so a descriptor number, and with it ``/proc/self/fd/N``, must not be reused.
+_library_descriptors: list[int] = []
 
 
 def _configured_cache() -> Path:
@@ -133,12 +201,25 @@ def _unusable_reason(path: Path) -> str | None:
 
 
 def _temporary_cache() -> Path:
-    """The process's temporary cache: created once, removed at interpreter exit."""
+    """The process's temporary cache: created once, removed at interpreter exit; a
+    :class:`CompilerError` if no temporary directory can be made."""
     global _fallback_cache
     if _fallback_cache is None or not _fallback_cache.is_dir():
-        _fallback_cache = Path(tempfile.mkdtemp(prefix="workbench-cache-"))
+        try:
+            _fallback_cache = Path(tempfile.mkdtemp(prefix="workbench-cache-"))
+        except OSError as exc:
+            raise CompilerError(
+                f"no directory for the compile cache: {_configured_cache()} ($WORKBENCH_CACHE) "
+                f"is not usable and no temporary directory can be made ($TMPDIR: "
+                f"{exc.strerror or exc})") from None
         atexit.register(shutil.rmtree, str(_fallback_cache), ignore_errors=True)
     return _fallback_cache
+
+
+def _warn_once(key: str, message: str) -> None:
+    if key not in _warned_caches:
+        _warned_caches.add(key)
+        print(f"warning: {message}", file=sys.stderr)
 
 
 def cache_dir() -> Path:
@@ -153,10 +234,8 @@ def cache_dir() -> Path:
     reason = _unusable_reason(path)
     if reason is None:
         return path
-    if str(path) not in _warned_caches:
-        _warned_caches.add(str(path))
-        print(f"warning: compile cache {path} is not usable ({reason}); using a temporary one",
-              file=sys.stderr)
+    _warn_once(str(path), f"compile cache {path} is not usable ({reason}); using a "
+               "temporary one")
     return _temporary_cache()
 
 
@@ -194,16 +273,129 @@ def generate_c(functions, name: str, directory: Path, real: str | None = None,
     return Path(directory) / f"{name}.c"
 
 
-def _compiler_identity(compiler: str) -> str:
+# --- running the compiler ----------------------------------------------------------------
+
+def _live_members(group: int) -> bool:
+    """Whether a process of the process group ``group`` still runs (zombies do not:
+    they write nothing). ``False`` where ``/proc`` cannot tell."""
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return False
+    for entry in entries:
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as handle:
+                fields = handle.read().rpartition(b")")[2].split()
+        except OSError:  # gone meanwhile
+            continue
+        if len(fields) > 2 and int(fields[2]) == group and fields[0] not in (b"Z", b"X"):
+            return True
+    return False
+
+
+def _stop(process: subprocess.Popen) -> None:
+    """Kill every process of ``process``'s group, wait until none runs, reap ``process``.
+
+    SIGKILL reaches every member at once (a ``cc1`` whose ``gcc`` died runs on in the
+    group); the wait is bounded (a killed process dies at its next scheduling), so that
+    the build directory is removed only when nothing can write into it any more.
+    """
+    try:
+        os.killpg(process.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass  # the group is empty: the compiler and all it started have exited
+    else:
+        for _ in range(5000):
+            if not _live_members(process.pid):
+                break
+            time.sleep(0.001)
+    if process.poll() is None:  # it left the group (setsid): not reaped, so still ours
+        process.kill()
+    process.wait()
+
+
+#: Bytes of a compiler's output kept: its beginning (where the first error is) and end.
+_OUTPUT_HEAD, _OUTPUT_TAIL = 1 << 20, 8192
+
+
+def _output_file() -> int:
+    """A descriptor for the compiler's output: an anonymous memfd, else an unnamed
+    temporary file. A file, not a pipe: a child of a killed compiler holding a pipe's
+    end open would keep its reader waiting for an end of file."""
+    try:
+        return os.memfd_create("compiler-output")
+    except (AttributeError, OSError):
+        pass
+    try:
+        with tempfile.TemporaryFile() as stream:
+            return os.dup(stream.fileno())
+    except OSError as exc:
+        raise CompilerError(f"no file for the C compiler's output: no memfd and no "
+                            f"temporary file ($TMPDIR: {exc.strerror or exc})") from None
+
+
+def _read_output(handle: int) -> str:
+    """The output written to ``handle``: at most its first and last bytes
+    (:data:`_OUTPUT_HEAD`, :data:`_OUTPUT_TAIL`)."""
+    size = os.lseek(handle, 0, os.SEEK_END)
+    os.lseek(handle, 0, os.SEEK_SET)
+    head = os.read(handle, min(size, _OUTPUT_HEAD))
+    if size > _OUTPUT_HEAD:
+        os.lseek(handle, max(_OUTPUT_HEAD, size - _OUTPUT_TAIL), os.SEEK_SET)
+        head += b"\n...\n" + os.read(handle, _OUTPUT_TAIL)
+    return head.decode(errors="replace")
+
+
+def _run(command: list[str], compiler: list[str], what: str, timeout: float,
+         env: dict | None = None) -> tuple[int, str]:
+    """Run ``command`` (a call of ``compiler``) in a process group of its own: (status,
+    output).
+
+    stdin is ``/dev/null``, stdout and stderr one file (:func:`_output_file`). Only the
+    compiler itself is waited for; then, and on every other way out — an error, an
+    interrupt, ``timeout`` seconds passed — the whole group is killed and the compiler
+    reaped (:func:`_stop`): nothing of it runs on when this returns or raises. ``what``
+    names the call in the messages ("building wb_loop").
+    """
+    handle = _output_file()
+    try:
+        process = None
+        try:
+            # Held back until `process` is bound: an interrupt between the fork and the
+            # assignment would leave a compiler nobody kills.
+            with deferred_signals():
+                process = subprocess.Popen(command, stdin=subprocess.DEVNULL,
+                                           stdout=handle, stderr=subprocess.STDOUT,
+                                           env=env, process_group=0)
+            try:
+                status = process.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                raise CompilerError(f"C compiler {_display(compiler)} did not finish {what} "
+                                    f"within {timeout:g} s: killed") from None
+        except OSError as exc:
+            raise CompilerError(f"C compiler {_display(compiler)} cannot be run ({what}): "
+                                f"{exc.strerror or exc}") from None
+        finally:
+            if process is not None:
+                _stop(process)
+        return status, _read_output(handle)
+    finally:
+        os.close(handle)
+
+
+def _display(command: list[str]) -> str:
+    """The compiler as :func:`find_compiler` shows it (without the arguments of a call)."""
+    return command[0] if len(command) == 1 else shlex.join(command)
+
+
+def _compiler_identity(command: list[str]) -> str:
     """Compiler version and the machine: -march=native code must not load on another CPU
     from a shared cache."""
     import platform
-    try:
-        done = subprocess.run([compiler, "--version"], capture_output=True, text=True,
-                              errors="replace")
-    except OSError as exc:
-        raise CompilerError(f"C compiler {compiler} cannot be run: {exc.strerror or exc}"
-                            ) from exc
+    _, output = _run([*command, "--version"], command, "printing its version",
+                     VERSION_TIMEOUT)
     cpu = ""
     try:
         with open("/proc/cpuinfo") as handle:
@@ -211,45 +403,15 @@ def _compiler_identity(compiler: str) -> str:
                        "")
     except OSError:
         pass
-    version = done.stdout.splitlines()[0] if done.stdout else compiler
+    version = output.splitlines()[0] if output else command[0]
     return "|".join([version, platform.machine(), platform.processor(), cpu])
 
 
-def _build_key(source: str, flags, compiler: str) -> str:
-    """The cache key: the source, the flags and the compiler's identity (incl. the CPU)."""
-    return hashlib.sha256("\0".join([source, *flags, _compiler_identity(compiler)])
+def _build_key(source: str, flags, command: list[str]) -> str:
+    """The cache key: the source, the flags, the compiler's words (``$CC``'s flags change
+    the library too) and its identity (incl. the CPU)."""
+    return hashlib.sha256("\0".join([source, *flags, *command, _compiler_identity(command)])
                           .encode()).hexdigest()[:24]
-
-
-def _digest(path: Path) -> tuple[int, str]:
-    """Size and sha256 of a file's bytes."""
-    data = path.read_bytes()
-    return len(data), hashlib.sha256(data).hexdigest()
-
-
-def _record_path(target: Path) -> Path:
-    return target.with_suffix(".json")
-
-
-def _record_problem(target: Path, key: str) -> str | None:
-    """Why the cached ``target`` cannot be trusted (None: its record vouches for it)."""
-    try:
-        record = json.loads(_record_path(target).read_text())
-    except FileNotFoundError:
-        return "no record" if target.exists() else "not built"
-    except (OSError, ValueError) as exc:
-        return f"unreadable record ({exc})"
-    try:
-        size, digest = _digest(target)
-    except OSError as exc:
-        return f"unreadable library ({exc.strerror or exc})"
-    if not isinstance(record, dict) or record.get("format") != _RECORD_FORMAT:
-        return "record of another format"
-    if record.get("key") != key:
-        return "record of another build key"
-    if record.get("size") != size or record.get("sha256") != digest:
-        return "library bytes do not match the record"
-    return None
 
 
 def first_error_line(text: str, tmp: str = "") -> str:
@@ -269,71 +431,252 @@ def _keyed_source(source: str, key: str) -> str:
             f"extern const char {_KEY_SYMBOL}[];\nconst char {_KEY_SYMBOL}[] = \"{key}\";\n")
 
 
-def _build(source: str, stem: str, flags, compiler: str, key: str, target: Path) -> None:
-    """Compile ``source`` to ``target`` and write its record; a :class:`CompilerError` if
-    the compiler fails. Temporary files live in a temporary directory of the cache,
-    removed on every exit path (the compiler is killed on an exception, e.g. Ctrl-C)."""
-    with tempfile.TemporaryDirectory(prefix=_TMP_PREFIX, dir=target.parent) as tmp:
-        c_file = Path(tmp) / f"{stem}.c"
-        c_file.write_text(_keyed_source(source, key))
-        out = Path(tmp) / "lib.so"
+# --- the cache's entries -------------------------------------------------------------------
+
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISLNK, "a symbolic link"),
+          (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+
+
+def _read_regular(path: Path, limit: int) -> tuple[bytes | None, str | None]:
+    """``(bytes, None)`` of a regular file of at most ``limit`` bytes, else ``(None, why
+    not)``: read without following a link and without blocking (a FIFO is never opened
+    for a read that waits), checked again on the open descriptor."""
+    try:
+        info = os.lstat(path)
+    except FileNotFoundError:
+        return None, "absent"
+    except OSError as exc:
+        return None, f"cannot be examined ({exc.strerror or exc})"
+    if not stat.S_ISREG(info.st_mode):
+        return None, next((kind for test, kind in _KINDS if test(info.st_mode)),
+                          "not a regular file")
+    if info.st_size > limit:
+        return None, f"larger than {limit} bytes"
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    try:
+        handle = os.open(path, flags)
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
+    try:
+        if not stat.S_ISREG(os.fstat(handle).st_mode):
+            return None, "replaced by something else than a file"
+        chunks, total = [], 0
+        while chunk := os.read(handle, 1 << 20):
+            total += len(chunk)
+            if total > limit:
+                return None, f"larger than {limit} bytes"
+            chunks.append(chunk)
+        return b"".join(chunks), None
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
+    finally:
+        os.close(handle)
+
+
+def _record_path(target: Path) -> Path:
+    return target.with_suffix(".json")
+
+
+def _record(target: Path, key: str, data: bytes) -> bytes:
+    return (json.dumps({"format": _RECORD_FORMAT, "key": key, "library": target.name,
+                        "size": len(data), "sha256": hashlib.sha256(data).hexdigest()},
+                       indent=1) + "\n").encode()
+
+
+def _cached_library(target: Path, key: str) -> tuple[bytes | None, str]:
+    """``(bytes, "")`` of the cached library if its entry vouches for it, else ``(None,
+    why not)`` (``"not built"`` when neither file is there)."""
+    data, library_problem = _read_regular(target, _MAX_LIBRARY_BYTES)
+    text, record_problem = _read_regular(_record_path(target), _MAX_RECORD_BYTES)
+    if library_problem == "absent" and record_problem == "absent":
+        return None, "not built"
+    if library_problem is not None:
+        return None, f"library {library_problem}"
+    if record_problem is not None:
+        return None, "no record" if record_problem == "absent" else f"record {record_problem}"
+    try:
+        record = json.loads(text)
+    except ValueError as exc:
+        return None, f"unreadable record ({exc})"
+    if not isinstance(record, dict) or record.get("format") != _RECORD_FORMAT:
+        return None, "record of another format"
+    if record.get("key") != key:
+        return None, "record of another build key"
+    if record.get("size") != len(data) or \
+            record.get("sha256") != hashlib.sha256(data).hexdigest():
+        return None, "library bytes do not match the record"
+    return data, ""
+
+
+class _NotStored(Exception):
+    """An entry could not be written in a cache directory (the reason)."""
+
+
+def _new_file(directory: Path, content: bytes, mode: int) -> str:
+    """A new file of ``content`` in ``directory`` under a fresh temporary name, created
+    with ``mode`` (the umask applies, as to any new file); returns its path."""
+    while True:
+        path = os.path.join(directory, f"{_TMP_PREFIX}{secrets.token_hex(8)}.part")
         try:
-            # TMPDIR inside the build directory: the compiler's own temporary files (.s,
-            # .o) go where the clean-up reaches them, even if it is killed half-way.
-            done = subprocess.run([compiler, *flags, "-o", str(out), str(c_file), "-lm"],
-                                  capture_output=True, text=True, errors="replace",
-                                  env={**os.environ, "TMPDIR": str(tmp)})
+            handle = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL
+                             | getattr(os, "O_NOFOLLOW", 0), mode)
+        except FileExistsError:
+            continue
+        break
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(content)
+    except BaseException:
+        discard(path)
+        raise
+    return path
+
+
+def _make_room(path: Path) -> None:
+    """Let a rename put a file at ``path``: an empty directory there is removed; one that
+    is not empty belongs to someone (``_NotStored``). A file, link, FIFO, socket or device
+    there is replaced by the rename itself (a link's target is untouched)."""
+    try:
+        info = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if stat.S_ISDIR(info.st_mode):
+        try:
+            os.rmdir(path)
         except OSError as exc:
-            raise CompilerError(f"C compiler {compiler} cannot be run to build {stem}: "
-                                f"{exc.strerror or exc}") from exc
-        output = (done.stderr or "") + (done.stdout or "")
-        if done.returncode != 0:
-            status = (f"killed by signal {-done.returncode}" if done.returncode < 0
-                      else f"exit status {done.returncode}")
-        elif not out.is_file():
-            status = "exit status 0 but no library written"
-        elif out.stat().st_size == 0:
-            status = "exit status 0 but an empty library written"
+            raise _NotStored(f"{path} is a directory that is not empty") from exc
+
+
+def _store(directory: Path, target_name: str, data: bytes, key: str) -> Path:
+    """Write the library ``data`` and its record into ``directory`` (library first, then
+    the record, both renamed into place with the signals held back); its path, or
+    ``_NotStored``."""
+    target = directory / target_name
+    entries = ((target, data, 0o777), (_record_path(target), _record(target, key, data),
+                                       0o666))
+    written: list[str] = []
+    try:
+        for path, content, mode in entries:
+            _make_room(path)
+            written.append(_new_file(directory, content, mode))
+        with deferred_signals():
+            for (path, _, _), tmp in zip(entries, written, strict=True):
+                os.replace(tmp, path)
+        written.clear()
+    except OSError as exc:
+        raise _NotStored(f"cannot write in {directory}: {exc.strerror or exc}") from exc
+    finally:
+        for tmp in written:
+            discard(tmp)
+    return target
+
+
+def _install(target: Path, data: bytes, key: str) -> Path | None:
+    """Store a freshly built library at ``target`` (healing whatever bad entry is there),
+    or, if the cache cannot take it, in the process's temporary cache with one warning.
+    Its path, or ``None`` if no directory could take it."""
+    try:
+        return _store(target.parent, target.name, data, key)
+    except _NotStored as exc:
+        reason = str(exc)
+    if _unusable_reason(target.parent) is None:  # e.g. the cache was removed: made again
+        try:
+            return _store(target.parent, target.name, data, key)
+        except _NotStored as exc:
+            reason = str(exc)
+    try:
+        fallback = _temporary_cache()
+    except CompilerError:
+        fallback = None
+    if fallback is None or fallback == target.parent:
+        _warn_once(str(target), f"compile cache: the library {target.name} is not cached "
+                   f"({reason})")
+        return None
+    _warn_once(str(target), f"compile cache entry {target} cannot be written ({reason}); "
+               "using a temporary one")
+    try:
+        return _store(fallback, target.name, data, key)
+    except _NotStored:
+        return None
+
+
+# --- building -------------------------------------------------------------------------------
+
+class _DirectoryLost(Exception):
+    """The build directory could not be made, or vanished under the compiler."""
+
+
+def _remove_tree(path: Path) -> None:
+    """Remove a build directory (nothing writes into it any more: the compiler's group is
+    gone); gone already is fine, and so is a cache made read-only meanwhile (nothing more
+    can be done there)."""
+    shutil.rmtree(path, ignore_errors=True)
+
+
+def _build_in(directory: Path, source: str, stem: str, flags, command: list[str],
+              key: str) -> bytes:
+    """Compile ``source`` in a temporary directory of ``directory``: the library's bytes;
+    a :class:`CompilerError` if the compiler fails, ``_DirectoryLost`` if the directory
+    does not hold the build."""
+    try:
+        build = Path(tempfile.mkdtemp(prefix=_TMP_PREFIX, dir=directory))
+    except OSError as exc:
+        raise _DirectoryLost(f"{directory}: {exc.strerror or exc}") from None
+    try:
+        c_file = build / f"{stem}.c"
+        out = build / "lib.so"
+        try:
+            c_file.write_text(_keyed_source(source, key))
+        except OSError as exc:
+            raise _DirectoryLost(f"{directory}: {exc.strerror or exc}") from None
+        # TMPDIR inside the build directory: the compiler's own temporary files (.s, .o)
+        # go where the clean-up reaches them.
+        status, output = _run([*command, *flags, "-o", str(out), str(c_file), "-lm"],
+                              command, f"building {stem}", COMPILE_TIMEOUT,
+                              env={**os.environ, "TMPDIR": str(build)})
+        if not build.is_dir():
+            raise _DirectoryLost(f"{directory}: removed while the compiler ran")
+        data, problem = _read_regular(out, _MAX_LIBRARY_BYTES)
+        if status != 0:
+            why = (f"killed by signal {-status}" if status < 0 else f"exit status {status}")
+        elif problem == "absent":
+            why = "exit status 0 but no library written"
+        elif problem is not None:
+            why = f"exit status 0 but the library is {problem}"
+        elif not data:
+            why = "exit status 0 but an empty library written"
         else:
-            status = None
-        if status is not None:
-            tail = output[-4000:].replace(tmp + os.sep, "").rstrip()
-            raise CompilerError(f"C compiler {compiler} failed to build {stem} ({status}): "
-                                f"{first_error_line(output, tmp)}"
-                                + (f"\n{tail}" if tail else ""))
-        size, digest = _digest(out)
-        os.replace(out, target)  # atomic: a concurrent build sees all or nothing
-    # The record last: a library without a (matching) record is never trusted.
-    record = {"format": _RECORD_FORMAT, "key": key, "library": target.name, "size": size,
-              "sha256": digest}
-    from workbench.core.output_file import write_file
-    text = json.dumps(record, indent=1) + "\n"
-    write_file(_record_path(target), lambda handle: handle.write(text), name="compile cache")
-    os.chmod(_record_path(target), target.stat().st_mode & 0o666)  # shared like the library
+            return data
+        tail = output[-4000:].replace(str(build) + os.sep, "").rstrip()
+        raise CompilerError(f"C compiler {_display(command)} failed to build {stem} ({why}): "
+                            f"{first_error_line(output, str(build))}"
+                            + (f"\n{tail}" if tail else ""))
+    finally:
+        _remove_tree(build)
 
 
-def _compile(source: str, stem: str, flags, force: bool = False
-             ) -> tuple[Path, str, str, bool]:
-    """(library path, key, compiler, whether it was built now)."""
-    compiler = find_compiler()
-    key = _build_key(source, flags, compiler)
-    target = cache_dir() / f"{stem}-{key}.so"
-    if not force and _record_problem(target, key) is None:
-        return target, key, compiler, False
-    _build(source, stem, flags, compiler, key, target)
-    return target, key, compiler, True
+def _build(source: str, stem: str, flags, command: list[str], key: str, directory: Path
+           ) -> bytes:
+    """:func:`_build_in` the cache ``directory``, else (it vanished, or became read-only)
+    in the process's temporary cache."""
+    try:
+        return _build_in(directory, source, stem, flags, command, key)
+    except _DirectoryLost as exc:
+        fallback = _temporary_cache()
+        if fallback == directory:
+            raise CompilerError(f"C compiler {_display(command)} cannot build {stem}: no "
+                                f"usable directory ({exc})") from None
+        _warn_once(str(directory), f"compile cache {directory} is not usable ({exc}); "
+                   "using a temporary one")
+    try:
+        return _build_in(fallback, source, stem, flags, command, key)
+    except _DirectoryLost as exc:
+        raise CompilerError(f"C compiler {_display(command)} cannot build {stem}: no "
+                            f"usable directory ({exc})") from None
 
 
-def compile_shared(source: str, stem: str, flags=SPEED_FLAGS) -> Path:
-    """Compile C ``source`` to a shared library in the cache (reused when unchanged).
-
-    A cached library is reused only if its bytes match its record (else it is rebuilt).
-    The library also defines ``const char wb_build_key[]``, checked by
-    :func:`load_shared`, which also rebuilds a library that does not load. Raises
-    :class:`CompilerError` (or :class:`CompilerNotFoundError`).
-    """
-    return _compile(source, stem, flags)[0]
-
+# --- loading --------------------------------------------------------------------------------
 
 def _embedded_key_problem(library: ctypes.CDLL, key: str) -> str | None:
     try:
@@ -345,13 +688,13 @@ def _embedded_key_problem(library: ctypes.CDLL, key: str) -> str | None:
     return None
 
 
-def _load_checked(path: Path, key: str) -> tuple[ctypes.CDLL | None, str | None]:
+def _load_checked(path: str, key: str, name: str) -> tuple[ctypes.CDLL | None, str | None]:
     """(library, None), or (None, why not): loaded, and its embedded key is ``key``."""
     try:
-        library = ctypes.CDLL(str(path))
-    except OSError as exc:  # the message without the (maybe temporary) directory
+        library = ctypes.CDLL(path)
+    except OSError as exc:  # the message without the (private) path
         message = (str(exc).splitlines() or [type(exc).__name__])[0]
-        return None, f"cannot be loaded ({message.replace(str(path), path.name)})"
+        return None, f"cannot be loaded ({message.replace(path, name)})"
     problem = _embedded_key_problem(library, key)
     if problem is None:
         return library, None
@@ -361,38 +704,120 @@ def _load_checked(path: Path, key: str) -> tuple[ctypes.CDLL | None, str | None]
     return None, problem
 
 
-def _load_fresh(path: Path, key: str) -> tuple[ctypes.CDLL | None, str | None]:
-    """:func:`_load_checked` from a new path (a link or copy in a temporary directory of
-    the cache, removed at once): a library already loaded from ``path`` in this process
-    cannot be handed out instead."""
-    with tempfile.TemporaryDirectory(prefix=_TMP_PREFIX, dir=path.parent) as tmp:
-        fresh = Path(tmp) / path.name
+def _load_from_memory(data: bytes, name: str, key: str
+                      ) -> tuple[ctypes.CDLL | None, str | None]:
+    """:func:`_load_checked` of ``data`` through an anonymous memfd (no file anyone else
+    can change); ``(None, None)`` where memfds are not available."""
+    try:
+        handle = os.memfd_create(name)
+    except (AttributeError, OSError):
+        return None, None
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(handle, view):]
+        library, problem = _load_checked(f"/proc/self/fd/{handle}", key, name)
+    except BaseException:
+        os.close(handle)
+        raise
+    if library is None:
+        os.close(handle)
+    else:
+        _library_descriptors.append(handle)  # see its comment: never reused
+    return library, problem
+
+
+def _load_from_copy(data: bytes, name: str, key: str
+                    ) -> tuple[ctypes.CDLL | None, str | None]:
+    """:func:`_load_checked` of ``data`` written to a private directory (of the cache, else
+    of the temporary cache), removed at once: a new path, so a library loaded earlier in
+    this process is never handed out instead."""
+    for directory in (cache_dir, _temporary_cache):
         try:
-            os.link(path, fresh)
+            private = Path(tempfile.mkdtemp(prefix=_TMP_PREFIX, dir=directory()))
+        except (OSError, CompilerError):
+            continue
+        try:
+            path = private / name
+            path.write_bytes(data)
+            return _load_checked(str(path), key, name)
         except OSError:
-            shutil.copyfile(path, fresh)
-        return _load_checked(fresh, key)
+            continue
+        finally:
+            shutil.rmtree(private, ignore_errors=True)
+    return None, "no directory to load it from"
+
+
+def _load_bytes(data: bytes, name: str, key: str) -> tuple[ctypes.CDLL | None, str | None]:
+    """The library of ``data``, checked (:func:`_load_checked`): from memory, else (no
+    memfd, or a system that maps no code from one) from a private copy."""
+    library, problem = _load_from_memory(data, name, key)
+    if library is not None:
+        return library, None
+    library, second = _load_from_copy(data, name, key)
+    if library is not None:
+        return library, None
+    return None, problem or second
+
+
+def _compile(source: str, stem: str, flags) -> tuple[Path, str, list[str], bytes | None, str]:
+    """(the library's path in the cache, key, compiler, its verified bytes or None, why
+    not)."""
+    command = compiler_command()
+    key = _build_key(source, flags, command)
+    target = cache_dir() / f"{stem}-{key}.so"
+    data, problem = _cached_library(target, key)
+    return target, key, command, data, problem
+
+
+def compile_shared(source: str, stem: str, flags=SPEED_FLAGS) -> Path:
+    """Compile C ``source`` to a shared library in the cache (reused when unchanged).
+
+    A cached library is reused only if its entry is sound and its bytes match its record
+    (else it is rebuilt and its entry replaced). The library also defines ``const char
+    wb_build_key[]``, checked by :func:`load_shared`, which also rebuilds a library that
+    does not load. Raises :class:`CompilerError` (or :class:`CompilerNotFoundError`).
+    """
+    target, key, command, data, _ = _compile(source, stem, flags)
+    if data is not None:
+        return target
+    data = _build(source, stem, flags, command, key, target.parent)
+    path = _install(target, data, key)
+    if path is None:
+        raise CompilerError(f"the library {target.name} built by C compiler "
+                            f"{_display(command)} cannot be stored in any directory")
+    return path
 
 
 def load_shared(source: str, stem: str, flags=SPEED_FLAGS) -> ctypes.CDLL:
     """:func:`compile_shared` and load the library with ctypes, checked.
 
-    A cached library that has no matching record, does not load or whose embedded build
-    key is not the expected one is rebuilt once and loaded from a fresh path; if that
-    one fails too (or the first attempt was already a fresh build and the library does
-    not load from a fresh path either), a :class:`CompilerError`.
+    The library is loaded from the bytes that were checked against the record (not from
+    its path again). A cached library that has no matching record, does not load or
+    whose embedded build key is not the expected one is rebuilt once; if the new build
+    does not load either, a :class:`CompilerError`.
     """
-    target, key, compiler, built = _compile(source, stem, flags)
-    library, problem = _load_checked(target, key)
+    target, key, command, data, problem = _compile(source, stem, flags)
+    if data is not None:
+        library, problem = _load_bytes(data, target.name, key)
+        if library is not None:
+            return library
+    data = _build(source, stem, flags, command, key, target.parent)
+    _install(target, data, key)
+    library, second = _load_bytes(data, target.name, key)
     if library is not None:
         return library
-    if not built:
-        target, key, compiler, built = _compile(source, stem, flags, force=True)
-    library, second = _load_fresh(target, key)
-    if library is not None:
-        return library
-    raise CompilerError(f"the library {target.name} built by C compiler {compiler} is not "
-                        f"usable: {second} (first attempt: {problem})")
+    raise CompilerError(f"the library {target.name} built by C compiler {_display(command)} "
+                        f"is not usable: {second} (first attempt: {problem})")
+
+
+def _scratch_directory() -> tempfile.TemporaryDirectory:
+    """A temporary directory for casadi's generated files: in ``$TMPDIR`` (or the other
+    places :mod:`tempfile` tries), else in the cache."""
+    try:
+        return tempfile.TemporaryDirectory(prefix=_TMP_PREFIX)
+    except OSError:  # no usable temporary directory at all
+        return tempfile.TemporaryDirectory(prefix=_TMP_PREFIX, dir=cache_dir())
 
 
 def library_source(loop) -> str:
@@ -410,7 +835,7 @@ def library_source(loop) -> str:
     from workbench.sim.casadi_loop import casadi_functions, sizes  # casadi: when needed
     functions = casadi_functions(loop, runtime_parameters=True)
     n = sizes(loop)
-    with tempfile.TemporaryDirectory() as tmp:
+    with _scratch_directory() as tmp:
         path = generate_c([functions[name] for name in
                            ("wb_parameters", "wb_control", "wb_step")], "wb_loop", Path(tmp))
         # The header carries the work-size macros (…_SZ_ARG, …) the loop needs.
