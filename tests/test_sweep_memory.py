@@ -131,6 +131,9 @@ def test_the_chunks_running_at_once_are_counted(backend, tmp_path, monkeypatch):
                                          r"RK4 steps .*, 2 chunks at once \(--workers\), needs"):
         run_sweep(spec, tmp_path / "s.nc", workers=2)
     assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match=r"2 chunks at once \(--workers\)"):
+        sweep_module.validate(spec, workers=2)  # what the command line can check first
+    assert sweep_module.validate(spec) == sweep_module.validate(spec, workers=1) == 3
     with pytest.raises(_Started):
         run_sweep(spec, tmp_path / "s.nc", workers=1)
 

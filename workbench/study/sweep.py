@@ -588,15 +588,28 @@ def _require_memory(spec: SweepSpec, count: int, extent: _Extent, concurrent: in
                  f"to {extent.delay} control periods){at_once}")
 
 
-def validate(spec: SweepSpec) -> int:
+def validate(spec: SweepSpec, workers: int | None = None) -> int:
     """Build every point's parameters (and each controller's law once) before any run;
     the first invalid point is one ``ValueError`` naming it. Returns the point count.
 
     Counts are checked before anything of their size is allocated, and the memory of the
     results and of one chunk at a time is estimated against the budget
-    (:mod:`workbench.core.memory`); :func:`run_sweep` checks the chunks that run at once.
+    (:mod:`workbench.core.memory`); with ``workers`` (a local cluster of that many), of
+    the chunks that run at once, as :func:`run_sweep` checks them.
     """
-    return _validate(spec)[0]
+    count, _, extent = _validate(spec)
+    if workers is not None:
+        _require_memory(spec, count, extent, _local_workers(workers, count))
+    return count
+
+
+def _local_workers(workers: int | None, count: int) -> int:
+    """The local cluster's workers: ``workers`` (default: the cores), no more than the
+    chunks (a spare one is a process or a thread for nothing)."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 1 <= workers <= MAX_WORKERS):
+        raise ValueError(f"workers must be an integer in [1, {MAX_WORKERS}] (got {workers!r})")
+    return min(workers or os.cpu_count() or 1, math.ceil(count / _chunk_size(count)))
 
 
 def _validate(spec: SweepSpec) -> tuple[int, dict, _Extent]:
@@ -1026,15 +1039,12 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     started = time.perf_counter()
     out = None if out is None else Path(out)
     csv = None if csv is None else Path(csv)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or not 1 <= workers <= MAX_WORKERS):
-        raise ValueError(f"workers must be an integer in [1, {MAX_WORKERS}] (got {workers!r})")
+    _local_workers(workers, 1)  # a bad value before the work
     count, table, extent = _validate(spec)
     partial_path = _check_outputs(out, csv)
     size = _chunk_size(count)
     chunks = math.ceil(count / size)
-    # No more local workers than chunks: a spare one is a process or a thread for nothing.
-    workers = min(workers or os.cpu_count() or 1, chunks)
+    workers = _local_workers(workers, count)
     if scheduler is None:  # the local cluster runs this many chunks at once, here
         _require_memory(spec, count, extent, workers)
     key = spec.key()
