@@ -258,20 +258,22 @@ def test_cache_variable_at_a_fifo_or_link_loop_falls_back(kind, tmp_path, monkey
     assert os.path.lexists(path) and not path.is_dir()
 
 
-def test_no_usable_directory_at_all_is_one_error_line(tmp_path, monkeypatch, capsys):
-    # The cache is a file and no temporary directory can be made: one line naming both.
+def test_no_usable_directory_at_all_is_one_clear_error(tmp_path, monkeypatch):
+    # The cache is a file and no temporary directory can be made: a CompilerError (one
+    # line on the command line) naming both, not a traceback from tempfile.
     import tempfile
 
-    from workbench.cli import main
+    from workbench.core import cache as core_cache
     (tmp_path / "file").write_text("")
     monkeypatch.setenv("WORKBENCH_CACHE", str(tmp_path / "file"))
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "missing"))
     monkeypatch.setattr(codegen, "_fallback_cache", None)
-    assert main(["simulate", "--backend", "c", "--duration", "0.01"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("error: ") and "$WORKBENCH_CACHE" in err[-1] \
-        and "$TMPDIR" in err[-1], err
-    assert all(line.startswith(("warning: ", "error: ")) for line in err)
+    monkeypatch.setattr(core_cache, "_fallback_root", None, raising=False)  # a new process
+    with pytest.raises(CompilerError) as info:
+        load_shared(SOURCE, STEM)
+    first = str(info.value).splitlines()[0]
+    assert first.startswith("no directory for the compile cache: ")
+    assert "($WORKBENCH_CACHE)" in first and "($TMPDIR: " in first
 
 
 def test_an_unwritable_tmpdir_does_not_matter(cache, tmp_path, monkeypatch):
@@ -300,4 +302,4 @@ def test_a_compiler_error_is_still_one_clear_error(cache, monkeypatch):
     with pytest.raises(CompilerError) as info:
         load_shared("int f(void) { return undeclared_name; }\n", "broken")
     assert "undeclared_name" in str(info.value).splitlines()[0]
-    assert list(cache.iterdir()) == []
+    assert not list(cache.glob("broken*")) and leftovers(cache) == []

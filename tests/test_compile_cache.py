@@ -60,12 +60,24 @@ def cache(tmp_path, monkeypatch):
     return path
 
 
-def leftovers(path: Path) -> list[str]:
-    """Entries of the cache that are not a library or its record."""
+def other_store(entry: Path) -> bool:
+    """A subdirectory of another store of the workbench's cache (``forms``, …:
+    :mod:`workbench.core.cache`), not the compiler's."""
+    return entry.is_dir() and not entry.is_symlink() and "." not in entry.name
+
+
+def entries(path: Path) -> list[str]:
+    """The compiler's entries in the cache: its libraries, records and anything
+    temporary (other stores' subdirectories aside)."""
     if not path.is_dir():
         return []
-    return sorted(p.name for p in path.iterdir() if p.suffix not in (".so", ".json")
-                  or p.name.startswith("."))
+    return sorted(p.name for p in path.iterdir() if not other_store(p))
+
+
+def leftovers(path: Path) -> list[str]:
+    """Entries of the cache that are not a library or its record."""
+    return [name for name in entries(path) if Path(name).suffix not in (".so", ".json")
+            or name.startswith(".")]
 
 
 def compile_calls(monkeypatch) -> list:
@@ -156,7 +168,7 @@ def test_compiler_error_names_the_first_error_line(cache):
     assert first.startswith(f"C compiler {find_compiler()} failed to build broken (exit status")
     assert re.search(r"broken\.c:1:\d+: error: .*undeclared_name", first), first
     assert str(cache) not in first  # the temporary build directory is not in the message
-    assert leftovers(cache) == [] and list(cache.iterdir()) == []
+    assert leftovers(cache) == [] and entries(cache) == []
 
 
 def test_compiler_not_found_is_a_compiler_error(monkeypatch):
@@ -231,7 +243,7 @@ def test_keyboard_interrupt_during_compilation_leaves_nothing(cache, monkeypatch
     monkeypatch.setattr(codegen, "_run", interrupted)
     with pytest.raises(KeyboardInterrupt):
         run_c()
-    assert list(cache.iterdir()) == []
+    assert entries(cache) == []
 
 
 def fake_compiler(tmp_path: Path, name: str, build: str) -> Path:
@@ -292,7 +304,7 @@ def test_ctrl_c_kills_the_compiler_and_leaves_nothing(cache, tmp_path, monkeypat
     for pid in alive:  # before the fix the child ran on: do not leave it to the machine
         os.kill(pid, signal.SIGKILL)
     assert len(pids) == 2 and alive == []  # the compiler and its child: killed and gone
-    assert list(cache.iterdir()) == [] and not (tmp_path / "survived").exists()
+    assert entries(cache) == [] and not (tmp_path / "survived").exists()
 
 
 def test_a_killed_compiler_takes_its_children_along(cache, tmp_path, monkeypatch):
@@ -309,7 +321,7 @@ def test_a_killed_compiler_takes_its_children_along(cache, tmp_path, monkeypatch
         assert "failed to build killed (killed by signal 9)" in str(info.value)
         pids = [int(p) for p in pid_file.read_text().split()]
         assert len(pids) == 2 and not any(running(p) for p in pids)
-        assert leftovers(cache) == [] and list(cache.iterdir()) == []
+        assert leftovers(cache) == [] and entries(cache) == []
         assert not (tmp_path / "survived").exists()
     finally:  # before the fix the child ran on: do not leave it to the machine
         for pid in (int(p) for p in pid_file.read_text().split()[1:]) \
@@ -343,7 +355,7 @@ def test_a_hanging_compiler_is_killed_after_the_timeout(cache, tmp_path, monkeyp
             "within 1 s: killed", first
         pids = [int(p) for p in pid_file.read_text().split()]
         assert len(pids) == 2 and not any(running(p) for p in pids)
-        assert list(cache.iterdir()) == [] and not (tmp_path / "survived").exists()
+        assert entries(cache) == [] and not (tmp_path / "survived").exists()
     finally:
         guard.cancel()
         release()  # a compiler the fix did not kill
@@ -504,7 +516,7 @@ def test_unusable_cache_falls_back_to_a_temporary_one(case, tmp_path, monkeypatc
     assert err == [f"warning: compile cache {path} is not usable ({reason}); "
                    "using a temporary one"]
     if case == "read-only":
-        assert list(path.iterdir()) == []
+        assert entries(path) == []
         assert run_c().t.size == SETTINGS.steps
 
 

@@ -33,10 +33,11 @@ be replaced without deleting something (a directory that is not empty) or a cach
 has become unwritable or vanished meanwhile leaves the library in the process's temporary
 cache instead, with one ``warning:`` line. A second failure is a :class:`CompilerError`.
 
-An unusable cache directory (not a directory, a FIFO, a symbolic link loop, not creatable,
-not writable) falls back to a temporary one for the process (removed at exit), with one
-warning on stderr; with no usable temporary directory either, a :class:`CompilerError`
-names ``$WORKBENCH_CACHE`` and ``$TMPDIR``.
+The cache directory is the workbench's cache root (:mod:`workbench.core.cache`, whose
+other stores are subdirectories of it). An unusable one (not a directory, a FIFO, a
+symbolic link loop, not creatable, not writable) falls back to a temporary one for the
+process (removed at exit), with one warning on stderr; with no usable temporary directory
+either, a :class:`CompilerError` names ``$WORKBENCH_CACHE`` and ``$TMPDIR``.
 
 The compiler runs in a process group of its own, which is killed (every process of it,
 e.g. ``cc1`` and ``as`` under a killed ``gcc`` driver) on every way out: an interrupt, an
@@ -71,6 +72,7 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
+from workbench.core.cache import cache_root, configured_root, unusable_reason
 from workbench.core.interruption import deferred_signals
 from workbench.core.output_file import discard
 
@@ -165,7 +167,9 @@ _MAX_LIBRARY_BYTES = 256 << 20
 #: Largest record [B] (a record is ~200 B).
 _MAX_RECORD_BYTES = 4096
 
-_fallback_cache: Path | None = None  # the process's temporary cache, created once
+#: The process's temporary cache for what the cache root cannot take (an entry that cannot
+#: be replaced, a root that vanished or turned read-only during a command), created once.
+_fallback_cache: Path | None = None
 _warned_caches: set[str] = set()  # unusable caches and entries already reported on stderr
 #: Descriptors of the memfds libraries were loaded from, kept open while the process
 #: lives (a loaded library is never unloaded): glibc finds a library already loaded by its
@@ -174,30 +178,13 @@ _library_descriptors: list[int] = []
 
 
 def _configured_cache() -> Path:
-    return Path(os.environ.get("WORKBENCH_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"),
-        "suspension-workbench"))
+    return configured_root()
 
 
 def _unusable_reason(path: Path) -> str | None:
-    """Why ``path`` cannot hold the cache (None: it can). Creates it if missing, then
-    actually creates (and removes) a file in it: permissions alone do not tell (root, a
-    read-only mount)."""
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:  # exists and is not a directory (nor a link to one)
-        return "not a directory"
-    except OSError as exc:
-        return f"cannot create it: {exc.strerror or exc}"
-    try:
-        handle, probe = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=".probe", dir=path)
-    except OSError as exc:
-        return f"cannot write in it: {exc.strerror or exc}"
-    try:
-        os.close(handle)
-    finally:
-        os.unlink(probe)
-    return None
+    """Why ``path`` cannot hold the cache (None: it can; it is created if missing):
+    :func:`workbench.core.cache.unusable_reason`."""
+    return unusable_reason(path)
 
 
 def _temporary_cache() -> Path:
@@ -223,20 +210,22 @@ def _warn_once(key: str, message: str) -> None:
 
 
 def cache_dir() -> Path:
-    """Directory of compiled libraries: ``$WORKBENCH_CACHE`` or ``~/.cache/…``.
+    """Directory of compiled libraries: the workbench's cache root, ``$WORKBENCH_CACHE`` or
+    ``~/.cache/…`` (:func:`workbench.core.cache.cache_root`, shared with the other stores).
 
     If that directory cannot be used (not a directory, cannot be created or written), a
     temporary directory (one per process, removed at exit) is used instead and
     ``warning: compile cache <path> is not usable (<reason>); using a temporary one`` is
-    printed on stderr, once per process for each unusable path.
+    printed on stderr, once per process for each unusable path; a :class:`CompilerError`
+    naming ``$WORKBENCH_CACHE`` and ``$TMPDIR`` if no temporary directory can be made.
     """
-    path = _configured_cache()
-    reason = _unusable_reason(path)
-    if reason is None:
-        return path
-    _warn_once(str(path), f"compile cache {path} is not usable ({reason}); using a "
-               "temporary one")
-    return _temporary_cache()
+    try:
+        return cache_root()
+    except OSError as exc:
+        raise CompilerError(
+            f"no directory for the compile cache: {_configured_cache()} ($WORKBENCH_CACHE) is "
+            f"not usable and no temporary directory can be made ($TMPDIR: "
+            f"{exc.strerror or exc})") from None
 
 
 def template(name: str) -> str:
