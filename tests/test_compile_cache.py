@@ -568,7 +568,7 @@ DRIVER = r"""
 
 int wb_simulate(int n, int per, int d, double control_period, const double* p,
                 const double* m0, const double* roads, const double* refs, double* ring,
-                const int* bounded, double* samples, double* final_state);
+                const int* bounded, double* samples, double* final_state, double* failure);
 
 static double* read_doubles(const char* name, long count) {
   double* data = malloc((size_t)count * sizeof *data);
@@ -590,7 +590,7 @@ int main(int argc, char** argv) {
   int n, per, d, steps, ring_size;
   const int bounded[NX] = {1, 0, 1, 0};
   long periods;
-  double *roads, *refs, *ring, *samples, *p, final_state[NX], m0[1];
+  double *roads, *refs, *ring, *samples, *p, final_state[NX], m0[1], failure[2];
   FILE* out;
   if (argc != 11) return 2;
   m0[0] = strtod(argv[5], 0);
@@ -607,7 +607,7 @@ int main(int argc, char** argv) {
   /* exactly the size (WB_DRIVER_SHORT: one too few, the control): overruns are caught */
   samples = malloc((ROWS * (size_t)n - WB_DRIVER_SHORT) * sizeof *samples);
   steps = wb_simulate(n, per, d, strtod(argv[4], 0), p, m0, roads, refs, ring, bounded,
-                      samples, final_state);
+                      samples, final_state, failure);
   out = fopen(argv[8], "wb");
   fwrite(&steps, sizeof steps, 1, out);
   fwrite(final_state, sizeof *final_state, NX, out);

@@ -844,9 +844,10 @@ def _lanes_source(functions) -> str:
     common to the lanes of a call."""
     from workbench.codegen.lane_code import lane_function
     shared = {"wb_parameters": (), "wb_control": (1,), "wb_step": (2,)}
-    # A lane keeps no samples: the law's logged signals (wb_control's output 2) are not
-    # computed.
-    written = {"wb_parameters": None, "wb_control": (0, 1), "wb_step": None}
+    # A lane keeps no samples, but the law's logged signals (wb_control's output 2) are
+    # computed all the same: the contract's finiteness check covers them in a lane as in a
+    # single run.
+    written = {"wb_parameters": None, "wb_control": None, "wb_step": None}
     lanes = "\n".join(lane_function(functions[name], f"{name}_lanes", common, written[name])
                       for name, common in shared.items())
     return lanes + "\n" + template("simulate_lanes.c")
@@ -872,7 +873,7 @@ def _library(key) -> ctypes.CDLL:
     library.wb_simulate.restype = ctypes.c_int
     library.wb_simulate.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
                                     double_p, double_p, double_p, double_p, double_p, int_p,
-                                    double_p, double_p]
+                                    double_p, double_p, double_p]
     library.wb_lanes_work_size.restype = ctypes.c_int
     library.wb_lanes_work_size.argtypes = [ctypes.c_int]
     library.wb_simulate_lanes.restype = ctypes.c_int

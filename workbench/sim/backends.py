@@ -39,6 +39,7 @@ from workbench.sim.casadi_loop import (
     structure,
 )
 from workbench.sim.delay_line import DelayLine
+from workbench.sim.lowering import law_failure
 
 __all__ = ["prepare_c", "prepare_casadi"]
 
@@ -117,6 +118,15 @@ def prepare_casadi(loop):
             states, full, u = simulators[count](state, reference[:, done:done + count],
                                                 block, applied[None, :], parameters)
             samples[:, first:last] = np.asarray(full)
+            failure = _law_failure_in(n, np.asarray(u).ravel(), np.asarray(states),
+                                      samples[:, first:last], per)
+            if failure is not None:
+                period, output, value = failure
+                sample = (done + period) * per
+                # The law fails at that instant unless the run diverged before it (then the
+                # other backends stop first and never evaluate it).
+                if not _bad(samples[:n["nx"], first + 1:sample + 1], bounded).any():
+                    raise law_failure(loop, output, sample, value)
             if d:
                 line.push(np.asarray(u).ravel())
             state = np.asarray(states)[:, -1]
@@ -131,6 +141,23 @@ def prepare_casadi(loop):
             final = samples[:n["nx"], settings.steps]
         return _result(loop, samples[:, :filled], final, filled)
     return run
+
+
+def _law_failure_in(n: dict, commands: np.ndarray, states: np.ndarray, block: np.ndarray,
+                    per: int) -> tuple[int, int, float] | None:
+    """``(period, output, value)`` of the first control period of a casadi chunk whose law
+    outputs (the command, the memory update in the state after the period, the signals at
+    the period's first sample) are not all finite, the output's index as in
+    :func:`workbench.sim.lowering.law_output_names`; ``None`` if all are."""
+    nx, nm, ns = n["nx"], n["nm"], n["ns"]
+    outputs = np.vstack([commands[None, :], states[nx:nx + nm, :],
+                         block[nx + 2:nx + 2 + ns, ::per]])
+    bad = ~np.isfinite(outputs)
+    if not bad.any():
+        return None
+    period = int(np.argmax(bad.any(axis=0)))
+    output = int(np.argmax(bad[:, period]))
+    return period, output, float(outputs[output, period])
 
 
 @lru_cache(maxsize=16)
@@ -162,12 +189,15 @@ def prepare_c(loop):
         samples = np.empty((n["rows"], steps))  # a row per signal: views, no copies
         ring = np.zeros(max(d, 1))
         final = np.zeros(n["nx"])
+        failure = np.zeros(2)
         done = function(steps, per, d, settings.control_period,
                         parameters.ctypes.data_as(double_p),
                         memory0.ctypes.data_as(double_p), roads.ctypes.data_as(double_p),
                         refs.ctypes.data_as(double_p), ring.ctypes.data_as(double_p),
                         bounded.ctypes.data_as(int_p), samples.ctypes.data_as(double_p),
-                        final.ctypes.data_as(double_p))
+                        final.ctypes.data_as(double_p), failure.ctypes.data_as(double_p))
+        if done < 0:  # the law's output failure[0] was failure[1] at sample -done - 1
+            raise law_failure(loop, int(failure[0]), -done - 1, float(failure[1]))
         out = {name: samples[i, :done] for i, name in enumerate(loop.rows)}
         out.update(final_state=final, steps=int(done),
                    diverged_at=None if done == steps and not _bad(final[:, None], _bounded(

@@ -16,6 +16,11 @@ Argument orders (every backend):
 * law ``(x…, x1r, ẋ1r, ẍ1r, I, u_d, m…) -> [u, m_next…, signals…]``: the memory update
   and the signals with the command substituted for the symbol ``u`` (computed once).
 
+A law's outputs must be finite real numbers at every control instant (the contract,
+:mod:`workbench.sim.simulation`); :func:`law_failure` is the one error every backend
+raises when they are not, :func:`ieee_law_values` the outputs as IEEE arithmetic gives
+them (what the compiled backends compute where Python's ``math`` raises instead).
+
 Examples
 --------
 >>> from workbench.closed_loop import ClosedLoop
@@ -29,6 +34,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import lru_cache, wraps
 
+import numpy as np
 import sympy as sp
 
 from workbench.core.expression import as_expression
@@ -36,8 +42,11 @@ from workbench.core.expression import as_expression
 __all__ = [
     "control_function",
     "exact_values",
+    "ieee_law_values",
     "law_arguments",
     "law_expressions",
+    "law_failure",
+    "law_output_names",
     "output_function",
     "plant_arguments",
     "plant_function",
@@ -155,6 +164,39 @@ def control_function(loop) -> Callable[..., list[float]]:
     return _lambdify(law_arguments(loop), law_expressions(loop), loop.values)
 
 
+def law_output_names(loop) -> list[str]:
+    """How each of ``[u, m_next…, signals…]`` is named in messages: ``its command``,
+    ``its update of theta_hat``, ``its signal e1``."""
+    law = loop.law
+    return ["its command", *(f"its update of {m}" for m in law.memory),
+            *(f"its signal {name}" for name in law.signals)]
+
+
+def law_failure(loop, output: int, sample: int, value) -> ValueError:
+    """The error of a law whose output number ``output`` (of ``[u, m_next…, signals…]``)
+    is ``value``, not a finite real number, at the control instant of sample ``sample``:
+    ``controller NAME: its command is not a finite real number at t = 0.5 s (got inf)``."""
+    t = sample * loop.settings.dt
+    got = (f"the complex number {complex(value)!r}" if isinstance(value, complex)
+           else repr(float(value)))
+    return ValueError(f"controller {loop.controller.name}: {law_output_names(loop)[output]} "
+                      f"is not a finite real number at t = {t:.12g} s (got {got})")
+
+
+def ieee_law_values(loop, arguments) -> list:
+    """``[u, m_next…, signals…]`` at ``arguments`` (:func:`law_arguments`' order) in IEEE
+    double arithmetic (numpy): ``inf`` or ``nan`` where the reference backend's ``math``
+    raises (a division by zero, a logarithm of 0, a square root of a negative number, an
+    overflow), as the compiled backends compute them; a complex number stays complex.
+    For the error message of a failing law only (slow: lambdified per call)."""
+    exact = exact_values(loop.values)
+    numeric = [as_expression(e, "expression").xreplace(exact) for e in law_expressions(loop)]
+    function = sp.lambdify(law_arguments(loop), numeric, modules="numpy")
+    with np.errstate(all="ignore"):
+        values = function(*(np.float64(a) for a in arguments))
+    return [complex(v) if np.iscomplexobj(v) else float(v) for v in values]
+
+
 # --- sympy → casadi SX ------------------------------------------------------------------
 
 def to_casadi(expr: sp.Expr, inputs: dict):
@@ -184,7 +226,10 @@ def to_casadi(expr: sp.Expr, inputs: dict):
         if e in inputs:
             out = inputs[e]
         elif e.is_number and not isinstance(e, sp.logic.boolalg.BooleanAtom):
-            out = ca.SX(float(e))  # numbers and constants such as pi
+            try:
+                out = ca.SX(float(e))  # numbers and constants such as pi
+            except TypeError:  # I, 2 + 3*I: C has no such number
+                raise ValueError(f"cannot lower the non-real number {e} to casadi") from None
         elif e is sp.true:
             out = ca.SX(1.0)
         elif e is sp.false:

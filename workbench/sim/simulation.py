@@ -18,6 +18,22 @@ outputs (sprung acceleration ``z̈_s``, travel, tyre load, …) are evaluated th
 that leaves the sane region (a non-finite state, or a bounded state — the positions —
 beyond 1 m) stops: ``diverged = True`` with the time.
 
+**A law's outputs are finite real numbers.** At every control instant the command
+``u_k``, every memory update ``m_{k+1}`` and every logged signal must be a finite real
+number. One that is not — ``inf`` or ``nan`` in IEEE arithmetic: a division by zero, a
+logarithm or square root outside its domain, an overflow (``exp(1000)``), a complex number
+— is an error of the controller, not a divergence of the loop: the run ends with
+``ValueError: controller NAME: its command is not a finite real number at t = T s (got
+inf)`` (``its update of M``, ``its signal S``), ``T = k·T_c`` the instant, before the
+command is used. Every backend keeps this rule at the same instant: ``python`` (where
+``math`` raises instead of giving ``inf``/``nan``, the message gives the IEEE value),
+``casadi`` (its chunks' commands, updates and signals are checked) and ``c`` and the
+batched lanes (checked in C before the command enters the delay line; a lane stops there
+and ``wb_simulate_lanes`` returns ``-(1 + lane)``). A divergence detected earlier (the
+state after an earlier step) ends the run first, as always. A law whose expressions hold
+a non-real constant (``sympy.I``) is refused before any run. Finite outputs are left as
+they are: the rule changes no run that has them.
+
 Backends share this contract; ``"python"`` (reference) loops over lambdified functions
 of the loop (:mod:`workbench.sim.lowering`), with the delay line of
 :mod:`workbench.sim.delay_line`. Other backends plug into :data:`BACKENDS`.
@@ -383,8 +399,20 @@ def _run_python(loop, step, control, road: RoadSamples, reference: np.ndarray) -
         for k in range(n):
             if k % per_control == 0:
                 j = k // per_control
-                out = control(*x, r0[j], r1[j], r2[j], period * line.in_flight,
-                              line.oldest(), *memory)
+                arguments = (*x, r0[j], r1[j], r2[j], period * line.in_flight,
+                             line.oldest(), *memory)
+                try:
+                    out = control(*arguments)
+                    # A finite sum: every output is a finite real (inf and nan propagate,
+                    # a complex one makes isfinite raise); else the precise test.
+                    finite = isfinite(sum(out)) or all(
+                        type(v) is not complex and isfinite(v) for v in out)
+                except (ArithmeticError, ValueError, TypeError) as exc:
+                    # math raises where IEEE gives inf or nan: the same rule as the other
+                    # backends (the module docstring), not a traceback.
+                    raise _law_failure(loop, k, arguments, exc) from None
+                if not finite:
+                    raise _law_failure(loop, k, arguments)
                 u_cmd = out[0]
                 m_next = out[1:1 + nm]
                 u_app = line.exchange(u_cmd)
@@ -415,6 +443,38 @@ def _run_python(loop, step, control, road: RoadSamples, reference: np.ndarray) -
     arrays["steps"] = steps_done
     arrays["diverged_at"] = diverged_at
     return arrays
+
+
+def _law_failure(loop: ClosedLoop, sample: int, arguments: tuple,
+                 exc: Exception | None = None) -> ValueError:
+    """The error of a law whose outputs at ``arguments`` (the control instant of sample
+    ``sample``) are not all finite reals, or whose evaluation raised ``exc``: the first
+    such output with its IEEE value (:func:`workbench.sim.lowering.law_failure`)."""
+    values = lowering.ieee_law_values(loop, arguments)
+    for output, value in enumerate(values):
+        if isinstance(value, complex) or not math.isfinite(value):
+            return lowering.law_failure(loop, output, sample, value)
+    reason = "" if exc is None else f" ({type(exc).__name__}: {exc})"
+    return ValueError(f"controller {loop.controller.name}: its law cannot be evaluated at "
+                      f"t = {sample * loop.settings.dt:.12g} s{reason}")
+
+
+@functools.lru_cache(maxsize=4096)
+def _has_imaginary(expr: sp.Expr) -> bool:
+    """Whether ``expr`` holds the imaginary unit (once per expression: sweeps run one
+    structure's laws many times)."""
+    return bool(expr.has(sp.I))
+
+
+def _check_real_law(loop: ClosedLoop) -> None:
+    """``ValueError`` if the law's expressions hold a non-real constant (``sympy.I``): no
+    backend can compute it (C has no such number), so it is refused before any run."""
+    law = loop.law
+    exprs = [law.command, *law.update, *law.signals.values()]
+    for what, expr in zip(lowering.law_output_names(loop), exprs, strict=True):
+        if _has_imaginary(expr):
+            raise ValueError(f"controller {loop.controller.name}: {what} has a non-real "
+                             "constant (I): a law's outputs are real numbers")
 
 
 def _road_samples(road: Road, settings: SimulationSettings) -> RoadSamples:
@@ -497,6 +557,7 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
     else:
         loop = ClosedLoop.build(controller, plant, vehicle, gains, settings)
     settings = loop.settings
+    _check_real_law(loop)
     road = make_road(road, duration=settings.duration) if isinstance(road, str) else road
     require_fits(bytes_per_step(loop) * settings.steps, "duration/dt",
                  f"a run of {settings.steps} RK4 steps")

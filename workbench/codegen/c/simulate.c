@@ -17,6 +17,9 @@
  *   receives u_{k-d} (the delay line, wb_delay_line.h) during the period;
  *   record the sample; one RK4 step; at the end of a period: the memory update;
  *   stop when a bounded state (flag in `bounded`) leaves [-1, 1] m or a state is not finite.
+ * The law's outputs (command, memory update, signals) must be finite (the contract of
+ * workbench.sim.simulation): the first that is not ends the run at its control instant,
+ * before the command is used.
  */
 #include <math.h>
 
@@ -60,17 +63,45 @@ static void wb_call_step(const casadi_real* x, casadi_real u_applied, const casa
   wb_step(arg, res, iw, w, 0);
 }
 
+/* The index of the first of the law's outputs (0: the command u, 1 ..: the memory
+ * updates, then the signals) that is not a finite number, with its value; -1 if all are. */
+static int wb_first_non_finite(casadi_real u, const casadi_real* m_next,
+                               const casadi_real* signals, casadi_real* value) {
+  int i;
+  if (!isfinite(u)) {
+    *value = u;
+    return 0;
+  }
+  for (i = 0; i < WB_NM; ++i) {
+    if (!isfinite(m_next[i])) {
+      *value = m_next[i];
+      return 1 + i;
+    }
+  }
+  for (i = 0; i < WB_NS; ++i) {
+    if (!isfinite(signals[i])) {
+      *value = signals[i];
+      return 1 + WB_NM + i;
+    }
+  }
+  return -1;
+}
+
 /* Runs n RK4 steps from x = 0 and the memory m0 with the parameters p (every parameter
  * symbol's number, in the order the library was generated for). roads: 6 rows of n (q,
  * qdot at the start, midpoint and end of each step); refs: 3 rows (x1r, x1r_dot, x1r_ddot) of one
  * value per control period, as many as ceil(n / per); ring: d doubles (storage of the
  * delay line); bounded: WB_NX flags (1: |x_i| <= 1 m, else only finite); samples:
- * WB_ROWS rows of n (states, u, u_applied, signals, outputs); final_state: WB_NX.
- * Returns the number of samples written (< n if the run diverged). Rows, not
- * interleaved records: each signal is one contiguous array. */
+ * WB_ROWS rows of n (states, u, u_applied, signals, outputs); final_state: WB_NX;
+ * failure: 2 doubles, written when the law fails (below).
+ * Returns the number of samples written (< n if the run diverged), or -(k + 1) if an
+ * output of the law at the control instant of sample k is not finite: then failure[0]
+ * is that output's index (0: u, 1 ..: the memory updates, then the signals), failure[1]
+ * its value, and final_state the state at that instant. Rows, not interleaved records:
+ * each signal is one contiguous array. */
 int wb_simulate(int n, int per, int d, double control_period, const double* p,
                 const double* m0, const double* roads, const double* refs, double* ring,
-                const int* bounded, double* samples, double* final_state) {
+                const int* bounded, double* samples, double* final_state, double* failure) {
   casadi_real x[WB_NX], x_next[WB_NX], y[WB_NY + 1];
   casadi_real m[WB_NM + 1], m_next[WB_NM + 1], signals[WB_NS + 1];
   casadi_real u = 0.0, u_applied = 0.0, all[WB_NP_ALL];
@@ -91,6 +122,16 @@ int wb_simulate(int n, int per, int d, double control_period, const double* p,
       ref[0] = refs[period]; ref[1] = refs[periods + period]; ref[2] = refs[2 * periods + period];
       wb_call_control(x, ref, control_period * line.in_flight, wb_delay_line_oldest(&line), m,
                       all, &u, m_next, signals);
+      {
+        casadi_real value = 0.0;
+        const int output = wb_first_non_finite(u, m_next, signals, &value);
+        if (output >= 0) {
+          failure[0] = output;
+          failure[1] = value;
+          for (i = 0; i < WB_NX; ++i) final_state[i] = x[i];
+          return -(k + 1);
+        }
+      }
       u_applied = wb_delay_line_exchange(&line, u);
     }
     wb_call_step(x, u_applied, road, all, x_next, y);

@@ -16,8 +16,12 @@
  * lane that leaves the sane region stops there: its step count and final state are
  * recorded, and it is parked at rest (still computed, as SIMD lanes are, but its
  * reductions past that step mean nothing: the caller reports no metrics for it); the
- * call ends when every lane has stopped or after n steps. No allocation besides a variable-length array of the
- * lanes' delay lines on the stack; no static state; the caller owns every array.
+ * call ends when every lane has stopped or after n steps. A lane whose law gives an output
+ * (command, memory update, signal) that is not finite stops at that control instant, as
+ * wb_simulate does (the contract of workbench.sim.simulation), before its command enters
+ * its delay line: it is parked the same way, and the call returns -(1 + the first such
+ * lane). No allocation besides a variable-length array of the lanes' delay lines on the
+ * stack; no static state; the caller owns every array.
  */
 #include <float.h>
 
@@ -46,7 +50,11 @@ int wb_lanes_work_size(int lanes) {
  * the tracking error's sum of squares, then the comfort reductions of
  * workbench.sim.metrics.Reductions (sum of squares, of fourth powers and max |a| of the
  * weighted settle row a, max over k of the sum of the last `window` squares); steps: the samples each lane took (< n: diverged);
- * final_state: WB_NX rows of lanes. Returns the number of lanes that diverged. */
+ * final_state: WB_NX rows of lanes. Returns the number of lanes that diverged, or, if a
+ * lane's law gave an output that is not finite, -(1 + j) for the first such lane j (the
+ * earliest control instant, then the lowest j): its steps[j] is the sample of that instant
+ * and its final_state the state there; the single run wb_simulate of that lane fails at
+ * the same instant and says which output. */
 int wb_simulate_lanes(int lanes, int n, int per, double control_period, const int* d,
                       const double* p, const double* m0, const double* roads,
                       const double* refs, double* ring, int ring_rows, const int* bounded,
@@ -84,7 +92,7 @@ int wb_simulate_lanes(int lanes, int n, int per, double control_period, const in
   double* in_flight = filter + 2 * WB_SECTIONS * L; /* each lane's delay line: its sum, */
   const long size = ring_rows;      /* its ring: ring[slot * lanes + j], one head for all */
   long head = 0;
-  int phase = 0, period = 0, running = lanes, diverged = 0, k, i;
+  int phase = 0, period = 0, running = lanes, diverged = 0, law_failure = -1, k, i;
   long j;
   {
     const double* in[1];
@@ -120,6 +128,36 @@ int wb_simulate_lanes(int lanes, int n, int per, double control_period, const in
       in[0] = x; in[1] = ref; in[2] = integral; in[3] = arriving; in[4] = m; in[5] = all;
       out[0] = u; out[1] = m_next; out[2] = signals;
       wb_control_lanes(lanes, in, out);
+      /* The law's outputs must be finite: a lane whose are not stops at this control
+       * instant (before its command enters the delay line) with the samples it took.
+       * Flags as selects (vectorised; |nan| <= DBL_MAX is false), the lanes visited only
+       * if one is set. */
+      {
+        int any_failed = 0;
+#pragma GCC ivdep
+        for (j = 0; j < L; ++j) {
+          double flag = fabs(u[j]) <= DBL_MAX ? 0.0 : 1.0;
+          for (i = 0; i < WB_NM; ++i) flag += fabs(m_next[i * L + j]) <= DBL_MAX ? 0.0 : 1.0;
+          for (i = 0; i < WB_NS; ++i) flag += fabs(signals[i * L + j]) <= DBL_MAX ? 0.0 : 1.0;
+          bad[j] = flag * alive[j];
+        }
+        for (j = 0; j < L; ++j) any_failed |= bad[j] != 0.0;
+        for (j = 0; any_failed && j < L; ++j) {
+          if (bad[j] == 0.0) continue;
+          steps[j] = k;
+          for (i = 0; i < WB_NX; ++i) {
+            final_state[i * L + j] = x[i * L + j];
+            x[i * L + j] = 0.0;
+          }
+          for (i = 0; i < WB_NM; ++i) m[i * L + j] = m_next[i * L + j] = m0[i * L + j];
+          for (i = 0; i < WB_NS; ++i) signals[i * L + j] = 0.0;
+          for (i = 0; i < size; ++i) ring[i * L + j] = 0.0;
+          u[j] = arriving[j] = in_flight[j] = 0.0;
+          alive[j] = 0.0;
+          --running;
+          if (law_failure < 0) law_failure = (int)j;
+        }
+      }
       head = wb_delay_lines_exchange(L, size, head, d, ring, u, arriving, u_applied, in_flight);
       if (tracked >= 0)
         for (j = 0; j < L; ++j) sampled[j] = x[tracked * L + j];
@@ -209,5 +247,5 @@ int wb_simulate_lanes(int lanes, int n, int per, double control_period, const in
   for (j = 0; j < L; ++j)
     if (alive[j] != 0.0)
       for (i = 0; i < WB_NX; ++i) final_state[i * L + j] = x[i * L + j];
-  return diverged;
+  return law_failure >= 0 ? -(1 + law_failure) : diverged;
 }
