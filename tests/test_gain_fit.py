@@ -503,3 +503,66 @@ def test_readme_numbers_are_the_shipped_results():
     flat = " ".join(section.split())  # line breaks and indents do not matter
     missing = [e for e in expected if " ".join(e.split()) not in flat]
     assert not missing, missing
+
+
+# --- a margin that cannot be computed, and the workers' bound -------------------------------
+
+def test_a_margin_that_cannot_be_computed_is_null_with_its_reason():
+    # θ̂(0) on a bound of Eq. 3: the projection moves θ̂ to first order at rest, so the
+    # linearisation refuses the law; the margin is None with the reason, not an error.
+    g = ControllerGains()
+    margins = gain_fit.delay_margins(ControllerGains(theta_hat0=g.theta_min))
+    for c in ("adaptive", "adaptive-nocomp"):
+        assert margins[c]["delay_margin"] is None and margins[c]["exceeds_tau"] is None
+        assert margins[c]["computed"] is False
+        assert margins[c]["reason"].startswith(f"not computed: controller {c}: its memory")
+    inside = gain_fit.delay_margins(g)  # the stand-ins: computed, as before
+    assert inside["adaptive"]["delay_margin"] > 0.01 and "computed" not in inside["adaptive"]
+    json.dumps(margins, allow_nan=False)
+
+
+@pytest.mark.slow
+def test_a_fit_whose_best_point_has_no_margin_keeps_its_result(monkeypatch):
+    # The review's `calibrate --budget 4`: minutes of search, then the margin of the best
+    # point threw everything away. Here every margin fails: the result stands.
+    import workbench.lti.margins as margins_module
+
+    def refuse(loop, *args, **kwargs):
+        raise ValueError(f"controller {loop.controller.name}: its memory (theta_hat) is a "
+                         "dynamic state of the loop")
+    monkeypatch.setattr(margins_module, "margin_summary", refuse)
+    fit = fit_gains(4, 0, **TINY)
+    doc = fit.as_dict()
+    for block in (doc["best"]["delay_margin"], doc["floor_point"]["delay_margin"]):
+        assert all(m["delay_margin"] is None and m["computed"] is False
+                   and "dynamic state" in m["reason"] for m in block.values())
+    assert any("could not be computed" in f for f in doc["findings"])
+    json.dumps(doc, allow_nan=False)
+    assert "Best point" in fit.to_markdown()
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1025, 10**6, 1.5, True])
+def test_workers_are_bounded_before_any_run(workers, monkeypatch):
+    monkeypatch.setattr(gain_fit, "run_sweep", lambda *a, **k: pytest.fail("a run started"))
+    with pytest.raises(ValueError, match=r"^workers must be an integer in \[1, 1024\]"):
+        fit_gains(4, workers=workers, **TINY)
+
+
+def test_command_line_refuses_too_many_workers(capsys):
+    assert main(["calibrate", "--budget", "4", "--workers", "100000"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: workers must be an integer in [1, 1024] (got 100000)")
+    assert len(err.splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_calibrate_budget_4_writes_its_result(tmp_path, capsys):
+    # The review's payload as given: 4 is inside 4-131072, so a result is written (both
+    # files) even though the best point cannot be linearised (its θ̂(0) is on a bound).
+    out, samples = tmp_path / "fit.json", tmp_path / "fit.npz"
+    assert main(["calibrate", "--budget", "4", "--out", str(out), "--samples",
+                 str(samples), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert json.loads(out.read_text())["best"] == doc["best"] and samples.stat().st_size
+    for m in doc["best"]["delay_margin"].values():
+        assert (m["delay_margin"] is None) == (m.get("computed") is False)

@@ -62,13 +62,15 @@ import numpy as np
 
 from workbench.core.params import GAIN_RANGES, ControllerGains
 from workbench.study.paper import TABLE3
+from workbench.study.sweep import MAX_WORKERS as SWEEP_MAX_WORKERS
 from workbench.study.sweep import RandomAxis, SweepSpec, run_sweep
 from workbench.study.table3 import table3_scenarios
 
 __all__ = ["CACHED_RESULT", "CACHED_SAMPLES", "CALIBRATE_SOURCES", "CELLS", "DEFAULT_BUDGET",
-           "REACH_TOLERANCE", "FitBox", "GainFit", "cached_fit", "check_targets", "fit_gains",
-           "objective", "previous_output", "relative_gaps", "source_hash",
-           "source_provenance", "table3_cells", "table3_runs", "write_fit"]
+           "MAX_WORKERS", "REACH_TOLERANCE", "FitBox", "GainFit", "cached_fit",
+           "check_targets", "delay_margins", "fit_gains", "objective", "previous_output",
+           "relative_gaps", "source_hash", "source_provenance", "table3_cells",
+           "table3_runs", "write_fit"]
 
 #: The four controlled cells of Table 3, ``"controller/road"``.
 CELLS = ("adaptive/bump", "adaptive-nocomp/bump", "adaptive/iso-c", "adaptive-nocomp/iso-c")
@@ -78,6 +80,12 @@ CELLS = ("adaptive/bump", "adaptive-nocomp/bump", "adaptive/iso-c", "adaptive-no
 DEFAULT_BUDGET = 8192
 #: Largest budget (2^17 points, 786 432 runs: hours).
 MAX_BUDGET = 131072
+#: Most worker threads of a fit: the sweep engine's bound (its global stage is a sweep),
+#: which the local stage keeps too. The runs release the GIL, so threads beyond the
+#: machine's cores gain nothing, and each one holds its own run's arrays (a C-road run of
+#: the local stage: ~64 MB) and its own batch of lanes: a mistyped count must not start a
+#: thread pool that exhausts the memory.
+MAX_WORKERS = SWEEP_MAX_WORKERS
 #: "Reachable" means every controlled cell within this relative gap of the paper's value:
 #: 5 %, about the passive C road's own gap (−4.4 %) and its seed-to-seed spread (4.1 %).
 REACH_TOLERANCE = 0.05
@@ -336,8 +344,8 @@ class GainFit:
             lines.append(f"| {c} | {_paper(c):.4f} | {_num(std)} | {_num(ours)} | "
                          f"{_num(best['gaps'][c], '+.1f')} % |")
         p = best["parameters"]
-        lines += ["", f"Best point ({best['source']}, objective {best['objective']:.4g}; "
-                  f"stand-ins {d['defaults']['objective']:.4g}): k1 = {p['k1']:.5g}, "
+        lines += ["", f"Best point ({best['source']}, objective {_num(best['objective'], '.4g')}; "
+                  f"stand-ins {_num(d['defaults']['objective'], '.4g')}): k1 = {p['k1']:.5g}, "
                   f"k2 = {p['k2']:.5g}, r = {p['r']:.3g}, θ_min = 1/{1 / p['theta_min']:.1f}, "
                   f"θ_max = 1/{1 / p['theta_max']:.1f}, θ̂(0) = 1/{1 / p['theta_hat0']:.1f}, "
                   f"e2_theta = {p['e2_theta']}."]
@@ -387,7 +395,9 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
     bump_duration, iso_duration : float
         Durations [s] (Table 3's unless given: for tests).
     workers : int, optional
-        Threads (default: the number of cores).
+        Threads (default: the number of cores), 1 to :data:`MAX_WORKERS`: the runs
+        release the GIL, so more threads than cores gain nothing, and each holds its own
+        run's arrays.
     progress : bool
         Progress bars on stderr.
 
@@ -419,7 +429,12 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
                          f"(got {local_evaluations!r})")
     if not isinstance(oat_points, int) or not 0 <= oat_points <= 101:
         raise ValueError(f"oat_points must be an integer in [0, 101] (got {oat_points!r})")
-    workers = workers or os.cpu_count() or 1
+    if workers is not None and (isinstance(workers, bool) or not isinstance(
+            workers, (int, np.integer)) or not 1 <= workers <= MAX_WORKERS):
+        raise ValueError(f"workers must be an integer in [1, {MAX_WORKERS}] (got "
+                         f"{workers!r}): threads beyond the cores gain nothing, and each "
+                         "holds its own run's arrays")
+    workers = int(workers or min(os.cpu_count() or 1, MAX_WORKERS))
     budget, seed = int(budget), int(seed)
     sources = source_provenance()  # of the code that runs now, not at the end
 
@@ -575,18 +590,7 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
         (c for c in floor_candidates if c[0] is not None), key=lambda c: c[0])
     floor_gains = best_gains if floor_x is best_x else box.parameters(floor_x, floor_reading)
 
-    from workbench.closed_loop import ClosedLoop
-    from workbench.lti.margins import margin_summary
     from workbench.sim.metrics import delay_mismatch_acceleration, rms
-
-    def margins(gains):
-        out = {}
-        for c in ("adaptive", "adaptive-nocomp"):
-            m = margin_summary(ClosedLoop.build(c, params=gains))
-            out[c] = {"delay_margin": m["delay_margin"], "reason": m["reason"],
-                      "exceeds_tau": None if m["delay_margin"] is None
-                      else m["delay_margin"] > 0.01}
-        return out
 
     say("the best point: delay-mismatch decomposition, Eq. 4, delay margins")
     mismatch = {}
@@ -848,12 +852,16 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
             "θ[f(t) − f(t − τ)] in z̈_s (RMS in m/s²) — " + "; ".join(pieces)
             + ". total² = residual² + rest² + 2ρ·residual·rest: a residual above the paper's "
             "value does not by itself put that value out of reach.")
-    bm = margins(best_gains)
+    bm = delay_margins(best_gains)
     bad = [c for c, m in bm.items() if m["exceeds_tau"] is False]
     if bad:
         findings.append("At the best point the loop linearised at rest has a delay margin "
                         "below τ = 10 ms for " + ", ".join(
                             f"{c} ({bm[c]['delay_margin']:.3g} s)" for c in bad) + ".")
+    unknown = [c for c, m in bm.items() if m.get("computed") is False]
+    if unknown:
+        findings.append("At the best point the delay margin could not be computed for "
+                        + "; ".join(f"{c} ({bm[c]['reason']})" for c in unknown) + ".")
     violated = [f"{c}: {k}" for c, r in runs.items() for k, v in r.constraints().items()
                 if not v]
     if violated:
@@ -938,7 +946,7 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
         "floor_point": {"parameters": asdict(floor_gains), "table3": floor_cells,
                         "gaps_percent": percent(floor_gaps),
                         "constraints": floor_constraints,
-                        "delay_margin": margins(floor_gains),
+                        "delay_margin": delay_margins(floor_gains),
                         "delay_mismatch": {"adaptive/bump": floor_mismatch}},
         "floor_is": "the lowest value found in the search: an upper bound of the box's "
                     "true floor",
@@ -964,6 +972,33 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
                "objective": {e: [None if not math.isfinite(v) else float(v)
                                  for v in global_j[e]] for e in box.e2_theta}}
     return GainFit(document, samples, sources)
+
+
+def delay_margins(gains: ControllerGains) -> dict:
+    """The delay margins of both adaptive laws with ``gains``, linearised at rest
+    (:func:`workbench.lti.margins.margin_summary`): per controller ``delay_margin`` [s],
+    ``reason`` and ``exceeds_tau`` (the margin above τ = 10 ms).
+
+    A margin that cannot be computed — a law the linearisation refuses there (e.g. θ̂(0)
+    on a bound of Eq. 3: its projection moves the memory to first order at rest) or a
+    numerical failure — is ``None`` with ``computed: false`` and the reason, never an
+    error: the fit's result does not depend on it and is kept.
+    """
+    from workbench.closed_loop import ClosedLoop
+    from workbench.lti.margins import margin_summary
+    out = {}
+    for c in ("adaptive", "adaptive-nocomp"):
+        try:
+            m = margin_summary(ClosedLoop.build(c, params=gains))
+        except (ValueError, ArithmeticError) as exc:
+            reason = (str(exc).splitlines() or [type(exc).__name__])[0]
+            out[c] = {"delay_margin": None, "reason": f"not computed: {reason}",
+                      "exceeds_tau": None, "computed": False}
+            continue
+        out[c] = {"delay_margin": m["delay_margin"], "reason": m["reason"],
+                  "exceeds_tau": None if m["delay_margin"] is None
+                  else m["delay_margin"] > 0.01}
+    return out
 
 
 #: The sources whose code decides the fit's numbers (relative to the package ``workbench/``):
