@@ -211,3 +211,21 @@ def test_the_reviews_payloads_are_one_error_line(payload, words, backend, tmp_pa
     err = capsys.readouterr().err.strip()
     assert status == 2 and err.startswith(f"error: controller bad: {words}"), err
     assert "\n" not in err
+
+
+def test_the_python_message_stays_one_line_if_numpy_cannot_evaluate_the_law(plugin,
+                                                                             monkeypatch):
+    # The IEEE values are for the message only: if numpy cannot give them, the message
+    # names the exception Python raised (still a ValueError naming the controller).
+    from workbench.sim import lowering
+
+    def broken(*args):
+        raise NameError("no numpy form")
+    monkeypatch.setattr(lowering, "ieee_law_values", broken)
+    loop = ClosedLoop.build(f"{plugin}:division_at_rest", settings=SimulationSettings(
+        duration=0.01))
+    with pytest.raises(ValueError) as info:
+        simulate(loop, "bump")
+    assert str(info.value) == (f"controller {loop.controller.name}: its law cannot be "
+                               "evaluated at t = 0 s (ZeroDivisionError: float division by "
+                               "zero)")

@@ -231,3 +231,33 @@ def test_non_finite_references_are_refused():
         Reference("log(t)").evaluate(np.linspace(0, 1, 3))
     with pytest.raises(ValueError, match="its first derivative"):
         Reference("sqrt(t)").evaluate(np.linspace(0, 1, 3))
+
+
+@pytest.mark.parametrize("signum, status", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_an_interrupt_during_a_long_python_run_is_one_line(signum, status, monkeypatch,
+                                                           capsys):
+    # Ctrl-C (or SIGTERM) in the middle of a 100 s run on the reference backend: the
+    # step sends it to the process itself at its 1000th call, so nothing here depends on
+    # the machine's speed.
+    import signal
+
+    from workbench.cli import main
+    from workbench.sim import lowering
+    real = lowering.step_function
+    calls = []
+
+    def stepping(loop):
+        step = real(loop)
+
+        def counted(*args):
+            calls.append(None)
+            if len(calls) == 1000:
+                signal.raise_signal(getattr(signal, signum))
+            return step(*args)
+        return counted
+
+    monkeypatch.setattr(lowering, "step_function", stepping)
+    assert main(["simulate", "--duration", "100", "--json"]) == status
+    out, err = capsys.readouterr()
+    assert out == "" and err == f"error: interrupted ({signum})\n"
+    assert 1000 <= len(calls) < 1_000_000  # stopped at once, not at the end of the run

@@ -450,7 +450,10 @@ def _law_failure(loop: ClosedLoop, sample: int, arguments: tuple,
     """The error of a law whose outputs at ``arguments`` (the control instant of sample
     ``sample``) are not all finite reals, or whose evaluation raised ``exc``: the first
     such output with its IEEE value (:func:`workbench.sim.lowering.law_failure`)."""
-    values = lowering.ieee_law_values(loop, arguments)
+    try:
+        values = lowering.ieee_law_values(loop, arguments)
+    except Exception:  # the law's error stays one line, whatever numpy does with it
+        values = []
     for output, value in enumerate(values):
         if isinstance(value, complex) or not math.isfinite(value):
             return lowering.law_failure(loop, output, sample, value)
