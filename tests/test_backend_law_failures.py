@@ -159,9 +159,11 @@ def test_a_non_real_constant_is_refused_by_every_backend(attribute, what, plugin
             simulate(loop, "bump", backend=backend)
 
 
-def test_the_failing_lane_stops_and_the_others_are_single_runs(plugin, monkeypatch):
+def test_the_failing_lane_stops_and_the_batch_says_which(plugin, monkeypatch):
     # A batch of three lanes of one structure; the middle one fails at period 7: the C
-    # loop stops it there and says so (-(1 + lane)); the others run on unchanged.
+    # loop stops it there and says so (-(1 + lane)), and the batch raises the error the
+    # single run of that lane raises (the backends agree on a failing law); the other
+    # lanes, batched without it, are their single runs.
     settings = SimulationSettings(duration=0.05)
     spec = f"{plugin}:command_later"
     loops = [ClosedLoop.build(spec, params=get_controller(spec).parameters(when=w),
@@ -175,17 +177,16 @@ def test_the_failing_lane_stops_and_the_others_are_single_runs(plugin, monkeypat
         return returned[-1]
 
     monkeypatch.setattr(library, "wb_simulate_lanes", spy)
-    runs = simulate_batch(loops, "bump")
-    assert returned == [-2]
-    assert runs[1].steps == 7 and runs[1].diverged
-    for j in (0, 2):
-        single = simulate(loops[j], "bump", backend="c")
-        np.testing.assert_array_equal(runs[j].final_state, single.final_state)
-        assert runs[j].metrics()["rms_sprung_acc"] == pytest.approx(
-            single.metrics()["rms_sprung_acc"], rel=1e-13)
     with pytest.raises(ValueError, match="its command is not a finite real number at "
                        r"t = 0.0007 s \(got inf\)"):
-        simulate(loops[1], "bump", backend="c")  # the single run says which output
+        simulate_batch(loops, "bump")
+    assert returned == [-2]
+    runs = simulate_batch([loops[0], loops[2]], "bump")
+    for run, loop in zip(runs, (loops[0], loops[2]), strict=True):
+        single = simulate(loop, "bump", backend="c")
+        np.testing.assert_array_equal(run.final_state, single.final_state)
+        assert run.metrics()["rms_sprung_acc"] == pytest.approx(
+            single.metrics()["rms_sprung_acc"], rel=1e-13)
 
 
 @pytest.mark.parametrize("payload, words", [

@@ -16,6 +16,7 @@ from workbench.codegen.compiler import (
     STRICT_FLAGS,
     CompilerNotFoundError,
     build_library,
+    compiler_command,
     find_compiler,
 )
 from workbench.codegen.package import (
@@ -74,18 +75,26 @@ def test_verify_generated_c_can_fail(monkeypatch):
     assert verify_generated_c(loop, points=20)["wb_control"] > 1e-7
 
 
-def test_compiled_library_is_cached(monkeypatch):
+def test_compiled_library_is_cached(monkeypatch, tmp_path):
     loop = ClosedLoop.build("adaptive", settings=SimulationSettings(duration=0.1))
+    from workbench.codegen import compiler
     build_library(loop)
     build_library.cache_clear()
     calls = []
-    real_run = subprocess.run
+    real_run = compiler._run
 
     def spy(cmd, *a, **k):
         calls.append(cmd)
         return real_run(cmd, *a, **k)
 
-    monkeypatch.setattr(subprocess, "run", spy)
+    monkeypatch.setattr(compiler, "_run", spy)
+    # The spy sees a compilation: it would catch one (a control of the spy itself, in an
+    # empty cache of its own, so that the probe is compiled).
+    with monkeypatch.context() as scoped:
+        scoped.setenv("WORKBENCH_CACHE", str(tmp_path / "probe-cache"))
+        compiler.load_shared("int wb_spy_probe(void) { return 1; }\n", "wb_spy_probe")
+    assert [c for c in calls if "-shared" in c], "the spy sees no compilation"
+    calls.clear()
     build_library(loop)
     assert not [c for c in calls if "-shared" in c], "recompiled an unchanged source"
 
@@ -180,11 +189,11 @@ def test_package_sources_are_clean(packages, controller, plant, precision, tmp_p
                                                        if n.endswith(".h")])
     for word in ("malloc", "calloc", "realloc", "free("):
         assert word not in text
-    cc = find_compiler()
+    cc = compiler_command()
     for real in (precision,):
         for source in sources:
             obj = tmp_path / f"{source.stem}-{real}.o"
-            done = subprocess.run([cc, *STRICT, "-c", str(source),
+            done = subprocess.run([*cc, *STRICT, "-c", str(source),
                                    "-o", str(obj)], capture_output=True, text=True)
             assert done.returncode == 0, done.stderr
             if shutil.which("nm"):
@@ -208,7 +217,7 @@ def test_the_precision_cannot_be_redefined(packages, controller, plant, tmp_path
     # remedy, not a package computing in a type its generated law was not written for.
     package = packages(controller, plant)
     for name in ("wb_control_gen.c", "wb_controller.c"):
-        done = subprocess.run([find_compiler(), *STRICT, "-Dwb_ctrl_real=float", "-c",
+        done = subprocess.run([*compiler_command(), *STRICT, "-Dwb_ctrl_real=float", "-c",
                                str(package / name), "-o", str(tmp_path / "c.o")],
                               capture_output=True, text=True)
         assert done.returncode != 0
@@ -419,7 +428,7 @@ def _python_steps(loop, steps: int) -> dict[str, list[float]]:
 
 def _compile(sources, include, executable) -> None:
     """Strict C99 build, under ASan and UBSan if the toolchain has their runtimes."""
-    strict = [find_compiler(), *STRICT, "-I", str(include)]
+    strict = [*compiler_command(), *STRICT, "-I", str(include)]
     sanitizers = ["-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
                   "-fno-sanitize-recover=all"]
     for flags in (sanitizers, ["-O2"]):  # a real error fails both; then the second is shown

@@ -398,7 +398,7 @@ def test_record_sits_next_to_the_library_and_a_cached_build_is_reused(cache, mon
 def test_damaged_library_is_rebuilt_once(damage, cache, monkeypatch):
     # Built (not loaded: compile_shared) in this cache, then damaged as another process or
     # a full disk could leave it.
-    library = compile_shared(source_for(), "wb_loop")
+    library = codegen.compile_library(loop_for())
     good = library.read_bytes()
     key = library.stem.split("-", 1)[1]
     if damage == "truncated":  # dlopen of a truncated ELF may even crash (SIGBUS): the
@@ -424,8 +424,8 @@ def test_damaged_library_is_rebuilt_once(damage, cache, monkeypatch):
 @pytest.mark.parametrize("forgery", ["library only", "library and record",
                                      "library, record rewritten to match"])
 def test_library_of_another_structure_is_detected(forgery, cache, tmp_path, monkeypatch):
-    ours = compile_shared(source_for(), "wb_loop")
-    theirs = compile_shared(source_for(OTHER_STRUCTURE), "wb_loop")
+    ours = codegen.compile_library(loop_for())
+    theirs = codegen.compile_library(loop_for(gains=OTHER_STRUCTURE))
     assert ours != theirs
     key = ours.stem.split("-", 1)[1]
     replace_file(ours, theirs.read_bytes())
@@ -534,9 +534,9 @@ def test_temporary_cache_is_removed_at_exit(tmp_path):
 
 def test_library_source_is_what_build_library_compiles(cache, monkeypatch):
     sources = []
-    real = codegen.load_shared
-    monkeypatch.setattr(codegen, "load_shared",
-                        lambda source, stem, *a: sources.append(source) or real(source, stem))
+    real = codegen._build
+    monkeypatch.setattr(codegen, "_build",
+                        lambda source, *a: sources.append(source) or real(source, *a))
     build_library(loop_for())
     assert sources == [source_for()]
     assert "int wb_simulate(int n, int per, int d" in sources[0]

@@ -15,7 +15,7 @@ import pytest
 from conftest import needs_compiler
 
 from workbench.closed_loop import ClosedLoop
-from workbench.codegen.compiler import STRICT_FLAGS, find_compiler, generate_c, template
+from workbench.codegen.compiler import STRICT_FLAGS, compiler_command, generate_c, template
 from workbench.codegen.firmware_build import (
     DOUBLE_HELPER,
     DOUBLE_HELPER_ERE,
@@ -272,7 +272,7 @@ def test_links_from_cpp(packages, controller, tmp_path):
     objects = []
     for name in ("wb_controller.c", "wb_control_gen.c", "wb_model.c"):
         obj = tmp_path / f"{name}.o"
-        subprocess.run([find_compiler(), *STRICT, "-O2", "-c", str(package / name), "-o",
+        subprocess.run([*compiler_command(), *STRICT, "-O2", "-c", str(package / name), "-o",
                         str(obj)], check=True)
         objects.append(obj)
     main = tmp_path / "main.cpp"
@@ -328,9 +328,9 @@ def test_a_header_links_only_with_its_own_package(packages, tmp_path):
                               "float")
     suffixes = {_symbol_suffix(p) for p in (adaptive, lqr, other_tau)}
     assert len(suffixes) == 3 and all(re.fullmatch(r"f32_[0-9a-f]{8}", x) for x in suffixes)
-    cc = find_compiler()
+    cc = compiler_command()
     for objects, name in ((adaptive, "ok"), (lqr, "other_law"), (other_tau, "other_delay")):
-        done = subprocess.run([cc, "-std=c99", "-I", str(adaptive), "-o", str(tmp_path / name),
+        done = subprocess.run([*cc, "-std=c99", "-I", str(adaptive), "-o", str(tmp_path / name),
                                str(app), str(objects / "wb_controller.c"),
                                str(objects / "wb_control_gen.c"), "-lm"],
                               capture_output=True, text=True)
@@ -357,7 +357,7 @@ def test_delay_line_header_first_keeps_the_layout(packages, precision, tmp_path)
                           + "#include <stdio.h>\nint main(void) { printf(\"size=%u\\n\", "
                           "(unsigned)sizeof(wb_controller)); return 0; }\n")
         exe = tmp_path / "order"
-        subprocess.run([find_compiler(), *STRICT, "-I", str(package), "-o", str(exe),
+        subprocess.run([*compiler_command(), *STRICT, "-I", str(package), "-o", str(exe),
                         str(source)], check=True)
         sizes.append(run_demo(exe)["size"])
     assert sizes[0] == sizes[1]
@@ -370,7 +370,7 @@ def test_delay_line_header_first_keeps_the_layout(packages, precision, tmp_path)
         (tmp_path / "shared" / "wb_delay_line.h").write_text(template("wb_delay_line.h"))
         source.write_text(prelude + '#include "wb_controller.h"\nint f(void);\n'
                           "int f(void) { return (int)sizeof(wb_controller); }\n")
-        done = subprocess.run([find_compiler(), *STRICT, "-I", str(package), "-I",
+        done = subprocess.run([*compiler_command(), *STRICT, "-I", str(package), "-I",
                                str(tmp_path), "-c", str(source), "-o", str(tmp_path / "b.o")],
                               capture_output=True, text=True)
         assert done.returncode != 0 and "#error" in done.stderr, prelude
@@ -384,9 +384,9 @@ def test_precisions_cannot_be_mixed(packages, tmp_path):
     app.write_text('#include "wb_controller.h"\nstatic wb_ctrl_real ring[WB_RING_SIZE];\n'
                    "int main(void) { wb_controller c;\n"
                    "  return wb_controller_init(&c, ring, WB_RING_SIZE, 0); }\n")
-    cc = find_compiler()
+    cc = compiler_command()
     for package, name in ((double, "ok"), (single, "mixed")):
-        done = subprocess.run([cc, "-std=c99", "-I", str(double), "-o", str(tmp_path / name),
+        done = subprocess.run([*cc, "-std=c99", "-I", str(double), "-o", str(tmp_path / name),
                                str(app), str(package / "wb_controller.c"),
                                str(package / "wb_control_gen.c"), "-lm"],
                               capture_output=True, text=True)
@@ -406,7 +406,7 @@ def test_headers_guarded_and_only_the_api_exported(packages, precision, tmp_path
         "wb_model.h", "wb_control_gen.h", "wb_controller.h", "wb_model.h",
         "wb_control_gen.h", "wb_controller.h", "wb_delay_line.h", "wb_precision.h"))
         + "int both(void);\nint both(void) { return (int)sizeof(wb_controller); }\n")
-    done = subprocess.run([find_compiler(), *STRICT, "-I", str(package), "-c", str(both),
+    done = subprocess.run([*compiler_command(), *STRICT, "-I", str(package), "-c", str(both),
                            "-o", str(tmp_path / "both.o")], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     if shutil.which("nm") is None:
@@ -418,7 +418,7 @@ def test_headers_guarded_and_only_the_api_exported(packages, precision, tmp_path
                                  ("init", "reset", "step", "missed", "default_limits")}),
             ("wb_control_gen.c", None)):
         obj = tmp_path / f"{name}.o"
-        subprocess.run([find_compiler(), *STRICT, "-c", str(package / name), "-o", str(obj)],
+        subprocess.run([*compiler_command(), *STRICT, "-c", str(package / name), "-o", str(obj)],
                        check=True)
         exported = {line.split()[-1] for line in subprocess.run(
             ["nm", "-g", "--defined-only", str(obj)], capture_output=True,
@@ -608,7 +608,7 @@ def _build(package, source_text, tmp_path, name):
     source = tmp_path / f"{name}.c"
     source.write_text(source_text)
     exe = tmp_path / name
-    base = [find_compiler(), *STRICT, "-I", str(package), "-o", str(exe), str(source),
+    base = [*compiler_command(), *STRICT, "-I", str(package), "-o", str(exe), str(source),
             str(package / "wb_controller.c"), str(package / "wb_control_gen.c"), "-lm"]
     sanitizers = ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
     for flags in (sanitizers, ["-O2"]):  # the sanitizers where the toolchain has them
@@ -719,7 +719,7 @@ def test_window_sum_cannot_drift_or_latch(tmp_path):
     source = tmp_path / "line.c"
     source.write_text(_DELAY_LINE)
     exe = tmp_path / "line"
-    subprocess.run([find_compiler(), *STRICT, "-O2", "-I", str(tmp_path), "-o", str(exe),
+    subprocess.run([*compiler_command(), *STRICT, "-O2", "-I", str(tmp_path), "-o", str(exe),
                     str(source), "-lm"], check=True)
     out = run_demo(exe)
     # Within one ulp of the sum (~2e-3 N at 20 kN); the plain running sum drifts (its

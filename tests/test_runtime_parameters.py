@@ -9,7 +9,6 @@
 * the lifting of literal numbers and the order of ``p``.
 """
 
-import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -158,15 +157,17 @@ def cache(tmp_path, monkeypatch):
 
 
 def compile_calls(monkeypatch) -> list:
-    """Spy on subprocess.run: the compilations (``-shared``) it was asked for."""
-    calls, real_run = [], subprocess.run
+    """Spy on the compiler's runs (``workbench.codegen.compiler._run``): the compilations
+    (``-shared``) it was asked for."""
+    from workbench.codegen import compiler
+    calls, real_run = [], compiler._run
 
     def spy(cmd, *a, **k):
         if "-shared" in cmd:
             calls.append(cmd)
         return real_run(cmd, *a, **k)
 
-    monkeypatch.setattr(subprocess, "run", spy)
+    monkeypatch.setattr(compiler, "_run", spy)
     return calls
 
 

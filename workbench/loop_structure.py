@@ -71,6 +71,10 @@ class LoopStructure:
         Indices of the states whose magnitude is bounded by the divergence check.
     tracked : int or None
         Index of the state the reference is for.
+    non_real : tuple of str
+        The law's outputs whose expressions hold a non-real constant (``sympy.I``), as
+        messages name them (``its command``, ``its update of M``, ``its signal S``): no
+        backend can compute such a law (empty for every sane law).
     """
 
     key: str
@@ -83,6 +87,7 @@ class LoopStructure:
     passive: bool
     bounded: tuple[int, ...]
     tracked: int | None
+    non_real: tuple[str, ...] = ()
     functions: dict = None  # generated code: {"law_at_rest": …}
 
     @property
@@ -90,6 +95,20 @@ class LoopStructure:
         """Names of the per-sample rows, in order: states, ``u``, ``u_applied``, the law's
         signals, the plant's outputs."""
         return (*self.states, "u", "u_applied", *self.signals, *self.outputs)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        """How each of the law's outputs ``[u, m_next…, signals…]`` is named in messages:
+        ``its command``, ``its update of theta_hat``, ``its signal e1``."""
+        return ("its command", *(f"its update of {m}" for m in self.memory),
+                *(f"its signal {name}" for name in self.signals))
+
+    @property
+    def sizes(self) -> dict[str, int]:
+        """``nx``, ``nm``, ``ns``, ``ny`` and ``rows`` (per-sample rows)."""
+        nx, nm, ns, ny = (len(self.states), len(self.memory), len(self.signals),
+                          len(self.outputs))
+        return {"nx": nx, "nm": nm, "ns": ns, "ny": ny, "rows": nx + 2 + ns + ny}
 
     @property
     def named_parameters(self) -> tuple[str, ...]:
@@ -120,7 +139,8 @@ class LoopStructure:
                    tuple(doc["memory"]), tuple(doc["signals"]), tuple(doc["parameters"]),
                    int(doc["literals"]), bool(doc["passive"]),
                    tuple(int(i) for i in doc["bounded"]),
-                   None if doc["tracked"] is None else int(doc["tracked"]), functions)
+                   None if doc["tracked"] is None else int(doc["tracked"]),
+                   tuple(doc["non_real"]), functions)
 
 
 def _real(value):
@@ -238,11 +258,16 @@ def _derive(key: str, loop, parts, source: str | None = None) -> LoopStructure:
                          f"{', '.join(duplicates)} clash with the plant's states, outputs or "
                          "u/u_applied")
     parameters = tuple(str(s) for s in _sorted_parameters(loop, law, literals))
+    import sympy as sp
+    outputs = [law.command, *law.update, *law.signals.values()]
+    what = ("its command", *(f"its update of {m}" for m in law.memory),
+            *(f"its signal {name}" for name in law.signals))
+    non_real = tuple(w for w, e in zip(what, outputs, strict=True) if e.has(sp.I))
     return LoopStructure(
         key=key, states=shape.states, outputs=shape.outputs,
         memory=tuple(map(str, law.memory)), signals=tuple(law.signals),
         parameters=parameters, literals=len(literals), passive=bool(law.command == 0),
-        bounded=shape.bounded, tracked=shape.tracked,
+        bounded=shape.bounded, tracked=shape.tracked, non_real=non_real,
         functions=load_source(source if source is not None else _source(*parts)))
 
 

@@ -72,7 +72,7 @@ from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
-from workbench.core.cache import cache_root, configured_root, unusable_reason
+from workbench.core.cache import cache_root, configured_root, read_regular, unusable_reason
 from workbench.core.interruption import deferred_signals
 from workbench.core.output_file import discard
 
@@ -83,19 +83,28 @@ __all__ = [
     "CompilerNotFoundError",
     "build_library",
     "cache_dir",
+    "compile_derived",
+    "compile_library",
     "compile_shared",
     "compiler_command",
     "find_compiler",
     "first_error_line",
     "generate_c",
+    "library_identity",
     "library_source",
+    "load_derived",
     "load_shared",
     "template",
 ]
 
 #: Flags of the c backend: optimised for this machine. No -ffast-math: the contract
 #: needs IEEE semantics (isfinite for divergence, agreement with the other backends).
-SPEED_FLAGS = ("-O3", "-march=native", "-std=c99", "-fPIC", "-shared")
+#: -ffp-contract=off: no fused multiply-add (the results must be the other backends'
+#: IEEE operations; -std=c99 implies it, stated to be sure); -fno-trapping-math: no
+#: floating-point trap is ever enabled, so gcc may if-convert the lanes' selects into
+#: vector blends (the same operations, the same results).
+SPEED_FLAGS = ("-O3", "-march=native", "-std=c99", "-ffp-contract=off", "-fno-trapping-math",
+               "-fPIC", "-shared")
 #: Warnings every generated or template C file must pass (issue: embedded package).
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wdouble-promotion", "-Wfloat-conversion",
                 "-Wmissing-prototypes", "-Werror")
@@ -221,11 +230,13 @@ def cache_dir() -> Path:
     """
     try:
         return cache_root()
-    except OSError as exc:
+    except (OSError, ValueError) as exc:  # core.cache says ValueError, with the reason
+        reason = (str(exc).rpartition("($TMPDIR: ")[2].rstrip(")")
+                  if isinstance(exc, ValueError) else exc.strerror or exc)
         raise CompilerError(
             f"no directory for the compile cache: {_configured_cache()} ($WORKBENCH_CACHE) is "
-            f"not usable and no temporary directory can be made ($TMPDIR: "
-            f"{exc.strerror or exc})") from None
+            f"not usable and no temporary directory can be made ($TMPDIR: {reason})"
+        ) from None
 
 
 def template(name: str) -> str:
@@ -381,7 +392,13 @@ def _display(command: list[str]) -> str:
 
 def _compiler_identity(command: list[str]) -> str:
     """Compiler version and the machine: -march=native code must not load on another CPU
-    from a shared cache."""
+    from a shared cache. Once per process and compiler (``cc --version`` is a process)."""
+    return _identity(tuple(command))
+
+
+@lru_cache(maxsize=8)
+def _identity(command: tuple[str, ...]) -> str:
+    command = list(command)
     import platform
     _, output = _run([*command, "--version"], command, "printing its version",
                      VERSION_TIMEOUT)
@@ -422,47 +439,6 @@ def _keyed_source(source: str, key: str) -> str:
 
 # --- the cache's entries -------------------------------------------------------------------
 
-_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISLNK, "a symbolic link"),
-          (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
-          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
-
-
-def _read_regular(path: Path, limit: int) -> tuple[bytes | None, str | None]:
-    """``(bytes, None)`` of a regular file of at most ``limit`` bytes, else ``(None, why
-    not)``: read without following a link and without blocking (a FIFO is never opened
-    for a read that waits), checked again on the open descriptor."""
-    try:
-        info = os.lstat(path)
-    except FileNotFoundError:
-        return None, "absent"
-    except OSError as exc:
-        return None, f"cannot be examined ({exc.strerror or exc})"
-    if not stat.S_ISREG(info.st_mode):
-        return None, next((kind for test, kind in _KINDS if test(info.st_mode)),
-                          "not a regular file")
-    if info.st_size > limit:
-        return None, f"larger than {limit} bytes"
-    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
-    try:
-        handle = os.open(path, flags)
-    except OSError as exc:
-        return None, f"cannot be read ({exc.strerror or exc})"
-    try:
-        if not stat.S_ISREG(os.fstat(handle).st_mode):
-            return None, "replaced by something else than a file"
-        chunks, total = [], 0
-        while chunk := os.read(handle, 1 << 20):
-            total += len(chunk)
-            if total > limit:
-                return None, f"larger than {limit} bytes"
-            chunks.append(chunk)
-        return b"".join(chunks), None
-    except OSError as exc:
-        return None, f"cannot be read ({exc.strerror or exc})"
-    finally:
-        os.close(handle)
-
-
 def _record_path(target: Path) -> Path:
     return target.with_suffix(".json")
 
@@ -476,8 +452,8 @@ def _record(target: Path, key: str, data: bytes) -> bytes:
 def _cached_library(target: Path, key: str) -> tuple[bytes | None, str]:
     """``(bytes, "")`` of the cached library if its entry vouches for it, else ``(None,
     why not)`` (``"not built"`` when neither file is there)."""
-    data, library_problem = _read_regular(target, _MAX_LIBRARY_BYTES)
-    text, record_problem = _read_regular(_record_path(target), _MAX_RECORD_BYTES)
+    data, library_problem = read_regular(target, _MAX_LIBRARY_BYTES)
+    text, record_problem = read_regular(_record_path(target), _MAX_RECORD_BYTES)
     if library_problem == "absent" and record_problem == "absent":
         return None, "not built"
     if library_problem is not None:
@@ -626,7 +602,7 @@ def _build_in(directory: Path, source: str, stem: str, flags, command: list[str]
                               env={**os.environ, "TMPDIR": str(build)})
         if not build.is_dir():
             raise _DirectoryLost(f"{directory}: removed while the compiler ran")
-        data, problem = _read_regular(out, _MAX_LIBRARY_BYTES)
+        data, problem = read_regular(out, _MAX_LIBRARY_BYTES)
         if status != 0:
             why = (f"killed by signal {-status}" if status < 0 else f"exit status {status}")
         elif problem == "absent":
@@ -749,11 +725,12 @@ def _load_bytes(data: bytes, name: str, key: str) -> tuple[ctypes.CDLL | None, s
     return None, problem or second
 
 
-def _compile(source: str, stem: str, flags) -> tuple[Path, str, list[str], bytes | None, str]:
+def _compile(source: str, stem: str, flags, key: str | None = None
+             ) -> tuple[Path, str, list[str], bytes | None, str]:
     """(the library's path in the cache, key, compiler, its verified bytes or None, why
-    not)."""
+    not); ``key`` given: the caller's, already covering the source."""
     command = compiler_command()
-    key = _build_key(source, flags, command)
+    key = key or _build_key(source, flags, command)
     target = cache_dir() / f"{stem}-{key}.so"
     data, problem = _cached_library(target, key)
     return target, key, command, data, problem
@@ -786,11 +763,51 @@ def load_shared(source: str, stem: str, flags=SPEED_FLAGS) -> ctypes.CDLL:
     whose embedded build key is not the expected one is rebuilt once; if the new build
     does not load either, a :class:`CompilerError`.
     """
-    target, key, command, data, problem = _compile(source, stem, flags)
+    return _load(lambda: source, stem, flags, None)
+
+
+def _derived_key(identity: str, flags, command: list[str]) -> str:
+    """The cache key of :func:`load_derived`: the identity (not the source), the flags,
+    the compiler's words and its identity (incl. the CPU)."""
+    return hashlib.sha256("\0".join(["derived", identity, *flags, *command,
+                                     _compiler_identity(command)]).encode()).hexdigest()[:24]
+
+
+def load_derived(identity: str, make_source, stem: str, flags=SPEED_FLAGS) -> ctypes.CDLL:
+    """:func:`load_shared` of the source ``make_source()`` makes, keyed by ``identity``
+    instead of the source: a string that determines the source (a
+    :class:`~workbench.loop_structure.LoopStructure` key covers the workbench's sources,
+    the tools' versions and the structure), so that a cached library is found without
+    generating its source (no sympy, no casadi) and the source is generated only to build
+    one. The flags, the compiler and the machine are in the key too, as for
+    :func:`load_shared`."""
+    return _load(make_source, stem, flags, _derived_key(identity, flags, compiler_command()))
+
+
+def compile_derived(identity: str, make_source, stem: str, flags=SPEED_FLAGS) -> Path:
+    """:func:`compile_shared` keyed as :func:`load_derived`: the library's path in the
+    cache, built if its entry is not sound."""
+    command = compiler_command()
+    key = _derived_key(identity, flags, command)
+    target, key, command, data, _ = _compile(None, stem, flags, key)
+    if data is not None:
+        return target
+    data = _build(make_source(), stem, flags, command, key, target.parent)
+    path = _install(target, data, key)
+    if path is None:
+        raise CompilerError(f"the library {target.name} built by C compiler "
+                            f"{_display(command)} cannot be stored in any directory")
+    return path
+
+
+def _load(make_source, stem: str, flags, key: str | None) -> ctypes.CDLL:
+    source = make_source() if key is None else None
+    target, key, command, data, problem = _compile(source, stem, flags, key)
     if data is not None:
         library, problem = _load_bytes(data, target.name, key)
         if library is not None:
             return library
+    source = make_source() if source is None else source
     data = _build(source, stem, flags, command, key, target.parent)
     _install(target, data, key)
     library, second = _load_bytes(data, target.name, key)
@@ -853,22 +870,46 @@ def _lanes_source(functions) -> str:
     return lanes + "\n" + template("simulate_lanes.c")
 
 
+def library_identity(loop) -> str:
+    """What the ``c`` backend's library of ``loop`` is derived from: its structure's key
+    (the workbench's sources, the tools' versions, the structure) and ``dt``."""
+    return f"{loop.structure.key}|dt={loop.settings.dt!r}"
+
+
+def compile_library(loop) -> Path:
+    """The path of the ``c`` backend's library of ``loop`` in the cache (built if needed;
+    :func:`build_library` loads it)."""
+    core = loop.core
+    return compile_derived(library_identity(loop), lambda: library_source(core), "wb_loop")
+
+
 def build_library(loop) -> ctypes.CDLL:
     """The ``c`` backend's compiled library for one closed loop (``wb_simulate``).
 
     Shared by every loop of the same structure (the numbers are ``wb_simulate``'s ``p``):
-    cached in memory per :func:`workbench.sim.casadi_loop.structure` (without the control
-    period and the delay, which ``wb_simulate`` takes as arguments) and on disk per
-    source. ``build_library.cache_clear()`` empties the memory cache. Raises
+    keyed by :func:`library_identity` (without the control period and the delay, which
+    ``wb_simulate`` takes as arguments), in memory and on disk (:func:`load_derived`: a
+    cached library is loaded without sympy or casadi; its source is generated only to
+    build it). ``build_library.cache_clear()`` empties the memory cache. Raises
     :class:`CompilerError` if it cannot be built or loaded.
     """
-    from workbench.sim.casadi_loop import structure  # casadi: when needed
-    return _library(structure(loop, period=False))
+    identity = library_identity(loop)
+    library = _LIBRARIES.get(identity)
+    if library is None:
+        core = loop.core
+        library = _library(identity, lambda: library_source(core))
+        if len(_LIBRARIES) >= 32:
+            _LIBRARIES.clear()
+        _LIBRARIES[identity] = library
+    return library
 
 
-@lru_cache(maxsize=32)
-def _library(key) -> ctypes.CDLL:
-    library = load_shared(library_source(key.loop), "wb_loop")
+#: Loaded libraries by the identity of their structure (:func:`build_library`).
+_LIBRARIES: dict[str, ctypes.CDLL] = {}
+
+
+def _library(identity: str, make_source) -> ctypes.CDLL:
+    library = load_derived(identity, make_source, "wb_loop")
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     library.wb_simulate.restype = ctypes.c_int
     library.wb_simulate.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
@@ -886,4 +927,4 @@ def _library(key) -> ctypes.CDLL:
 
 
 # The memory cache is per structure, not per loop: its cache_clear is build_library's.
-build_library.cache_clear = _library.cache_clear
+build_library.cache_clear = _LIBRARIES.clear

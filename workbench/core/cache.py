@@ -48,7 +48,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["TMP_PREFIX", "Store", "cache_root", "digest"]
+__all__ = ["TMP_PREFIX", "Store", "cache_root", "digest", "read_regular"]
 
 #: Prefix of the temporary entries made while writing (never read as artefacts).
 TMP_PREFIX = ".tmp-"
@@ -95,10 +95,16 @@ def unusable_reason(path: Path) -> str | None:
 
 
 def _temporary_root() -> Path:
-    """The process's temporary root: created once, removed at interpreter exit."""
+    """The process's temporary root: created once, removed at interpreter exit;
+    ``ValueError`` naming ``$WORKBENCH_CACHE`` and ``$TMPDIR`` if none can be made."""
     global _fallback_root
     if _fallback_root is None or not _fallback_root.is_dir():
-        _fallback_root = Path(tempfile.mkdtemp(prefix="workbench-cache-"))
+        try:
+            _fallback_root = Path(tempfile.mkdtemp(prefix="workbench-cache-"))
+        except OSError as exc:
+            raise ValueError(f"no directory for the cache: {configured_root()} "
+                             "($WORKBENCH_CACHE) is not usable and no temporary directory "
+                             f"can be made ($TMPDIR: {exc.strerror or exc})") from None
         atexit.register(shutil.rmtree, str(_fallback_root), ignore_errors=True)
     return _fallback_root
 
@@ -137,36 +143,43 @@ def _remove(path: Path) -> None:
         pass  # a cache that cannot be mended is only slower: the caller derives again
 
 
-def _read_regular(path: Path, limit: int) -> bytes | None:
-    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes, read
-    without following a link and without blocking; ``None`` otherwise (absent, a
-    directory, FIFO, device, link, too large, unreadable)."""
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISLNK, "a symbolic link"),
+          (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+
+
+def read_regular(path: Path, limit: int) -> tuple[bytes | None, str | None]:
+    """``(bytes, None)`` of a regular file of at most ``limit`` bytes, else ``(None, why
+    not)``: read without following a link and without blocking (a FIFO is never opened
+    for a read that waits), checked again on the open descriptor."""
     try:
         info = os.lstat(path)
-    except OSError:
-        return None
-    if not stat.S_ISREG(info.st_mode) or info.st_size > limit:
-        return None
+    except FileNotFoundError:
+        return None, "absent"
+    except OSError as exc:
+        return None, f"cannot be examined ({exc.strerror or exc})"
+    if not stat.S_ISREG(info.st_mode):
+        return None, next((kind for test, kind in _KINDS if test(info.st_mode)),
+                          "not a regular file")
+    if info.st_size > limit:
+        return None, f"larger than {limit} bytes"
     flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
     try:
         handle = os.open(path, flags)
-    except OSError:
-        return None
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
     try:
-        if not stat.S_ISREG(os.fstat(handle).st_mode):  # replaced since the lstat
-            return None
+        if not stat.S_ISREG(os.fstat(handle).st_mode):
+            return None, "replaced by something else than a file"
         chunks, total = [], 0
-        while True:
-            chunk = os.read(handle, 1 << 20)
-            if not chunk:
-                break
+        while chunk := os.read(handle, 1 << 20):
             total += len(chunk)
             if total > limit:
-                return None
+                return None, f"larger than {limit} bytes"
             chunks.append(chunk)
-        return b"".join(chunks)
-    except OSError:
-        return None
+        return b"".join(chunks), None
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
     finally:
         os.close(handle)
 
@@ -206,10 +219,13 @@ class Store:
         """The artefact ``name`` if its entry is sound (see the module docstring), else
         ``None`` — and an unsound entry is removed."""
         _check_name(name)
-        directory = self.directory()
+        try:
+            directory = self.directory()
+        except (OSError, ValueError):  # no directory at all: nothing cached, only slower
+            return None
         path, record_path = directory / name, directory / f"{name}.record"
-        data = _read_regular(path, self.max_bytes)
-        record_bytes = _read_regular(record_path, _MAX_RECORD_BYTES)
+        data, _ = read_regular(path, self.max_bytes)
+        record_bytes, _ = read_regular(record_path, _MAX_RECORD_BYTES)
         if data is not None and record_bytes is not None:
             try:
                 record = json.loads(record_bytes)
@@ -225,14 +241,18 @@ class Store:
             _remove(record_path)
         return None
 
-    def save(self, name: str, data: bytes) -> Path:
+    def save(self, name: str, data: bytes) -> Path | None:
         """Write the artefact ``name`` and its record (atomically, see the module
-        docstring); returns its path. A write that fails (a full disk, a read-only
-        cache) leaves nothing behind and raises nothing: the caller has the artefact in
-        memory, and the next command derives it again."""
+        docstring); returns its path (``None`` without any usable directory). A write
+        that fails (a full disk, a read-only cache) leaves nothing behind and raises
+        nothing: the caller has the artefact in memory, and the next command derives it
+        again."""
         from workbench.core.interruption import deferred_signals
         _check_name(name)
-        directory = self.directory()
+        try:
+            directory = self.directory()
+        except (OSError, ValueError):  # no directory at all: the artefact stays in memory
+            return None
         path, record_path = directory / name, directory / f"{name}.record"
         record = json.dumps({"format": _RECORD_FORMAT, "name": name, "size": len(data),
                              "sha256": digest(data)}).encode()

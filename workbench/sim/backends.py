@@ -31,15 +31,8 @@ from functools import lru_cache
 import numpy as np
 
 from workbench.core.params import DIVERGENCE_BOUND
-from workbench.sim.casadi_loop import (
-    casadi_functions,
-    casadi_simulator,
-    parameter_vector,
-    sizes,
-    structure,
-)
 from workbench.sim.delay_line import DelayLine
-from workbench.sim.lowering import law_failure
+from workbench.sim.law_check import law_failure
 
 __all__ = ["prepare_c", "prepare_casadi"]
 
@@ -52,12 +45,12 @@ def _bad(x: np.ndarray, bounded: np.ndarray) -> np.ndarray:
 
 
 def _bounded(loop) -> np.ndarray:
-    return np.array([loop.plant.states.index(s) for s in loop.plant.bounded], dtype=int)
+    return np.array(loop.structure.bounded, dtype=int)
 
 
 def _result(loop, samples: np.ndarray, final_state: np.ndarray, steps: int) -> dict:
     """The backend dict of :mod:`workbench.sim.simulation` from rows × N samples."""
-    nx, bounded = len(loop.plant.states), _bounded(loop)
+    nx, bounded = len(loop.structure.states), _bounded(loop)
     # Sample j holds the state after step j − 1: the first bad one is where the reference
     # loop stops (after step j − 1, keeping samples 0 … j − 1).
     bad = np.flatnonzero(_bad(samples[:nx, 1:], bounded))
@@ -88,16 +81,17 @@ def prepare_casadi(loop):
     ``u_{k−d}``, all computed by earlier chunks (:meth:`DelayLine.arrivals`), and pushes
     its own into the line.
     """
+    from workbench.sim.casadi_loop import structure  # casadi: this backend's own
     settings = loop.settings
     per = settings.steps_per_control
     periods = -(-settings.steps // per)
     d = loop.delay_steps
-    n = sizes(loop)
+    n = loop.structure.sizes
     chunk = max(1, min(periods, CASADI_CHUNK_STEPS // per, d or periods))
     # Built before the clock starts: the whole chunks and the last one (one per structure).
     key = structure(loop)
     simulators = {count: _simulator(key, count) for count in {chunk, periods % chunk or chunk}}
-    parameters = parameter_vector(loop)
+    parameters = loop.parameter_vector
     bounded = _bounded(loop)
 
     def run(road, reference):
@@ -106,7 +100,7 @@ def prepare_casadi(loop):
         samples = np.empty((n["rows"], padded))
         line = DelayLine(d)
         state = np.zeros(n["nx"] + n["nm"] + 1)
-        state[n["nx"]:n["nx"] + n["nm"]] = loop.law.initial
+        state[n["nx"]:n["nx"] + n["nm"]] = loop.numbers.initial
         done = 0  # periods simulated
         while done < periods:
             count = min(chunk, periods - done)
@@ -162,6 +156,7 @@ def _law_failure_in(n: dict, commands: np.ndarray, states: np.ndarray, block: np
 
 @lru_cache(maxsize=16)
 def _simulator(key, periods):
+    from workbench.sim.casadi_loop import casadi_functions, casadi_simulator
     return casadi_simulator(casadi_functions(key.loop, runtime_parameters=True), periods)
 
 
@@ -172,15 +167,15 @@ def prepare_c(loop):
     # One library per structure (not per parameter set, nor duration): the numbers are p.
     library = build_library(loop)
     function = library.wb_simulate
-    parameters = parameter_vector(loop)
+    parameters = loop.parameter_vector
     settings = loop.settings
     d = loop.delay_steps
     per = settings.steps_per_control
-    n = sizes(loop)
+    n = loop.structure.sizes
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     bounded = np.zeros(n["nx"], dtype=np.intc)
     bounded[_bounded(loop)] = 1
-    memory0 = np.array([*loop.law.initial, 0.0])  # never empty: a valid pointer
+    memory0 = np.array([*loop.numbers.initial, 0.0])  # never empty: a valid pointer
 
     def run(road, reference):
         steps = settings.steps

@@ -170,7 +170,6 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     """
     from workbench.codegen.compiler import build_library
     from workbench.core.memory import require_fits
-    from workbench.sim.casadi_loop import sizes
     from workbench.sim.roads import make_road
     from workbench.sim.simulation import Reference, _road_samples
 
@@ -190,32 +189,31 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     samples = _road_samples(road, settings)
     refs = reference.at_control_instants(settings)
     library = build_library(loops[0])
-    n = sizes(loops[0])
-    plant = loops[0].plant
-    outputs = plant.output_names
+    structure = loops[0].structure
+    n = structure.sizes
+    outputs = structure.outputs
     bounded = np.zeros(n["nx"], dtype=np.intc)
-    for state in plant.bounded:
-        bounded[plant.states.index(state)] = 1
-    tracked = -1 if plant.tracked is None else plant.states.index(plant.tracked)
+    bounded[list(structure.bounded)] = 1
+    tracked = -1 if structure.tracked is None else structure.tracked
     runs: list[LaneRun] = []
     lanes = lanes_per_call(rows, ring_rows)
     for first in range(0, len(loops), lanes):
         part = loops[first:first + lanes]
-        runs.extend(_call(library, part, road, samples.matrix, refs, settings, n, outputs,
-                          bounded, tracked))
+        runs.extend(_call(library, part, road, reference, samples.matrix, refs, settings, n,
+                          outputs, bounded, tracked))
     return runs
 
 
-def _call(library, loops, road, roads, refs, settings, n, outputs, bounded, tracked
+def _call(library, loops, road, reference, roads, refs, settings, n, outputs, bounded,
+          tracked
           ) -> list[LaneRun]:
     """One call of ``wb_simulate_lanes`` over ``loops``."""
-    from workbench.sim.casadi_loop import parameter_vector
     lanes = len(loops)
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
-    p = np.ascontiguousarray(np.stack([parameter_vector(loop) for loop in loops], axis=1))
+    p = np.ascontiguousarray(np.stack([loop.parameter_vector for loop in loops], axis=1))
     memory = np.zeros((max(n["nm"], 1), lanes))
     for j, loop in enumerate(loops):
-        memory[:n["nm"], j] = loop.law.initial
+        memory[:n["nm"], j] = loop.numbers.initial
     delays = np.array([loop.delay_steps for loop in loops], dtype=np.intc)
     stride = max(1, int(delays.max()))
     ring = np.zeros(stride * lanes)
@@ -235,7 +233,7 @@ def _call(library, loops, road, roads, refs, settings, n, outputs, bounded, trac
     window_ring = np.zeros(min(window, settings.steps) * lanes)
     steps = np.zeros(lanes, dtype=np.intc)
     final = np.zeros((n["nx"], lanes))
-    library.wb_simulate_lanes(
+    status = library.wb_simulate_lanes(
         lanes, settings.steps, settings.steps_per_control, settings.control_period,
         delays.ctypes.data_as(int_p), p.ctypes.data_as(double_p),
         memory.ctypes.data_as(double_p), roads.ctypes.data_as(double_p),
@@ -245,6 +243,15 @@ def _call(library, loops, road, roads, refs, settings, n, outputs, bounded, trac
         window_ring.ctypes.data_as(double_p), work.ctypes.data_as(double_p),
         reductions.ctypes.data_as(double_p), steps.ctypes.data_as(int_p),
         final.ctypes.data_as(double_p))
+    if status < 0:
+        # Lane -status - 1's law gave a non-finite output (the contract's rule): the single
+        # run of that loop is the lane, so it raises the error naming the output and the
+        # instant, as every backend does.
+        from workbench.sim.simulation import simulate
+        failed = loops[-status - 1]
+        simulate(failed, road, backend="c", reference=reference)
+        raise ValueError(f"controller {failed.controller.name}: its law failed in a batched "
+                         "run but not alone (a bug of the batched loop)")
     ny = n["ny"]
     limit = np.where(bounded == 1, DIVERGENCE_BOUND, np.finfo(float).max)
     out = []

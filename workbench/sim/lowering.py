@@ -17,8 +17,9 @@ Argument orders (every backend):
   and the signals with the command substituted for the symbol ``u`` (computed once).
 
 A law's outputs must be finite real numbers at every control instant (the contract,
-:mod:`workbench.sim.simulation`); :func:`law_failure` is the one error every backend
-raises when they are not, :func:`ieee_law_values` the outputs as IEEE arithmetic gives
+:mod:`workbench.sim.simulation`); :func:`workbench.sim.law_check.law_failure` is the one
+error every backend raises when they are not, :func:`ieee_law_values` the outputs as IEEE
+arithmetic gives
 them (what the compiled backends compute where Python's ``math`` raises instead).
 
 Examples
@@ -45,8 +46,6 @@ __all__ = [
     "ieee_law_values",
     "law_arguments",
     "law_expressions",
-    "law_failure",
-    "law_output_names",
     "output_function",
     "plant_arguments",
     "plant_function",
@@ -162,25 +161,6 @@ def step_function(loop) -> Callable[..., list[float]]:
 def control_function(loop) -> Callable[..., list[float]]:
     """``(x…, x1r, ẋ1r, ẍ1r, I, u_d, m…) -> [u, m_next…, signals…]`` of the loop's law."""
     return _lambdify(law_arguments(loop), law_expressions(loop), loop.values)
-
-
-def law_output_names(loop) -> list[str]:
-    """How each of ``[u, m_next…, signals…]`` is named in messages: ``its command``,
-    ``its update of theta_hat``, ``its signal e1``."""
-    law = loop.law
-    return ["its command", *(f"its update of {m}" for m in law.memory),
-            *(f"its signal {name}" for name in law.signals)]
-
-
-def law_failure(loop, output: int, sample: int, value) -> ValueError:
-    """The error of a law whose output number ``output`` (of ``[u, m_next…, signals…]``)
-    is ``value``, not a finite real number, at the control instant of sample ``sample``:
-    ``controller NAME: its command is not a finite real number at t = 0.5 s (got inf)``."""
-    t = sample * loop.settings.dt
-    got = (f"the complex number {complex(value)!r}" if isinstance(value, complex)
-           else repr(float(value)))
-    return ValueError(f"controller {loop.controller.name}: {law_output_names(loop)[output]} "
-                      f"is not a finite real number at t = {t:.12g} s (got {got})")
 
 
 def ieee_law_values(loop, arguments) -> list:

@@ -55,15 +55,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import sympy as sp
 
 from workbench.closed_loop import ClosedLoop
 from workbench.controllers.controller import Controller
-from workbench.core.memory import BYTES_PER_STEP, require_fits
+from workbench.core.memory import BYTES_PER_DELAY_PERIOD, BYTES_PER_STEP, require_fits
 from workbench.core.params import DIVERGENCE_BOUND, Parameters, SimulationSettings
 from workbench.models.plant import Plant
-from workbench.models.quarter_car import t as time_symbol
-from workbench.sim import lowering
 from workbench.sim.delay_line import DelayLine
 from workbench.sim.roads import Road, make_road
 
@@ -91,10 +88,16 @@ class Reference:
         expression (from the library, trusted code) is taken as is.
     """
 
-    expression: sp.Expr | str = 0
+    expression: object = 0  # sympy.Expr or str
 
     def __post_init__(self) -> None:
         value = self.expression
+        if isinstance(value, int | float) and not isinstance(value, bool) and value == 0:
+            object.__setattr__(self, "expression", 0)  # the default: no sympy for it
+            return
+        import sympy as sp
+
+        from workbench.models.quarter_car import t as time_symbol
         if isinstance(value, str):
             from workbench.core.expression import parse_expression
             expr = parse_expression(value, "reference")
@@ -116,7 +119,7 @@ class Reference:
 
     @property
     def is_zero(self) -> bool:
-        return self.expression == 0
+        return isinstance(self.expression, int) or self.expression == 0
 
     def at_control_instants(self, settings: SimulationSettings) -> np.ndarray:
         """``(x1r, ẋ1r, ẍ1r)`` at the start of every control period of a run with
@@ -134,6 +137,9 @@ class Reference:
         """
         if self.is_zero:  # the default: no lambdify for three arrays of zeros
             return tuple(np.zeros(np.shape(t)) for _ in range(3))
+        import sympy as sp
+
+        from workbench.models.quarter_car import t as time_symbol
         first = sp.diff(self.expression, time_symbol)
         second = sp.diff(first, time_symbol).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
         out = []
@@ -280,11 +286,12 @@ class SimulationResult:
         """The tracked state (the sprung-mass position), as the controller samples it at
         each control instant, minus ``x1r`` there, held over the period (``e1`` of Eq. 5
         for the paper's law); ``None`` if the plant tracks no state."""
-        tracked = self.plant.tracked
-        if tracked is None:
+        structure = self.loop.structure
+        if structure.tracked is None:
             return None
         per = self.settings.steps_per_control
-        sampled = self.series[str(tracked)][(np.arange(self.t.size) // per) * per]
+        sampled = self.series[structure.states[structure.tracked]][
+            (np.arange(self.t.size) // per) * per]
         return sampled - self.reference
 
     def metrics(self) -> dict[str, float | None]:
@@ -310,8 +317,8 @@ class SimulationResult:
           wheel on the road, the real one would leave it; Eq. 4a);
         * a road that repeats itself within the run.
         """
-        out = list(self.loop.law.warnings)
-        if not self.loop.law.is_passive:
+        out = list(self.loop.numbers.warnings)
+        if not self.loop.is_passive:
             out.extend(self._margin_warnings())
         static = self.plant.static_load(self.vehicle)
         load = self.series["tire_load"]
@@ -360,6 +367,7 @@ class SimulationResult:
 
 def _prepare_python(loop: ClosedLoop) -> Callable[..., dict]:
     """Reference backend: a plain Python loop over the lambdified loop."""
+    from workbench.sim import lowering
     step = lowering.step_function(loop)
     control = lowering.control_function(loop)
 
@@ -374,9 +382,10 @@ def _run_python(loop, step, control, road: RoadSamples, reference: np.ndarray) -
     per_control = settings.steps_per_control
     dt, period = settings.dt, settings.control_period
     d = loop.delay_steps
-    nx, nm = len(loop.plant.states), len(loop.law.memory)
+    structure = loop.structure
+    nx, nm = len(structure.states), len(structure.memory)
     names = loop.rows
-    bounded = [loop.plant.states.index(s) for s in loop.plant.bounded]
+    bounded = list(structure.bounded)
     # array('d'): 8 bytes a sample (a list of floats costs 32) and a zero-copy numpy view.
     zeros = bytes(8 * n)
     rec = [array("d", zeros) for _ in names]
@@ -386,7 +395,7 @@ def _run_python(loop, step, control, road: RoadSamples, reference: np.ndarray) -
     r0, r1, r2 = (array("d", a) for a in reference)
 
     x = [0.0] * nx
-    memory = list(loop.law.initial)
+    memory = list(loop.numbers.initial)
     line = DelayLine(d)
     held = []  # u, u_applied and the signals of the period
     m_next = memory
@@ -449,35 +458,29 @@ def _law_failure(loop: ClosedLoop, sample: int, arguments: tuple,
                  exc: Exception | None = None) -> ValueError:
     """The error of a law whose outputs at ``arguments`` (the control instant of sample
     ``sample``) are not all finite reals, or whose evaluation raised ``exc``: the first
-    such output with its IEEE value (:func:`workbench.sim.lowering.law_failure`)."""
+    such output with its IEEE value (:func:`workbench.sim.law_check.law_failure`)."""
+    from workbench.sim import lowering
+    from workbench.sim.law_check import law_failure
     try:
         values = lowering.ieee_law_values(loop, arguments)
     except Exception:  # the law's error stays one line, whatever numpy does with it
         values = []
     for output, value in enumerate(values):
         if isinstance(value, complex) or not math.isfinite(value):
-            return lowering.law_failure(loop, output, sample, value)
+            return law_failure(loop, output, sample, value)
     reason = "" if exc is None else f" ({type(exc).__name__}: {exc})"
     return ValueError(f"controller {loop.controller.name}: its law cannot be evaluated at "
                       f"t = {sample * loop.settings.dt:.12g} s{reason}")
 
 
-@functools.lru_cache(maxsize=4096)
-def _has_imaginary(expr: sp.Expr) -> bool:
-    """Whether ``expr`` holds the imaginary unit (once per expression: sweeps run one
-    structure's laws many times)."""
-    return bool(expr.has(sp.I))
-
-
 def _check_real_law(loop: ClosedLoop) -> None:
     """``ValueError`` if the law's expressions hold a non-real constant (``sympy.I``): no
-    backend can compute it (C has no such number), so it is refused before any run."""
-    law = loop.law
-    exprs = [law.command, *law.update, *law.signals.values()]
-    for what, expr in zip(lowering.law_output_names(loop), exprs, strict=True):
-        if _has_imaginary(expr):
-            raise ValueError(f"controller {loop.controller.name}: {what} has a non-real "
-                             "constant (I): a law's outputs are real numbers")
+    backend can compute it (C has no such number), so it is refused before any run (a
+    property of the structure: :attr:`LoopStructure.non_real`)."""
+    non_real = loop.structure.non_real
+    if non_real:
+        raise ValueError(f"controller {loop.controller.name}: {non_real[0]} has a non-real "
+                         "constant (I): a law's outputs are real numbers")
 
 
 def _road_samples(road: Road, settings: SimulationSettings) -> RoadSamples:
@@ -517,6 +520,13 @@ def bytes_per_step(loop: ClosedLoop) -> int:
     road's six rows, with the margin of :data:`workbench.core.memory.BYTES_PER_STEP`
     (which is this for the paper's 13 rows)."""
     return BYTES_PER_STEP + 16 * (len(loop.rows) - 13)
+
+
+def run_bytes(loop: ClosedLoop) -> float:
+    """Memory [B] of one run: :func:`bytes_per_step` per step and its delay line
+    (:data:`workbench.core.memory.BYTES_PER_DELAY_PERIOD` per control period of τ)."""
+    return (bytes_per_step(loop) * loop.settings.steps
+            + BYTES_PER_DELAY_PERIOD * loop.delay_steps)
 
 
 def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump",
@@ -562,8 +572,11 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
     settings = loop.settings
     _check_real_law(loop)
     road = make_road(road, duration=settings.duration) if isinstance(road, str) else road
-    require_fits(bytes_per_step(loop) * settings.steps, "duration/dt",
-                 f"a run of {settings.steps} RK4 steps")
+    delay = BYTES_PER_DELAY_PERIOD * loop.delay_steps
+    require_fits(run_bytes(loop), "duration/dt" if delay < bytes_per_step(loop)
+                 * settings.steps else "tau/control_period",
+                 f"a run of {settings.steps} RK4 steps and a delay line of "
+                 f"{loop.delay_steps} commands")
     if backend in COMPILED_BACKENDS and backend not in BACKENDS:
         from workbench.sim import backends as compiled  # casadi and C: loaded when asked for
         BACKENDS.update(casadi=compiled.prepare_casadi, c=compiled.prepare_c)

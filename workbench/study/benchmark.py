@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.codegen.compiler import find_compiler, load_shared, template
+from workbench.codegen.compiler import compiler_command, load_shared, template
 from workbench.core.expression import as_expression
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
 from workbench.sim.simulation import RoadSamples, simulate
@@ -182,7 +182,7 @@ def _controller_step_ns(loop, calls: int = 10_000_000) -> dict[str, float]:
     and float."""
     from workbench.codegen.package import write_package
     out = {}
-    compiler = find_compiler()
+    compiler = compiler_command()
     with tempfile.TemporaryDirectory() as tmp:
         for real in ("double", "float"):
             # A package has one precision (mixing them is a build error): one per real.
@@ -191,7 +191,7 @@ def _controller_step_ns(loop, calls: int = 10_000_000) -> dict[str, float]:
             bench.write_text(string.Template(template("bench_controller.c"))
                              .substitute(CALLS=str(calls)))
             exe = package / f"bench_{real}"
-            subprocess.run([compiler, "-O3", "-march=native", "-std=c99",
+            subprocess.run([*compiler, "-O3", "-march=native", "-std=c99",
                             "-o", str(exe), str(bench),
                             str(package / "wb_controller.c"),
                             str(package / "wb_control_gen.c"), "-lm"],
