@@ -31,26 +31,146 @@ PLANTS = ("quarter-car", "quarter-car-actuator")
 
 
 # --- the paper's numbers, recorded from the code before the plug-ins -----------------------
+#
+# Recorded digits are held to what their computation determines, not to 1e-12: the
+# install is unpinned and another CPU (AMD EPYC: 1.15e-10 relative on a 6e-4 response)
+# rounds the same formulas differently. Each tolerance is a first-order bound of the
+# rounding of BOTH computations (the recorded one and ours), from the conditioning of
+# the computation at hand:
+#
+# * every linear solve, inner product and rounding of the data is a relative
+#   perturbation of the data of at most ETA = 8(n + 1)ε per entry (LU with partial
+#   pivoting: |δM| ≤ γ_{3n}|L||U| ≈ 3nε|M|; an inner product: γ_n; a factor 2 for pivot
+#   growth, and one more ε for the data themselves, which sympy evaluates);
+# * a data perturbation moves the result by at most the componentwise condition sum
+#   |∂result/∂data|·|data|·ETA, and the elementary functions (e^{−sτ}, the window
+#   (1 − e^{−sτ})/s, which loses ε/|1 − e^{−sτ}| to cancellation) add their own;
+# * the tolerance is 2 × that (the two computations), first order (the perturbations
+#   are ~1e-13 relative: second-order terms are below 1e-26).
+
+EPS = np.finfo(float).eps
+
+
+def data_backward_error(n: int) -> float:
+    """ETA: relative backward error per data entry of an n-state solve (see above)."""
+    return 8 * (n + 1) * EPS
+
+
+def _delay_terms(tau: float, k_i: float, s):
+    """``z = e^{−sτ}``, the window ``(1 − z)/s``, the gain ``g = z/(1 − k_I·window)`` of
+    ``u(t − τ) = g·K x``, and the relative rounding errors of the window and of g."""
+    z = np.exp(-s * tau)
+    window = (1 - z) / s
+    gain = z / (1 - k_i * window)
+    window_error = 2 * EPS * (1 + np.abs(z)) / np.abs(1 - z) + EPS  # 1 − z cancels
+    gain_error = 3 * EPS + np.abs(k_i * window) / np.abs(1 - k_i * window) * window_error
+    return z, window, gain, window_error, gain_error
+
+
+def response_tolerance(linear, omega, output: str) -> np.ndarray:
+    """Bound of ``|ours − recorded|`` for ``linear.response(omega)[output]``.
+
+    The response is ``y = w·x + d_q + s·d_q̇`` with ``M x = e_q + s·e_q̇``,
+    ``M = sI − A − g·b Kᵀ`` and ``w = C_i + d_u,i·g·K``. A perturbation of M's terms by
+    ETA·(|s|I + |A| + |g||b||K|ᵀ), of the right-hand side by ETA·(|e_q| + |s||e_q̇|) and
+    of g by its own error moves y by at most ``|w M⁻¹|·(…)·|x|`` (first order); the
+    final sums round by ETA·(|C_i||x| + |d_u,i g||K||x| + |d_q,i| + |s||d_q̇,i|). Twice
+    the sum: the recorded number carries the same bound.
+    """
+    i = linear.outputs.index(output)
+    s = 1j * np.asarray(omega, dtype=float)
+    n, eta = linear.n, data_backward_error(linear.n)
+    _, _, gain, _, gain_error = _delay_terms(linear.tau, linear.k_i, s)
+    bk = np.outer(linear.b, linear.k)
+    m = s[:, None, None] * np.eye(n) - linear.a - gain[:, None, None] * bk
+    m_size = (np.abs(s)[:, None, None] * np.eye(n) + np.abs(linear.a)
+              + np.abs(gain)[:, None, None] * np.abs(bk))
+    rhs = linear.e_q + s[:, None] * linear.e_qd
+    rhs_size = np.abs(linear.e_q) + np.abs(s)[:, None] * np.abs(linear.e_qd)
+    x = np.linalg.solve(m, rhs[..., None])[..., 0]
+    w = linear.c[i] + linear.d_u[i] * gain[:, None] * linear.k
+    w_r = np.einsum("fi,fij->fj", w, np.linalg.inv(m))
+    kx = np.abs(x @ linear.k)
+    solve = (np.einsum("fj,fjk,fk->f", np.abs(w_r), m_size, np.abs(x))
+             + np.einsum("fj,fj->f", np.abs(w_r), rhs_size))
+    sums = (np.abs(x) @ np.abs(linear.c[i]) + np.abs(linear.d_u[i] * gain)
+            * (np.abs(x) @ np.abs(linear.k)) + abs(linear.d_q[i])
+            + np.abs(s) * abs(linear.d_qd[i]))
+    gain_term = gain_error * np.abs(gain) * (np.abs(w_r @ linear.b) + abs(linear.d_u[i])) * kx
+    return 2 * (eta * (solve + sums) + gain_term)
+
+
+def margin_tolerances(linear, ours: dict, recorded: dict) -> tuple[float, float]:
+    """Bounds of ``|ours − recorded|`` for a delay margin and its crossing frequency.
+
+    The margin (ω, τ) solves ``F(jω, τ) = 0``, ``F = 1 − z·G − k_I(1 − z)/s``; by the
+    implicit function theorem a change δF of F moves the root by
+    ``(δω, δτ) = −J⁻¹(Re δF, Im δF)``, J the Jacobian in (ω, τ). Each computed pair is
+    the exact root of F changed by its residual there plus the rounding of evaluating F
+    (``δF ≤ ETA·|z|·(|K R|(|s|I + |A|)|R b| + |K R||b| + |K||R b|)`` for
+    ``G = K R b``, ``R = (sI − A)⁻¹``, plus e^{−sτ}'s, the window's and the sum's
+    roundings), so the two pairs differ by at most ``‖J⁻¹ row‖·(|F(ours)| +
+    |F(recorded)| + 2δF)``, doubled for the first order's neglect.
+    """
+    n, eta = linear.n, data_backward_error(linear.n)
+    omega, tau = ours["crossing_frequency"], ours["delay_margin"]
+    s = 1j * omega
+    z, window, _, window_error, _ = _delay_terms(tau, linear.k_i, s)
+    resolvent = np.linalg.inv(s * np.eye(n) - linear.a)
+    k_r, r_b = linear.k @ resolvent, resolvent @ linear.b
+    g = k_r @ linear.b
+    g_prime = -(k_r @ r_b)  # G'(s) = −K R² b
+    sensitivity = (np.abs(k_r) @ (abs(s) * np.eye(n) + np.abs(linear.a)) @ np.abs(r_b)
+                   + np.abs(k_r) @ np.abs(linear.b) + np.abs(linear.k) @ np.abs(r_b))
+    terms = 1 + abs(z * g) + abs(linear.k_i * window)
+    rounding = (eta * abs(z) * sensitivity + 2 * EPS * abs(z * g)
+                + abs(linear.k_i * window) * window_error + 2 * EPS * terms)
+    f_tau = z * (s * g - linear.k_i)
+    f_s = tau * z * g - z * g_prime - linear.k_i * (tau * z / s - (1 - z) / s**2)
+    f_omega = 1j * f_s
+    inverse = np.linalg.inv(np.array([[f_omega.real, f_tau.real],
+                                      [f_omega.imag, f_tau.imag]]))
+
+    def residual(pair):
+        return abs(complex(linear.characteristic(1j * pair["crossing_frequency"],
+                                                 pair["delay_margin"])[0]))
+    moved = residual(ours) + residual(recorded) + 2 * rounding
+    return (2 * float(np.linalg.norm(inverse[0])) * moved,
+            2 * float(np.linalg.norm(inverse[1])) * moved)
+
 
 @pytest.mark.parametrize("controller", PAPER_CONTROLLERS)
 def test_responses_reproduce_the_recorded_ones(controller):
+    """The responses at the recorded frequencies, each within
+    :func:`response_tolerance` (the rounding both computations may carry, from the
+    condition of the linear solve at that frequency: 4e-13 to 8e-9 relative here, the
+    largest where the sprung acceleration is a cancellation at 0.5 rad/s; rtol 1e-12
+    failed on an AMD EPYC by 1.15e-10)."""
     omega = np.array(BEFORE["omega"])
-    ours = linearize(ClosedLoop.build(controller)).response(omega)
+    linear = linearize(ClosedLoop.build(controller))
+    ours = linear.response(omega)
     recorded = BEFORE["responses"][controller]
     assert set(recorded) == {"sprung_acc", "suspension_travel", "tire_load"}
     for output, values in recorded.items():
         values = np.array(values)
         expected = values[:, 0] + 1j * values[:, 1]
-        np.testing.assert_allclose(ours[output], expected, rtol=1e-12, atol=0)
+        tolerance = response_tolerance(linear, omega, output)
+        assert np.all(tolerance < 1e-7 * np.abs(expected)), (output, tolerance)  # a test
+        assert np.all(np.abs(ours[output] - expected) <= tolerance), (
+            output, np.abs(ours[output] - expected) / tolerance)
 
 
 @pytest.mark.parametrize("controller", ["adaptive", "adaptive-nocomp"])
 def test_margins_reproduce_the_recorded_ones(controller):
-    m = delay_margin(linearize(ClosedLoop.build(controller)))
+    """The exact delay margin and its frequency within :func:`margin_tolerances` (the
+    root's sensitivity to rounding in F: ~3e-13 relative here)."""
+    linear = linearize(ClosedLoop.build(controller))
+    m = delay_margin(linear)
     recorded = BEFORE["margins"][controller]
-    assert m["delay_margin"] == pytest.approx(recorded["delay_margin"], rel=1e-12, abs=0)
-    assert m["crossing_frequency"] == pytest.approx(recorded["crossing_frequency"],
-                                                    rel=1e-12, abs=0)
+    omega_tolerance, tau_tolerance = margin_tolerances(linear, m, recorded)
+    assert tau_tolerance < 1e-9 * recorded["delay_margin"]  # still a test of the digits
+    assert abs(m["delay_margin"] - recorded["delay_margin"]) <= tau_tolerance
+    assert abs(m["crossing_frequency"] - recorded["crossing_frequency"]) <= omega_tolerance
 
 
 # --- responses of other controllers and of the 5-state plant, against a typed solve --------
@@ -191,10 +311,14 @@ def test_passive_on_the_actuator_plant_and_margin_summary():
         full = delay_margin(linearize(loop))
         assert summary == {k: full[k] for k in summary}
         assert json.loads(json.dumps(summary, allow_nan=False)) == summary
-    # The margin does not depend on the loop's own delay: τ = 0 is answered too.
+    # The margin does not depend on the loop's own delay: τ = 0 is answered too (held to
+    # the recorded digits as in test_margins_reproduce_the_recorded_ones).
     no_delay = ClosedLoop.build("adaptive", settings=SimulationSettings(tau=0.0))
-    assert margin_summary(no_delay)["delay_margin"] == pytest.approx(
-        BEFORE["margins"]["adaptive"]["delay_margin"], rel=1e-12)
+    summary = margin_summary(no_delay)
+    recorded = BEFORE["margins"]["adaptive"]
+    _, tau_tolerance = margin_tolerances(linearize(ClosedLoop.build("adaptive")), summary,
+                                         recorded)
+    assert abs(summary["delay_margin"] - recorded["delay_margin"]) <= tau_tolerance
 
 
 # --- the MIMO FRD and the one-input StateSpace ---------------------------------------------
