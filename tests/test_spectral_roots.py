@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy import linalg
 from scipy.special import lambertw
 
 from workbench.cli import main
@@ -171,11 +172,16 @@ def test_zero_is_kept_where_a_real_root_crosses_it():
 
 
 def test_margins_from_roots_agree_with_the_crossing_method(loops):
+    eps = np.finfo(float).eps
     for name, loop in loops.items():
         exact = delay_margin(loop)["delay_margin"]
         found = delay_margin_from_roots(loop, 0.3, points=30)["delay_margin"]
-        # Brent's tolerance (xtol 1e-13 s on margins of ~0.1 s): what the README claims.
-        assert found == pytest.approx(exact, rel=1e-12, abs=0), name
+        # Brent's guarantee (xtol 1e-13 s + rtol 4ε·τ of the computed abscissa's sign
+        # change), twice: the bracket's width, not its midpoint. What the README claims.
+        # The abscissa's own rounding near the axis (~ε·‖A‖ over dσ/dτ ~ 10 1/s², i.e.
+        # ~1e-16 s) and the crossing method's (~3e-13 relative, test_lti_plugins) are
+        # far below it. (rel=1e-12 was tighter than Brent on the 35 ms skyhook margin.)
+        assert abs(found - exact) <= 2 * (1e-13 + 4 * eps * exact), name
 
 
 def test_collocation_matrix_structure():
@@ -280,6 +286,24 @@ def test_very_short_delays_are_counted(loops):
         assert ap["counted"] == ap["found"] == roots, (name, ap)
 
 
+@pytest.mark.parametrize("tau", [1e-11, 1e-12])
+def test_the_contour_of_a_short_delay_is_sampled_by_its_density_not_by_1_over_tau(
+        loops, tau):
+    # The contour's long edges were graded on a 257-point grid, which misjudged the 1/|s|
+    # peak near the origin: the samples grew as 1/τ and ran out (no count) below ~1e-10 s
+    # for these loops. The exact step count along an edge keeps them at a few thousand.
+    for name in ("adaptive", "skyhook", "lqr"):
+        result = characteristic_roots(loops[name], tau)
+        ap = result["argument_principle"]
+        assert result["verified"] and ap["counted"] == ap["found"], (name, ap)
+        assert ap["evaluations"] < 20_000, (name, ap["evaluations"])
+        # τ → 0: the roots tend to the eigenvalues of A + bK (the window vanishes), moved
+        # by |ds/dτ|·τ ≲ (‖A‖ + ‖A_d‖)²·τ ~ 1e5·τ ≤ 1e-6.
+        loop = loops[name]
+        undelayed = np.max(np.linalg.eigvals(loop.a + np.outer(loop.b, loop.k)).real)
+        assert abs(result["spectral_abscissa"] - undelayed) < 1e-6, name
+
+
 def test_unresolved_roots_are_unverified_and_get_no_verdict(loops, monkeypatch, capsys):
     from workbench.lti import spectral_roots
     # A degree cap too low for τ = 15 s (the real cap is reached near τ = 100 s, which
@@ -306,7 +330,7 @@ def test_far_left_points_do_not_overflow():
         _, ok = _newton(a, ad, 100.0, np.array([-50.0 + 1j, -0.1 + 0.3j]))
         assert not ok[0]
         assert np.isinf(_relative_singularity(a, ad, 100.0, np.array([-50.0 + 1j]))[0])
-    with pytest.raises(ValueError, match=r"tau must be in \(0, 100\]"):
+    with pytest.raises(ValueError, match=r"tau must be in \[1e-290, 100\]"):
         characteristic_roots(DelayEquation(a, ad), 1000.0)
 
 
@@ -316,8 +340,17 @@ def test_residual_is_meaningful_where_roots_are_plant_poles(loops):
     passive = linearize(ClosedLoop.build("passive"))
     result = characteristic_roots(passive, 0.01)
     assert result["characteristic_residual"] < 1e-13
-    poles = np.linalg.eigvals(passive.a)
-    assert np.max(poles.real) == pytest.approx(result["spectral_abscissa"], rel=1e-12)
+    # The plant's rightmost pole by eig (LAPACK balances first): its rounding is ε·‖A_b‖
+    # times the pole's condition number (left and right eigenvectors) per computation,
+    # 8(n + 1)ε per entry allowed for either (as in test_lti_plugins), twice.
+    balanced, _ = linalg.matrix_balance(passive.a)
+    poles, left, right = linalg.eig(balanced, left=True, right=True)
+    k = int(np.argmax(poles.real))
+    condition = (np.linalg.norm(left[:, k]) * np.linalg.norm(right[:, k])
+                 / abs(left[:, k].conj() @ right[:, k]))
+    tolerance = 2 * 8 * (passive.n + 1) * np.finfo(float).eps * np.linalg.norm(
+        balanced, 2) * condition
+    assert abs(poles[k].real - result["spectral_abscissa"]) <= tolerance
     from workbench.lti.spectral_roots import _characteristic_residual
     off = _characteristic_residual(delay_equation(passive), 0.01, 1.01 * _complex(result["roots"]))
     assert off > 1e-4

@@ -55,7 +55,9 @@ linearised closed loop (:class:`~workbench.lti.linear_loop.LinearLoop`,
    gives the same. If it differs from the number found, the degree M is doubled (up to
    :data:`MAX_DEGREE`); if it still differs the result is ``verified: False``, with no
    stability verdict (``stable: None``) — long delays, whose many roots near the axis
-   need degrees beyond :data:`MAX_DEGREE`.
+   need degrees beyond :data:`MAX_DEGREE`, or delays far below the equation's time
+   scale, whose roots drown in the discretisation's rounding (entries ~M²/τ). Delays
+   below :data:`MIN_TAU` are refused: the discretisation itself would overflow.
 
 :func:`delay_margin_from_roots` finds the smallest τ at which the spectral abscissa (the
 largest real part of the roots, the spurious one excluded) reaches zero — the same number as
@@ -87,9 +89,9 @@ from scipy import linalg, optimize
 
 from workbench.lti.linear_loop import LinearLoop
 
-__all__ = ["DEFAULT_DEGREE", "MAX_DEGREE", "MAX_TAU", "CharacteristicRoots", "DelayEquation",
-           "axis_crossings", "characteristic_roots", "collocation_matrix", "delay_equation",
-           "delay_margin_from_roots", "spectral_abscissa"]
+__all__ = ["DEFAULT_DEGREE", "MAX_DEGREE", "MAX_TAU", "MIN_TAU", "CharacteristicRoots",
+           "DelayEquation", "axis_crossings", "characteristic_roots", "collocation_matrix",
+           "delay_equation", "delay_margin_from_roots", "spectral_abscissa"]
 
 #: First Chebyshev degree M tried (M + 1 collocation points).
 DEFAULT_DEGREE = 24
@@ -106,6 +108,13 @@ _REACH = 64.0
 #: beyond a few tens of seconds MAX_DEGREE no longer resolves the loops' roots (the count
 #: then disagrees and the result is marked unverified).
 MAX_TAU = 100.0
+#: Shortest delay accepted [s]: the generator's discretisation has entries (2/τ)·D,
+#: |D| ≤ M² (7e4 at MAX_DEGREE), which must stay far from overflow (at 1e-307 s they do
+#: not: the old "Array must not contain infs or NaNs"). Every delay from here up is
+#: either counted and verified or answered with ``verified: False`` and its reason (a
+#: delay far below the equation's time scale buries its roots in the discretisation's
+#: rounding: the count then disagrees, or no root is found).
+MIN_TAU = 1e-290
 
 
 @dataclass(frozen=True, eq=False)
@@ -346,21 +355,37 @@ _STEP = 0.3
 
 
 def _contour(corners, tau: float, refine: float) -> np.ndarray:
-    """Samples of the closed polygon ``corners``, step ``refine·_STEP/(τ + 1/|s|)``."""
+    """Samples of the closed polygon ``corners``, step ``refine·_STEP/(τ + 1/|s|)``.
+
+    Along an edge ``s = p + u·l`` (``|u| = 1``, ``0 ≤ l ≤ L``) the number of steps up to
+    ``l`` is ``(τ·l + asinh((l − l₀)/d) − asinh(−l₀/d))/(refine·_STEP)``, ``l₀`` the
+    closest approach to 0 and ``d`` its distance: exact, so an edge thousands of times
+    longer than its distance to 0 (the left edge of a short delay's contour lies at
+    Re s ≈ −ln 64/τ) is not over-sampled where a coarse grid would misjudge the 1/|s|
+    peak (the count of samples then grew as 1/τ and ran out below τ ≈ 1e-9 s).
+    """
     pieces = []
     for p, q in itertools.pairwise(corners):
         length = abs(q - p)
-        # The step's bound at the edge's closest approach to 0 holds on a short edge; a
-        # long one is graded by sampling its density on a preliminary grid.
-        grid = np.linspace(0.0, 1.0, 257)
-        density = (tau + 1.0 / np.maximum(np.abs(p + (q - p) * grid), 1e-300)) / (
-            refine * _STEP)
-        density = np.minimum(density, 1e12 / length)
-        cumulative = np.concatenate([[0.0], np.cumsum(
-            (density[1:] + density[:-1]) / 2 * np.diff(grid) * length)])
-        count = int(min(max(64, math.ceil(cumulative[-1])), _MAX_EVALUATIONS))
-        t = np.interp(np.linspace(0.0, cumulative[-1], count + 1)[:-1], cumulative, grid)
-        pieces.append(p + (q - p) * t)
+        if length == 0:
+            continue
+        u = (q - p) / length
+        along = -(np.conj(u) * p).real  # l₀: where the edge's line comes closest to 0
+        distance = max(abs((np.conj(u) * p).imag), 1e-300)
+
+        def steps(position, along=along, distance=distance):
+            return (tau * position + np.arcsinh((position - along) / distance)
+                    - np.arcsinh(-along / distance)) / (refine * _STEP)
+        # A grid resolving both terms: uniform in l, and uniform in asinh((l − l₀)/d).
+        warped = along + distance * np.sinh(np.linspace(
+            np.arcsinh(-along / distance), np.arcsinh((length - along) / distance), 257))
+        grid = np.unique(np.clip(np.concatenate([np.linspace(0.0, length, 257), warped]),
+                                 0.0, length))
+        cumulative = steps(grid)
+        total = float(cumulative[-1])
+        count = int(min(max(64, math.ceil(total)), _MAX_EVALUATIONS))
+        positions = np.interp(np.linspace(0.0, total, count + 1)[:-1], cumulative, grid)
+        pieces.append(p + u * positions)
     return np.append(np.concatenate(pieces), corners[-1])
 
 
@@ -521,13 +546,15 @@ def _size(a, ad) -> float:
     return max(float(np.linalg.norm(a, 2) + np.linalg.norm(ad, 2)), 1e-300)
 
 
-def _check_tau(tau) -> float:
+def _check_tau(tau, name: str = "tau") -> float:
+    """``tau`` as a float in ``[MIN_TAU, MAX_TAU]``; ``ValueError`` naming ``name`` and
+    the range."""
     try:
         value = float(tau)
     except (TypeError, ValueError):
         value = math.nan
-    if not (math.isfinite(value) and 0 < value <= MAX_TAU):
-        raise ValueError(f"tau must be in (0, {MAX_TAU:g}] s (got {tau!r})")
+    if not (math.isfinite(value) and MIN_TAU <= value <= MAX_TAU):
+        raise ValueError(f"{name} must be in [{MIN_TAU:g}, {MAX_TAU:g}] s (got {tau!r})")
     return value
 
 
@@ -541,7 +568,7 @@ def characteristic_roots(equation: DelayEquation | LinearLoop, tau: float, count
     equation : DelayEquation or LinearLoop
         The equation, or a linearised loop (converted by :func:`delay_equation`).
     tau : float
-        Delay τ [s], in (0, :data:`MAX_TAU`].
+        Delay τ [s], in [:data:`MIN_TAU`, :data:`MAX_TAU`].
     count : int
         How many roots to report (a complex pair is not split: one more may come).
     degree : int, optional
@@ -612,7 +639,9 @@ def _roots_at_degree(equation, a, ad, tau, count, degree, scale, check):
     if equation.characteristic is not None and equation.loop_a is not None and reported.size:
         f_residual = _characteristic_residual(equation, tau, reported)
     ap = {"sigma": None, "counted": None, "found": None, "agrees": None,
-          "evaluations": 0, "radius": None, "reason": "not checked"}
+          "evaluations": 0, "radius": None,
+          "reason": ("no root was found to count (Newton converged from none of the "
+                     "discretisation's eigenvalues)" if check else "not checked")}
     if check and reported.size:
         lowest = float(np.min(reported.real))
         candidates = [r.real for r in everything] + [0.0] * len(spurious)
@@ -701,9 +730,11 @@ def delay_margin_from_roots(equation: DelayEquation | LinearLoop, tau_max: float
     """
     if isinstance(equation, LinearLoop):
         equation = delay_equation(equation)
-    tau_max = _check_tau(tau_max)
+    tau_max = _check_tau(tau_max, "tau_max")
     if not (isinstance(points, int) and 2 <= points <= 100_000):
         raise ValueError(f"points must be an integer in [2, 100000] (got {points!r})")
+    if tau_max / points < MIN_TAU:  # the grid's first delay
+        raise ValueError(f"tau_max/points must be >= {MIN_TAU:g} s (got {tau_max / points:g})")
     taus = np.linspace(tau_max / points, tau_max, points)
     previous = None
     for tau in taus:
