@@ -191,7 +191,7 @@ def test_certify_command_on_a_system_file(tmp_path, capsys):
     ('{"A": [[1, 2]], "Ad": [[1, 2]]}', "square"),
     ('{"A": [[-1]], "Ad": [[-1, 0], [0, -1]]}', "one shape"),
     ('{"A": [["x"]], "Ad": [[1]]}', "finite numbers"),
-    ('{"A": [[1e999]], "Ad": [[1]]}', "finite numbers"),
+    ('{"A": [[1e999]], "Ad": [[1]]}', "must be a finite number"),
 ])
 def test_certify_command_refuses_bad_files(tmp_path, capsys, content, message):
     path = tmp_path / "system.json"
@@ -271,7 +271,8 @@ def test_certify_command_refuses_overflow_and_mixed_options(tmp_path, capsys):
     path.write_text('{"A": [[1e308, 2], [3, 4]], "Ad": [[1e308, 0], [0, 0]]}')
     assert main(["certify", "--system", str(path)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: system: entries") and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"error: system: {str(path)!r}: entries of A and Ad must have "
+                          "magnitude <= 1e+100") and len(err.strip().splitlines()) == 1
     path.write_text('{"A": [[-1]], "Ad": [[0.5]]}')
     assert main(["certify", "--system", str(path), "--controller", "lqr"]) == 2
     assert "--controller" in capsys.readouterr().err

@@ -1,11 +1,17 @@
 """The command line: ``workbench <command> [options]``, a thin layer over the library.
 
-Bad input ends with one line ``error: …`` on stderr and exit status 2, no traceback.
+Bad input ends with one line ``error: …`` on stderr and exit status 2, no traceback: every
+number option is read by :mod:`workbench.core.numerals` (ASCII decimal notation only), the
+JSON files by bounded readers. So does an output that cannot be written (a full disk, a
+read-only directory, also behind ``> file``: the writers of
+:mod:`workbench.core.output_file` and :mod:`workbench.core.output_directory` name the
+option) and memory that runs out after the estimate let the work start.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import math
 import os
@@ -23,6 +29,7 @@ from workbench.core.interruption import (
     signal_handlers,
 )
 from workbench.core.json_output import dumps
+from workbench.core.numerals import MAX_DIGITS, parse_integer, parse_real
 from workbench.core.params import SETTINGS_RANGES, SimulationSettings
 from workbench.models.registry import PLANTS, get_plant
 from workbench.sim.roads import DEFAULT_ISO_DURATION, ROAD_NAMES, make_road
@@ -81,7 +88,7 @@ def _add_parameter_options(parser: argparse.ArgumentParser, extra_controllers=()
         allowed = (f"{'(' if interval.open_low else '['}{interval.low:g}, "
                    f"{interval.high:g}]")
         # The unit first, in brackets ("1": dimensionless), then where the flag applies.
-        group.add_argument(flag, dest=name, type=_real, metavar="X",
+        group.add_argument(flag, dest=name, type=_real(name), metavar="X",
                            help=f"[{cls.unit(name) or '1'}] in {allowed}{shown} ({where})"
                            .replace("%", "%%"))
 
@@ -148,62 +155,77 @@ def _settings(args, road_name: str) -> SimulationSettings:
                               duration=duration)
 
 
-def _real(text: str) -> float:
-    """A finite real number (Python's ``float`` also accepts ``nan`` and ``inf``)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})")
-    return value
+def _real(name: str):
+    """The argparse ``type`` of a real option: ASCII decimal notation, finite, not a
+    subnormal (:func:`workbench.core.numerals.parse_real`: Python's ``float`` would take
+    ``'１２'``, ``'1_0'``, ``nan``), the error naming ``name``."""
+    def parse(text: str) -> float:
+        try:
+            return parse_real(text, name)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = name
+    return parse
 
 
 #: Most repetitions of a run (``--repeat``): enough for a stable median.
 MAX_REPEAT = 1000
+#: Largest seed: numpy's and the NetCDF files' 64-bit integers hold it.
+MAX_SEED = 2**63 - 1
+#: Most frequencies of ``freq --points`` (far beyond any memory budget, which refuses
+#: them first; the bound keeps the estimate a float).
+MAX_POINTS = 10**12
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {text!r})") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1 (got {text!r})")
-    return value
+def _max_order() -> int:
+    from workbench.lti.delay_certificate import MAX_ORDER
+    return MAX_ORDER
 
 
-def _repeat(text: str) -> int:
-    value = _positive_int(text)
-    if value > MAX_REPEAT:
-        raise argparse.ArgumentTypeError(f"must be an integer in [1, {MAX_REPEAT}] "
-                                         f"(got {text!r})")
-    return value
+def _max_workers() -> int:
+    """The sweep's (and calibrate's) bound of ``--workers``: one place for it."""
+    from workbench.study.sweep import MAX_WORKERS
+    return MAX_WORKERS
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {text!r})") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {text!r})")
-    return value
+def _integer(name: str, low: int, high=None):
+    """The argparse ``type`` of an integer option in ``[low, high]``: ASCII digits only
+    (:func:`workbench.core.numerals.parse_integer`; ``int`` would take ``'１２'`` and
+    ``'1_0'``), one message for every bad text, naming ``name`` and the range. ``high``
+    may be a function giving it (a bound of a module imported only when it is needed)."""
+    def parse(text: str) -> int:
+        top = high() if callable(high) else high
+        shown = "2^63 - 1" if top == MAX_SEED else top
+        allowed = f">= {low}" if top is None else f"in [{low}, {shown}]"
+        try:
+            value = parse_integer(text, name)
+        except ValueError:
+            value = None
+        if value is None or value < low or (top is not None and value > top):
+            raise argparse.ArgumentTypeError(f"{name} must be an integer {allowed} "
+                                             f"(got {text!r})")
+        return value
+    parse.__name__ = name
+    return parse
 
 
 def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) -> None:
     if with_road:
         parser.add_argument("--road", default="bump", choices=ROAD_NAMES,
                             help="road profile (default bump, Eq. 20)")
-        parser.add_argument("--speed", type=_real, help="vehicle speed on iso-* roads [m/s] "
-                            "(default 19, see workbench.sim.roads.DEFAULT_ISO_SPEED)")
-        parser.add_argument("--seed", type=_seed, help="seed of an iso-* road (default 1)")
-    parser.add_argument("--tau", type=_real, default=0.01, help="actuator delay [s] "
+        parser.add_argument("--speed", type=_real("speed"), help="vehicle speed on iso-* "
+                            "roads [m/s] (default 19, see "
+                            "workbench.sim.roads.DEFAULT_ISO_SPEED)")
+        parser.add_argument("--seed", type=_integer("seed", 0, MAX_SEED),
+                            help="seed of an iso-* road (default 1)")
+    parser.add_argument("--tau", type=_real("tau"), default=0.01, help="actuator delay [s] "
                         "(default 0.01)")
-    parser.add_argument("--dt", type=_real, default=1e-4, help="RK4 step [s] (default 1e-4)")
-    parser.add_argument("--control-period", type=_real, help="controller period [s] "
-                        "(default dt)")
-    parser.add_argument("--duration", type=_real, help="horizon [s] (default 5 for the bump, "
+    parser.add_argument("--dt", type=_real("dt"), default=1e-4,
+                        help="RK4 step [s] (default 1e-4)")
+    parser.add_argument("--control-period", type=_real("control_period"),
+                        help="controller period [s] (default dt)")
+    parser.add_argument("--duration", type=_real("duration"), help="horizon [s] (default 5 "
+                        "for the bump, "
                         f"{DEFAULT_ISO_DURATION:g} for iso-* roads)")
     if not with_backend:
         return
@@ -254,7 +276,7 @@ def _cmd_simulate(args) -> int:
         write_time_series(args.out, result, {
             "controller": args.controller, "plant": loop.plant.name, "road": args.road,
             "backend": args.backend, "parameters": out["parameters"],
-            "metrics": out["metrics"], "diverged": result.diverged})
+            "metrics": out["metrics"], "diverged": result.diverged}, name="out")
         print(f"wrote {result.t.size} samples to {args.out}", file=sys.stderr)
     if args.json:
         print(dumps(out, indent=2))
@@ -307,7 +329,10 @@ def _check_csv_target(path: str) -> None:
 
 def _cmd_road(args) -> int:
     from workbench.core.memory import BYTES_PER_ROAD_SAMPLE, require_fits
-    from workbench.core.output_file import check_writable_target, write_file
+    from workbench.core.output_file import write_file
+    from workbench.study.exports import check_output_file
+    # The suffix, the target and its directory before any work (as every single file).
+    check_output_file(args.out, "out", (".csv",), "the road profile")
     if not 1e-9 <= args.step <= 1:
         raise ValueError(f"step must be in [1e-09, 1] s (got {args.step!r})")
     if args.duration is not None:
@@ -316,7 +341,6 @@ def _cmd_road(args) -> int:
     count = round(duration / args.step) + 1
     require_fits(BYTES_PER_ROAD_SAMPLE * count, "duration/step",
                  f"a profile of {count} samples")
-    check_writable_target(Path(args.out))  # before the work, not after
     road = make_road(args.road, args.speed, args.seed, duration=duration)
     q, qdot = road.sample(args.step, count)
 
@@ -325,7 +349,7 @@ def _cmd_road(args) -> int:
         writer.writerow(["t", "q", "qdot"])
         for i in range(count):
             writer.writerow([f"{i * args.step:.10g}", f"{q[i]:.10g}", f"{qdot[i]:.10g}"])
-    write_file(args.out, write)
+    write_file(args.out, write, name="out")
     print(f"wrote {count} samples of {args.road} to {args.out}", file=sys.stderr)
     return 0
 
@@ -346,23 +370,46 @@ def _cmd_derive(args) -> int:
     return 0
 
 
-def _cmd_codegen(args) -> int:
+@contextlib.contextmanager
+def _scratch_copy(package: Path, option: str):
+    """A copy of ``package`` in a new directory under ``$TMPDIR``, removed on exit: the
+    builds of ``--verify`` and ``--target`` leave no objects in the user's directory. An
+    ``OSError`` of the copy or the build (no usable ``$TMPDIR``, a full or read-only
+    one) is one line naming ``option``; the package itself is already complete."""
     import shutil
     import tempfile
 
+    from workbench.core.output_file import failure_reason
+    try:
+        scratch = tempfile.mkdtemp(prefix="workbench-build-")
+    except OSError as exc:
+        raise ValueError(f"{option}: no scratch directory to build in "
+                         f"({failure_reason(exc)}); set TMPDIR to a writable directory"
+                         ) from None
+    try:
+        copy = Path(scratch) / "package"
+        shutil.copytree(package, copy)
+        yield copy
+    except OSError as exc:
+        raise ValueError(f"{option}: cannot build in the scratch directory {scratch} "
+                         f"({failure_reason(exc)}); set TMPDIR to a writable directory "
+                         "with space (the package in --out is complete)") from None
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _cmd_codegen(args) -> int:
     from workbench.codegen.package import PACKAGE_FILES, build_demo, run_demo, write_package
     if not args.out.strip():  # Path("") is the working directory: never write there by accident
         raise ValueError("out: the package directory is empty (give --out DIR)")
     loop = _loop(args)
-    out = write_package(Path(args.out), loop, args.precision)
+    out = write_package(Path(args.out), loop, args.precision, name="out")
     print(f"wrote {len(PACKAGE_FILES)} files ({args.precision}) to {out}: "
           f"{', '.join(PACKAGE_FILES)}")
     if args.verify:
         from workbench.sim.simulation import simulate
         # Built in a copy: the user's DIR gets no demo binaries or objects from us.
-        with tempfile.TemporaryDirectory() as scratch:
-            copy = Path(scratch) / "package"
-            shutil.copytree(out, copy)
+        with _scratch_copy(out, "verify") as copy:
             demo = run_demo(build_demo(copy, "demo"))
         reference = simulate(loop, "bump").metrics()["rms_sprung_acc"]
 
@@ -376,9 +423,7 @@ def _cmd_codegen(args) -> int:
               f"{demo['rms_sprung_acc']:.17g} ({gap(demo['rms_sprung_acc'])})")
     if args.target == "cortex-m4f":
         from workbench.codegen.firmware_build import build_firmware
-        with tempfile.TemporaryDirectory() as scratch:  # the objects stay out of DIR
-            copy = Path(scratch) / "package"
-            shutil.copytree(out, copy)
+        with _scratch_copy(out, "target") as copy:  # the objects stay out of DIR
             built = build_firmware(copy)
         sizes = built["controller"]
         print(f"Cortex-M4F ({args.precision}, arm-none-eabi-gcc -O2): controller text "
@@ -408,6 +453,9 @@ def _check_frequency_options(args) -> None:
     from workbench.core.memory import BYTES_PER_FREQUENCY, require_fits
     if args.points < 2:
         raise ValueError(f"points must be an integer >= 2 (got {args.points})")
+    if args.points > MAX_POINTS:  # before the estimate: a 400-digit count is no float
+        raise ValueError(f"points must be an integer in [2, {MAX_POINTS}] (got one of "
+                         f"{len(str(args.points))} digits)")
     require_fits(BYTES_PER_FREQUENCY * args.points, "points",
                  f"a frequency response at {args.points} frequencies")
     if not (1e-6 <= args.omega_min < args.omega_max <= 1e9):
@@ -433,10 +481,10 @@ def _check_freq_files(args) -> None:
 def _write_freq_files(args, responses: dict, omega, labels: dict, title: str) -> None:
     from workbench.study.exports import bode_figure, write_figure, write_frequency_csv
     if args.out is not None:
-        write_frequency_csv(args.out, responses, omega)
+        write_frequency_csv(args.out, responses, omega, name="out")
         print(f"wrote {args.out}", file=sys.stderr)
     if args.plot is not None:
-        write_figure(args.plot, bode_figure(responses, omega, labels, title))
+        write_figure(args.plot, bode_figure(responses, omega, labels, title), name="plot")
         print(f"wrote {args.plot}", file=sys.stderr)
 
 
@@ -603,14 +651,17 @@ def _cmd_roots(args) -> int:
         verdict = "stable" if roots["stable"] else "NOT stable"
     else:  # roots may be missing: no verdict
         verdict = f"unverified ({roots['reason']})"
-    print(f"spectral abscissa {roots['spectral_abscissa']:.6g} 1/s: {verdict}")
+    abscissa = roots["spectral_abscissa"]  # None when no root was found: no number
+    print(f"spectral abscissa {'none found' if abscissa is None else f'{abscissa:.6g} 1/s'}"
+          f": {verdict}")
     for s in roots["spurious"]:
         print(f"excluded: s = {s['root'][0]:g} (spurious): {s['reason']}")
-    checks = f"backward error <= {roots['residual']:.2g}"
+    checks = ("no root to check" if not roots["roots"] else
+              f"backward error <= {roots['residual']:.2g}")
     if roots["characteristic_residual"] is not None:
         checks += (f", relative |det(sI - A)F(s)| <= "
                    f"{roots['characteristic_residual']:.2g}")
-    if ap["counted"] is not None:
+    if ap["counted"] is not None and ap["sigma"] is not None:
         agrees = "agrees" if ap["agrees"] else "DISAGREES"
         checks += (f"; argument principle: {ap['counted']} roots of det with Re s > "
                    f"{ap['sigma']:.4g}, {ap['found']} found ({agrees})")
@@ -630,43 +681,106 @@ _MAX_SYSTEM_STATES = 12
 _MAX_SYSTEM_ENTRY = 1e100
 
 
+#: Largest ``--system`` file [bytes].
+_MAX_SYSTEM_BYTES = 1_000_000
+#: Deepest nesting of ``--system``'s JSON (the document needs 3: object, rows, entries).
+_MAX_SYSTEM_DEPTH = 16
+
+
 def _read_system(path: str):
-    """``(A, Ad)`` from a JSON file ``{"A": [[…]], "Ad": [[…]]}`` (checked, never run)."""
+    """``(A, Ad)`` from a JSON file ``{"A": [[…]], "Ad": [[…]]}`` (checked, never run).
+
+    Every failure is ``ValueError`` ``system: FILE: …``. The JSON is bounded before and
+    while it is parsed, not by what Python's parser happens to survive: at most 1 MB
+    (read so, even if the file grows), nesting at most :data:`_MAX_SYSTEM_DEPTH` deep
+    (checked before parsing: ``json`` recurses), every number read by
+    :func:`workbench.core.numerals.parse_real` as it is met (at most ``MAX_DIGITS``
+    characters, finite, no subnormal: a 401-digit integer would overflow the float
+    conversion, a 5000-digit one Python's integer limit), no ``NaN``/``Infinity``.
+    """
     import json
 
     import numpy as np
+
+    from workbench.core.output_file import failure_reason
+    where = f"system: {path!r}"
     file = Path(path)
-    if not file.is_file():
-        raise ValueError(f"system: {path!r} is not a readable file")
-    if file.stat().st_size > 1_000_000:
-        raise ValueError(f"system: {path!r} is larger than 1 MB")
     try:
-        doc = json.loads(file.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"system: {path!r} is not JSON ({exc})") from None
+        if not file.is_file():
+            raise ValueError(f"{where} is not a readable file")
+        with open(file, "rb") as handle:
+            data = handle.read(_MAX_SYSTEM_BYTES + 1)
+    except OSError as exc:
+        raise ValueError(f"{where}: cannot read it ({failure_reason(exc)})") from None
+    if len(data) > _MAX_SYSTEM_BYTES:
+        raise ValueError(f"{where} is larger than 1 MB")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{where} is not JSON (not UTF-8 text: {exc.reason} at byte "
+                         f"{exc.start})") from None
+    depth = _json_depth(text)
+    if depth > _MAX_SYSTEM_DEPTH:
+        raise ValueError(f"{where}: JSON nested {depth} levels deep (at most "
+                         f"{_MAX_SYSTEM_DEPTH}; the system needs 3)")
+
+    def number(token: str) -> float:
+        if len(token) > MAX_DIGITS:
+            raise ValueError(f"{where}: a number of {len(token)} characters (at most "
+                             f"{MAX_DIGITS})")
+        try:
+            return parse_real(token, "an entry")
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+
+    def constant(token: str):
+        raise ValueError(f"{where}: {token} is not a JSON number (the entries must be "
+                         "finite)")
+    try:
+        doc = json.loads(text, parse_int=number, parse_float=number,
+                         parse_constant=constant)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{where} is not JSON ({exc})") from None
+    except RecursionError:  # not reached after the depth check; never a traceback
+        raise ValueError(f"{where}: JSON nested too deep") from None
     if not (isinstance(doc, dict) and {"A", "Ad"} <= doc.keys()):
-        raise ValueError(f"system: {path!r} must hold an object {{\"A\": [[...]], "
-                         "\"Ad\": [[...]]}")
+        raise ValueError(f"{where} must hold an object {{\"A\": [[...]], \"Ad\": [[...]]}}")
     matrices = []
     for key in ("A", "Ad"):
         value = doc[key]
         rows = value if isinstance(value, list) else None
-        if not (rows and all(isinstance(r, list) and len(r) == len(rows) for r in rows)
-                and all(isinstance(v, int | float) and not isinstance(v, bool)
-                        and math.isfinite(v) for r in rows for v in r)):
-            raise ValueError(f"system: {key} must be a square list of lists of finite "
+        if not (rows and len(rows) <= _MAX_SYSTEM_STATES
+                and all(isinstance(r, list) and len(r) == len(rows) for r in rows)
+                and all(isinstance(v, float) and math.isfinite(v) for r in rows for v in r)):
+            raise ValueError(f"{where}: {key} must be a square list of lists of finite "
                              f"numbers, 1 to {_MAX_SYSTEM_STATES} rows")
         matrices.append(np.array(rows, dtype=float))
     a, ad = matrices
-    if a.shape != ad.shape or not 1 <= a.shape[0] <= _MAX_SYSTEM_STATES:
-        raise ValueError(f"system: A and Ad must have one shape, n × n with n in "
+    if a.shape != ad.shape:
+        raise ValueError(f"{where}: A and Ad must have one shape, n × n with n in "
                          f"[1, {_MAX_SYSTEM_STATES}] (got {a.shape} and {ad.shape})")
     largest = max(float(np.max(np.abs(a))), float(np.max(np.abs(ad))))
     if largest > _MAX_SYSTEM_ENTRY:
-        raise ValueError(f"system: entries of A and Ad must have magnitude <= "
+        raise ValueError(f"{where}: entries of A and Ad must have magnitude <= "
                          f"{_MAX_SYSTEM_ENTRY:g} (got {largest:g}; larger ones overflow "
                          "A + Ad and the LMI blocks)")
     return a, ad
+
+
+def _json_depth(text: str) -> int:
+    """Deepest nesting of arrays and objects in JSON ``text`` (brackets inside strings
+    not counted), found without parsing: one pass, no recursion, linear time (a string
+    runs to its closing quote or, unterminated, to the end: the regex never retries)."""
+    import re
+    depth = deepest = 0
+    for token in re.finditer(r'"(?:[^"\\]|\\.)*"?|[][{}]', text):
+        character = token.group()[0]
+        if character in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif character in "]}":
+            depth -= 1
+    return deepest
 
 
 def _orders_table(orders: dict) -> list[str]:
@@ -765,7 +879,7 @@ def _cmd_compare(args) -> int:
             get_controller(name)  # a bad name: one error line before any work
     if args.out is not None:
         from workbench.study.exports import check_output_file
-        check_output_file(args.out, "out")
+        check_output_file(args.out, "out", (".png",), "the figure")
     if args.csv is not None:
         _check_csv_target(args.csv)
     comparison = compare(names, plant=args.plant, backend=args.backend,
@@ -779,9 +893,11 @@ def _cmd_compare(args) -> int:
 
         from workbench.core.output_file import write_file
         fig = comparison.figure()
-        write_file(args.out, lambda handle: fig.savefig(handle, dpi=110, format="png"),
-                   binary=True)
-        plt.close(fig)
+        try:
+            write_file(args.out, lambda handle: fig.savefig(handle, dpi=110, format="png"),
+                       binary=True, name="out")
+        finally:
+            plt.close(fig)
     if args.json:
         print(comparison.to_json())
         return 0
@@ -794,8 +910,12 @@ def _cmd_compare(args) -> int:
 def _cmd_sweep(args) -> int:
     from workbench.core.params import SimulationSettings
     from workbench.sim.roads import ROAD_NAMES
+    from workbench.study.exports import check_suffix
     from workbench.study.sweep import SweepSpec, parse_axis, parse_random, parse_seeds, run_sweep
     from workbench.study.sweep import validate as validate_sweep
+    check_suffix(args.out, "out", (".nc",), "the sweep's file")  # its target: run_sweep's
+    if args.csv is not None:
+        check_suffix(args.csv, "csv", (".csv",), "the table")
     names = tuple(n for n in args.controller.split(",") if n)
     for name in names:
         get_controller(name)  # a bad name: one error line before any work
@@ -864,13 +984,18 @@ def _cmd_calibrate(args) -> int:
     budget = DEFAULT_BUDGET
     if args.budget is not None:  # one message for every bad budget: fit_gains's
         try:
-            budget = int(args.budget)
+            budget = parse_integer(args.budget, "budget")
         except ValueError:
             raise ValueError(f"budget must be an integer in [4, {MAX_BUDGET}] (got "
                              f"{args.budget!r})") from None
     # Before minutes of work, not after: one path for both, a file calibrate did not
     # write, an unwritable directory.
     check_targets(args.out, args.samples)
+    from workbench.study.exports import check_suffix
+    for path, option, suffix, what in ((args.out, "out", ".json", "the result"),
+                                       (args.samples, "samples", ".npz", "the samples")):
+        if path is not None:
+            check_suffix(path, option, (suffix,), what)
     # Progress goes to stderr, the JSON to stdout: it follows stderr's terminal only.
     progress = sys.stderr.isatty()
     fit = fit_gains(budget, args.seed, sampler=args.sampler, starts=args.starts,
@@ -925,8 +1050,12 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    from workbench.core.output_directory import write_errors
     from workbench.study.report import write_report
-    index = write_report(Path(args.out), short=args.short, progress=True)
+    # The report builds its directory with new_sibling/replace_directory but writes its
+    # files between the studies: a full disk there is one line naming --out.
+    with write_errors(Path(args.out), "out"):
+        index = write_report(Path(args.out), short=args.short, progress=True)
     print(f"report written: {index}")
     return 0
 
@@ -961,7 +1090,7 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     _add_run_options(p)
     p.add_argument("--reference", help="x1r(t) [m], an expression in t: numbers, t, pi, "
                    "+ - * / ^, sin cos tan exp log sqrt tanh abs min max (default 0)")
-    p.add_argument("--repeat", type=_repeat, default=1,
+    p.add_argument("--repeat", type=_integer("repeat", 1, MAX_REPEAT), default=1,
                    help="run N times; report the median wall time per run")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.add_argument("--out", metavar="FILE", help="also write the time series (t, states, "
@@ -980,12 +1109,14 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
 
     p = sub.add_parser("road", help="write a road profile (t, q, qdot) as CSV")
     p.add_argument("--road", default="bump", choices=ROAD_NAMES)
-    p.add_argument("--speed", type=_real, help="vehicle speed on iso-* roads [m/s]")
-    p.add_argument("--seed", type=_seed, help="seed of an iso-* road (default 1)")
-    p.add_argument("--duration", type=_real, help="length [s] (default 5 bump, "
+    p.add_argument("--speed", type=_real("speed"), help="vehicle speed on iso-* roads [m/s]")
+    p.add_argument("--seed", type=_integer("seed", 0, MAX_SEED),
+                   help="seed of an iso-* road (default 1)")
+    p.add_argument("--duration", type=_real("duration"), help="length [s] (default 5 bump, "
                    f"{DEFAULT_ISO_DURATION:g} iso)")
-    p.add_argument("--step", type=_real, default=1e-3, help="sample step [s] (default 1e-3)")
-    p.add_argument("--out", required=True, help="CSV file to write")
+    p.add_argument("--step", type=_real("step"), default=1e-3,
+                   help="sample step [s] (default 1e-3)")
+    p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write")
     p.set_defaults(func=_cmd_road)
 
     p = sub.add_parser("derive", help="symbolic checks of Eqs. 1-19, a verdict per claim")
@@ -1011,12 +1142,17 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
 
     p = sub.add_parser("freq", help="frequency responses (Fig. 3), Padé and exact delay, "
                        "and the claims of Section 3.1")
-    p.add_argument("--pade-order", type=_positive_int, default=None,
+    p.add_argument("--pade-order", type=_integer("pade_order", 1), default=None,
                    help="Padé order (default: the lowest within 1 %% of exact, 1-1000 rad/s)")
-    p.add_argument("--points", type=int, default=1000, help="frequencies (default 1000)")
-    p.add_argument("--omega-min", type=_real, default=1.0, help="rad/s (default 1)")
-    p.add_argument("--omega-max", type=_real, default=1000.0, help="rad/s (default 1000)")
-    p.add_argument("--tau", type=_real, default=0.01, help="delay [s] (default 0.01)")
+    # --points: also refused beyond MAX_POINTS and the memory budget, with the other
+    # options' checks.
+    p.add_argument("--points", type=_integer("points", 2), default=1000,
+                   help="frequencies (default 1000)")
+    p.add_argument("--omega-min", type=_real("omega_min"), default=1.0,
+                   help="rad/s (default 1)")
+    p.add_argument("--omega-max", type=_real("omega_max"), default=1000.0,
+                   help="rad/s (default 1000)")
+    p.add_argument("--tau", type=_real("tau"), default=0.01, help="delay [s] (default 0.01)")
     p.add_argument("--controller", type=_controller_name, default=None,
                    help="one controller's responses (default: the paper's three cases, "
                    "Fig. 3, and the claims of Section 3.1)")
@@ -1035,12 +1171,12 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--controller", default=None, help="controller(s), comma-separated "
                    "(default: adaptive,adaptive-nocomp); laws the linearisation does not "
                    "support are an error")
-    p.add_argument("--tau", type=_real, default=0.01, help="actuator delay [s] of the "
+    p.add_argument("--tau", type=_real("tau"), default=0.01, help="actuator delay [s] of the "
                    "loop whose classical margins are reported (default 0.01; the exact "
                    "delay margin does not depend on it)")
-    p.add_argument("--omega-min", type=_real, default=1e-2, help="lowest frequency "
+    p.add_argument("--omega-min", type=_real("omega_min"), default=1e-2, help="lowest frequency "
                    "searched for crossings [rad/s] (default 0.01)")
-    p.add_argument("--omega-max", type=_real, default=1e4, help="highest frequency "
+    p.add_argument("--omega-max", type=_real("omega_max"), default=1e4, help="highest frequency "
                    "searched for crossings [rad/s] (default 10000)")
     p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
     p.add_argument("--json", action="store_true", help="JSON on stdout")
@@ -1050,10 +1186,12 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p = sub.add_parser("roots", help="rightmost characteristic roots of a linearised loop "
                        "(spectral discretisation, Newton, argument principle)")
     _add_controller_options(p)
-    p.add_argument("--tau", type=_real, default=0.01, help="delay [s], in (0, 100] "
-                   "(actuator delay and compensation window; default 0.01; beyond a few "
-                   "tens of seconds the roots are marked unverified)")
-    p.add_argument("--count", type=int, default=8, help="roots to report (default 8)")
+    p.add_argument("--tau", type=_real("tau"), default=0.01, help="delay [s], in [1e-290, "
+                   "100] (actuator delay and compensation window; default 0.01; beyond a "
+                   "few tens of seconds, or far below the loop's time scale, the roots are "
+                   "marked unverified: no verdict)")
+    p.add_argument("--count", type=_integer("count", 1, 200), default=8,
+                   help="roots to report, 1-200 (default 8)")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_roots)
@@ -1066,9 +1204,10 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--system", default=None, metavar="FILE.json",
                    help='instead: any x\' = A x + Ad x(t - tau) from {"A": [[...]], '
                    '"Ad": [[...]]}')
-    p.add_argument("--order", type=int, default=2, help="highest Bessel-Legendre order N "
+    p.add_argument("--order", type=_integer("order", 0, _max_order), default=2,
+                   help="highest Bessel-Legendre order N "
                    "(0 Jensen, 1 Wirtinger, ...; orders 0..N are reported; default 2)")
-    p.add_argument("--rtol", type=_real, default=1e-4, help="relative width of the "
+    p.add_argument("--rtol", type=_real("rtol"), default=1e-4, help="relative width of the "
                    "bisection's last bracket (default 1e-4)")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p, plugins)
@@ -1094,7 +1233,7 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
                    "(built-in names or PATH.py:NAME; a dimension)")
     p.add_argument("--plant", default="quarter-car", choices=list(PLANTS))
     p.add_argument("--road", default="bump", help="road (bump, iso-a … iso-h)")
-    p.add_argument("--speed", type=_real, help="vehicle speed on iso-* roads [m/s]")
+    p.add_argument("--speed", type=_real("speed"), help="vehicle speed on iso-* roads [m/s]")
     p.add_argument("--backend", default="c", choices=["python", "casadi", "c"],
                    help="simulation backend (default c)")
     p.add_argument("--grid", action="append", metavar="NAME=START:STOP:NUM",
@@ -1105,20 +1244,24 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--random", action="append", metavar="NAME=LO:HI",
                    help="a parameter sampled in [LO, HI] along the dimension 'sample'; "
                    "repeatable")
-    p.add_argument("--samples", type=_positive_int, help="number of random samples")
+    p.add_argument("--samples", type=_integer("samples", 1), help="number of random samples")
     p.add_argument("--sampler", default="sobol", choices=["sobol", "lhs"],
                    help="scipy.stats.qmc sampler (default sobol)")
-    p.add_argument("--sample-seed", type=_seed, help="seed of the sampler (default 0)")
-    p.add_argument("--seed", type=_seed, help="seed of an iso-* road, as in simulate (a "
+    p.add_argument("--sample-seed", type=_integer("sample_seed", 0, MAX_SEED),
+                   help="seed of the sampler (default 0)")
+    p.add_argument("--seed", type=_integer("seed", 0, MAX_SEED), help="seed of an iso-* "
+                   "road, as in simulate (a "
                    "dimension 'seed' of one value)")
     p.add_argument("--seeds", help="road seeds A:B (A <= seed < B) or A,B,…: a dimension "
                    "(a negative start: --seeds=-1:3)")
     p.add_argument("--reference", help="x1r(t) [m] of every run, as in simulate (an "
                    "expression in t; default 0)")
-    p.add_argument("--tau", type=_real, help="actuator delay [s] (default 0.01)")
-    p.add_argument("--dt", type=_real, help="RK4 step [s] (default 1e-4)")
-    p.add_argument("--control-period", type=_real, help="controller period [s] (default dt)")
-    p.add_argument("--duration", type=_real, help="horizon [s] (default 5 for the bump, "
+    p.add_argument("--tau", type=_real("tau"), help="actuator delay [s] (default 0.01)")
+    p.add_argument("--dt", type=_real("dt"), help="RK4 step [s] (default 1e-4)")
+    p.add_argument("--control-period", type=_real("control_period"),
+                   help="controller period [s] (default dt)")
+    p.add_argument("--duration", type=_real("duration"), help="horizon [s] (default 5 for "
+                   "the bump, "
                    f"{DEFAULT_ISO_DURATION:g} for iso-* roads)")
     p.add_argument("--out", required=True, help="NetCDF file to write (whole, at the end)")
     p.add_argument("--csv", help="also write the long table (one row per run) as CSV")
@@ -1126,7 +1269,8 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
                    "the same arguments (its OUT.partial/ directory)")
     p.add_argument("--scheduler", help="address of an existing dask.distributed scheduler, "
                    "tcp://HOST:PORT (default: a local cluster, no server)")
-    p.add_argument("--workers", type=_positive_int, help="local workers (default: cores)")
+    p.add_argument("--workers", type=_integer("workers", 1, _max_workers),
+                   help="local workers (default: cores)")
     p.add_argument("--json", action="store_true", help="a JSON summary on stdout")
     _add_parameter_options(p, plugins)
     p.set_defaults(func=_cmd_sweep)
@@ -1137,15 +1281,18 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--budget", default=None,
                    help="points of the global stage, 4-131072 (6 runs each; default 8192: "
                    "2-4 min on a 2-core machine, 21 min when it is shared)")
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the sampler (default 0)")
+    p.add_argument("--seed", type=_integer("seed", 0, MAX_SEED), default=0,
+                   help="seed of the sampler (default 0)")
     p.add_argument("--sampler", default="sobol", choices=["sobol", "lhs"],
                    help="scipy.stats.qmc sampler of the global stage (default sobol)")
-    p.add_argument("--starts", type=_seed, default=2, help="local refinements per reading "
+    p.add_argument("--starts", type=_integer("starts", 0), default=2,
+                   help="local refinements per reading "
                    "of Eq. 6 (default 2)")
-    p.add_argument("--local-evaluations", type=_seed, default=None,
+    p.add_argument("--local-evaluations", type=_integer("local_evaluations", 0), default=None,
                    help="objective evaluations per local refinement (default "
                    "min(200, max(20, budget/16)))")
-    p.add_argument("--workers", type=_positive_int, help="threads (default: cores)")
+    p.add_argument("--workers", type=_integer("workers", 1, _max_workers),
+                   help="threads (default: cores)")
     p.add_argument("--out", help="also write the result with its provenance (command, "
                    "version, git commit, source hash, date) as JSON; an existing file is "
                    "replaced only if it is a previous calibrate output")
@@ -1163,7 +1310,7 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="speed of the backends, a hand-written C loop, "
                        "solve_ivp and the embedded controller step")
-    p.add_argument("--repeat", type=_repeat, default=20,
+    p.add_argument("--repeat", type=_integer("repeat", 1, MAX_REPEAT), default=20,
                    help="runs per compiled backend (median; python: 5)")
     p.add_argument("--sweep", action="store_true", help="instead: sweeps of 1,000 and 10,000 "
                    "bump runs against as many single compiled runs")
@@ -1183,19 +1330,21 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``workbench`` console script.
 
-    Exit status: 0 done; 2 bad input or an unusable tool (one ``error: …`` line); 130/143
-    interrupted by SIGINT/SIGTERM (one line; outputs are left as they were before the
-    command); 141 when the reader of stdout went away (``| head``).
+    Exit status: 0 done; 2 bad input, an unusable tool, an output that cannot be written
+    (a full disk, also behind ``> file``) or memory that ran out (one ``error: …`` line);
+    130/143 interrupted by SIGINT/SIGTERM (one line; outputs are left as they were before
+    the command); 141 when the reader of stdout went away (``| head``).
     """
     from workbench.codegen.compiler import CompilerError
     argv = sys.argv[1:] if argv is None else list(argv)
-    with signal_handlers():
+    with signal_handlers(), _guarded_stdout():
         try:
             parser = build_parser(_plugins_named(argv))
             args = parser.parse_args(argv)
             args.argv = argv
             status = args.func(args)
             checkpoint()  # an interrupt some library swallowed still ends the command
+            sys.stdout.flush()  # a full disk behind `> file` fails here, not at exit
             return status
         except Interrupted as exc:
             return _interrupted(exc.signum)
@@ -1203,16 +1352,86 @@ def main(argv: list[str] | None = None) -> int:
             return _interrupted(received() or 2)
         except BrokenPipeError:
             return _stdout_gone()
-        except (UsageError, ValueError, CompilerError) as exc:
+        except (UsageError, ValueError, CompilerError, _StdoutFailed, MemoryError,
+                OSError) as exc:
             if received():  # a library turned the interrupt into another error
                 return _interrupted(received())
-            message = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
-            print(f"error: {message}", file=sys.stderr)
+            print(f"error: {_one_line(exc)}", file=sys.stderr)
+            if isinstance(exc, _StdoutFailed):
+                _stdout_gone()  # what is still buffered would fail again at exit
             return 2
         except Exception:
             if received():  # e.g. nbclient's clean-up failing after the interrupt
                 return _interrupted(received())
             raise
+
+
+def _one_line(exc: BaseException) -> str:
+    """The ``error:`` line of an exception main reports."""
+    from workbench.core.memory import BUDGET_ENV
+    from workbench.core.output_file import failure_reason
+    if isinstance(exc, _StdoutFailed):
+        return f"stdout: cannot write the output ({failure_reason(exc.error)})"
+    if isinstance(exc, MemoryError):
+        # The estimate let the work start: the user's budget, or a wrong estimate.
+        budget = os.environ.get(BUDGET_ENV)
+        why = (f"${BUDGET_ENV}={budget} allowed it" if budget else
+               "the estimate made before it was too low (please report it)")
+        detail = " ".join(str(exc).split()) or "MemoryError"
+        return f"out of memory ({detail}): {why}; make the work smaller"
+    if isinstance(exc, OSError):
+        # No writer converted it (each output option has its own message): still one line.
+        where = f" ({exc.filename})" if exc.filename else ""
+        return f"cannot complete the command: {failure_reason(exc)}{where}"
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else exc.__class__.__name__
+
+
+class _StdoutFailed(Exception):
+    """Writing to stdout failed (not a closed pipe: a full disk or an I/O error behind
+    ``> file``); ``error`` is the ``OSError``."""
+
+    def __init__(self, error: OSError) -> None:
+        super().__init__(str(error))
+        self.error = error
+
+
+class _StdoutGuard:
+    """``sys.stdout`` while a command runs: a failed write raises :class:`_StdoutFailed`
+    (``BrokenPipeError`` passes unchanged: the reader went away, status 141)."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _guard(self, call, *args):
+        try:
+            return call(*args)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise _StdoutFailed(exc) from None
+
+    def write(self, text: str) -> int:
+        return self._guard(self._stream.write, text)
+
+    def writelines(self, lines) -> None:
+        return self._guard(self._stream.writelines, lines)
+
+    def flush(self) -> None:
+        return self._guard(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _guarded_stdout():
+    stream = sys.stdout
+    sys.stdout = _StdoutGuard(stream)
+    try:
+        yield
+    finally:
+        sys.stdout = stream
 
 
 def _interrupted(signum: int) -> int:

@@ -55,6 +55,7 @@ True
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import math
 import os
@@ -74,7 +75,7 @@ from workbench.codegen.compiler import (
 )
 from workbench.codegen.firmware_build import DOUBLE_HELPER_ERE
 from workbench.codegen.firmware_source import CASADI_OPTIONS, firmware_source
-from workbench.core.output_directory import new_sibling, replace_directory
+from workbench.core.output_directory import building
 
 __all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "PRECISIONS", "build_demo",
            "c_identifier", "configuration_id", "control_function", "memory_bounds",
@@ -95,6 +96,10 @@ PACKAGE_FILES = ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen
 
 #: The precisions of a package: (C type, symbol suffix, bytes).
 PRECISIONS = {"float": ("float", "f32", 4), "double": ("double", "f64", 8)}
+
+#: How every file casadi's code generator writes ends (its extern "C" block closed): a
+#: file that does not is incomplete.
+_CASADI_END = '} /* extern "C" */\n#endif'
 
 #: Stands for the configuration id in the texts it is computed from (an identifier).
 _ID_PLACEHOLDER = "WBCONFIGID"
@@ -284,8 +289,14 @@ def _generate(functions, stem: str, directory: Path, real: str, precision: str,
     generate_c(functions, stem, directory,
                options={**CASADI_OPTIONS, "casadi_real": real, "prefix": stem})
     c_path, h_path = directory / f"{stem}.c", directory / f"{stem}.h"
-    c_text, h_text = firmware_source(c_path.read_text(), h_path.read_text(), stem, real,
-                                     precision, real_header)
+    texts = [c_path.read_text(), h_path.read_text()]
+    for path, text in zip((c_path, h_path), texts, strict=True):
+        # casadi's writer does not report a failed write (a full disk leaves a short or
+        # empty file without an error): both files end with the extern "C" block's end.
+        if not text.rstrip().endswith(_CASADI_END):
+            raise OSError(errno.EIO, f"casadi's code generator wrote an incomplete "
+                          f"{path.name} (a full disk?)", str(path))
+    c_text, h_text = firmware_source(*texts, stem, real, precision, real_header)
     c_path.write_text(c_text)
     h_path.write_text(h_text)
 
@@ -425,7 +436,7 @@ def _fields(loop, precision: str) -> dict[str, str]:
     }
 
 
-def write_package(out: Path, loop, precision: str = "double") -> Path:
+def write_package(out: Path, loop, precision: str = "double", name: str = "out") -> Path:
     """Write the embedded package of ``loop`` to ``out`` (replaced as a whole); return it.
 
     Parameters
@@ -441,12 +452,17 @@ def write_package(out: Path, loop, precision: str = "double") -> Path:
         The controller's real type (the demo's plant stays double). ``float`` for a
         microcontroller whose FPU is single precision (Cortex-M4F): nothing is computed
         in double then.
+    name : str
+        The option that named ``out``, for the errors.
 
     Raises
     ------
     ValueError
         For a law that commands no force, another precision, or a delay line longer than
-        :data:`MAX_PACKAGE_DELAY_STEPS` control periods; nothing is written then.
+        :data:`MAX_PACKAGE_DELAY_STEPS` control periods; nothing is written then. For a
+        directory that cannot be written (a full disk, a quota, a read-only file system:
+        ``out: cannot write DIR (reason)``), or a file there the command did not write;
+        ``out`` is then as it was.
     """
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)} "
@@ -468,8 +484,9 @@ def write_package(out: Path, loop, precision: str = "double") -> Path:
     out = Path(out).resolve()
     functions = casadi_functions(loop)
     control = control_function(loop, fields["CONTROL_FUNCTION"])
-    tmp = new_sibling(out, PACKAGE_FILES)
-    try:
+    # A full disk, a quota or a read-only directory: one line naming the option, the old
+    # package intact and no debris (the shared mechanism of every output directory).
+    with building(out, PACKAGE_FILES, name) as tmp:
         _generate([functions["wb_plant"], functions["wb_outputs"], functions["wb_rk4"],
                    _bump_function()], "wb_model", tmp, "double", "double", None)
         _generate([control], "wb_control_gen", tmp, "wb_ctrl_real", precision,
@@ -477,15 +494,11 @@ def write_package(out: Path, loop, precision: str = "double") -> Path:
         texts = {"wb_delay_line.h": packaged_delay_line(),
                  "wb_control_gen.h": (tmp / "wb_control_gen.h").read_text(),
                  "wb_control_gen.c": (tmp / "wb_control_gen.c").read_text()}
-        for name, target in _TEMPLATES:
-            texts[target] = string.Template(template(name)).substitute(fields)
-        identity = configuration_id(texts[name] for name in _ID_FILES)
+        for template_name, target in _TEMPLATES:
+            texts[target] = string.Template(template(template_name)).substitute(fields)
+        identity = configuration_id(texts[n] for n in _ID_FILES)
         for target, text in texts.items():
             (tmp / target).write_text(text.replace(_ID_PLACEHOLDER, identity))
-        replace_directory(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 
@@ -512,7 +525,25 @@ def build_demo(package: Path, target: str = "demo", extra_cflags: str = "") -> P
 
 
 def run_demo(executable: Path, wrapper: tuple[str, ...] = ()) -> dict[str, float]:
-    """Run a demo and parse its ``key=value`` lines."""
-    done = subprocess.run([*wrapper, str(executable)], capture_output=True, text=True,
-                          check=True)
-    return {k: float(v) for k, v in (line.split("=", 1) for line in done.stdout.split())}
+    """Run a demo and parse its ``key=value`` lines.
+
+    Raises :class:`~workbench.codegen.compiler.CompilerError` (one self-contained first
+    line) when the demo cannot be run, fails or prints something else: what was built
+    cannot be used.
+    """
+    try:
+        done = subprocess.run([*wrapper, str(executable)], capture_output=True, text=True,
+                              errors="replace")
+    except OSError as exc:
+        raise CompilerError(f"the demo {executable} cannot be run: {exc.strerror or exc}"
+                            ) from None
+    if done.returncode != 0:
+        first = first_error_line(done.stderr + done.stdout) or "no message"
+        raise CompilerError(f"the demo {executable} failed (exit status {done.returncode}): "
+                            f"{first}\n{done.stdout}{done.stderr}")
+    try:
+        return {k: float(v) for k, v in (line.split("=", 1)
+                                         for line in done.stdout.split())}
+    except ValueError:
+        raise CompilerError(f"the demo {executable} printed no key=value lines: "
+                            f"{' '.join(done.stdout.split())[:200]!r}") from None

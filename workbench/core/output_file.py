@@ -18,6 +18,7 @@ Examples
 from __future__ import annotations
 
 import os
+import shutil
 import stat
 import tempfile
 from collections.abc import Callable
@@ -26,11 +27,28 @@ from typing import IO
 
 from workbench.core.interruption import deferred_signals
 
-__all__ = ["check_writable_target", "discard", "temporary_file", "write_file"]
+__all__ = ["check_writable_target", "discard", "failure_reason", "temporary_file",
+           "write_file"]
 
 _KINDS = ((stat.S_ISLNK, "symbolic link"), (stat.S_ISDIR, "directory"),
           (stat.S_ISFIFO, "FIFO"), (stat.S_ISCHR, "character device"),
           (stat.S_ISBLK, "block device"), (stat.S_ISSOCK, "socket"))
+
+
+def failure_reason(exc: OSError) -> str:
+    """The reason of a failed write, for one line: ``strerror`` (``No space left on
+    device``), the first file's reason of a ``shutil.Error`` (a copy's list of them), or
+    the message; never more than one line.
+
+    >>> failure_reason(OSError(28, "No space left on device"))
+    'No space left on device'
+    """
+    if isinstance(exc, shutil.Error) and exc.args and isinstance(exc.args[0], list) \
+            and exc.args[0] and len(exc.args[0][0]) == 3:
+        text = str(exc.args[0][0][2])
+    else:
+        text = exc.strerror or str(exc) or type(exc).__name__
+    return " ".join(text.split())
 
 
 def check_writable_target(path: Path, name: str = "out") -> os.stat_result | None:
@@ -41,7 +59,7 @@ def check_writable_target(path: Path, name: str = "out") -> os.stat_result | Non
     except FileNotFoundError:
         return None
     except OSError as exc:
-        raise ValueError(f"{name}: cannot write {path} ({exc.strerror})") from None
+        raise ValueError(f"{name}: cannot write {path} ({failure_reason(exc)})") from None
     if not stat.S_ISREG(info.st_mode):
         kind = next((k for test, k in _KINDS if test(info.st_mode)), "special file")
         raise ValueError(f"{name}: {path} is a {kind}, not a regular file; refusing to "
@@ -77,7 +95,7 @@ def write_file(path: str | Path, write: Callable[[IO], object], *, binary: bool 
             os.replace(tmp, path)
     except OSError as exc:
         discard(tmp)
-        raise ValueError(f"{name}: cannot write {path} ({exc.strerror or exc})") from None
+        raise ValueError(f"{name}: cannot write {path} ({failure_reason(exc)})") from None
     except BaseException:
         discard(tmp)
         raise
@@ -97,7 +115,7 @@ def temporary_file(path: str | Path, write: Callable[[IO], object], *, binary: b
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     except OSError as exc:
-        raise ValueError(f"{name}: cannot write {path} ({exc.strerror})") from None
+        raise ValueError(f"{name}: cannot write {path} ({failure_reason(exc)})") from None
     try:
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else
                                                        {"newline": "", "encoding": "utf-8"})
@@ -115,7 +133,7 @@ def temporary_file(path: str | Path, write: Callable[[IO], object], *, binary: b
             os.chmod(tmp, 0o666 & ~umask)
     except OSError as exc:
         discard(tmp)
-        raise ValueError(f"{name}: cannot write {path} ({exc.strerror or exc})") from None
+        raise ValueError(f"{name}: cannot write {path} ({failure_reason(exc)})") from None
     except BaseException:
         discard(tmp)
         raise

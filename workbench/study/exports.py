@@ -42,7 +42,7 @@ from workbench.core.json_output import dumps
 from workbench.core.output_file import check_writable_target, write_file
 
 __all__ = ["CF_UNITS", "CONTROLLER_COLOURS", "FREQUENCY_COLUMNS", "METRIC_UNITS",
-           "SIGNAL_UNITS", "bode_figure", "check_output_file", "frequency_rows",
+           "SIGNAL_UNITS", "bode_figure", "check_output_file", "check_suffix", "frequency_rows",
            "time_series_columns", "with_unit", "write_figure", "write_frequency_csv",
            "write_time_series"]
 
@@ -81,12 +81,20 @@ _RESPONSE_UNITS = {"sprung_acc": "(m/s²)/m", "suspension_travel": "m/m",
 _CHUNK = 20_000
 
 
-def _suffix(path: Path, allowed: tuple[str, ...], what: str, name: str = "out") -> str:
-    suffix = path.suffix.lower()
+def check_suffix(path: str | Path, name: str, allowed: tuple[str, ...],
+                 what: str = "the file") -> str:
+    """The suffix of ``path`` (lower case) if it is one of ``allowed``; otherwise
+    ``ValueError`` naming the option ``name``: a file is written in the format its name
+    says, or not at all (``road --out r.txt`` used to get CSV)."""
+    suffix = Path(path).suffix.lower()
     if suffix not in allowed:
         raise ValueError(f"{name}: {what} must end in {' or '.join(allowed)} "
                          f"(got {str(path)!r})")
     return suffix
+
+
+def _suffix(path: Path, allowed: tuple[str, ...], what: str, name: str = "out") -> str:
+    return check_suffix(path, name, allowed, what)
 
 
 def with_unit(name: str) -> str:
@@ -106,9 +114,9 @@ def check_output_file(path: str | Path, name: str = "out",
     replaced (the module docstring).
     """
     path = Path(path)
+    check_writable_target(path, name)  # first: "/dev/null is a character device" says most
     if suffixes is not None:
         _suffix(path, suffixes, what, name)
-    check_writable_target(path, name)
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
         raise ValueError(f"{name}: cannot write {path} (no directory {str(directory)!r})")
@@ -130,16 +138,18 @@ def time_series_columns(result) -> list[tuple[str, str, np.ndarray]]:
         for name in names]
 
 
-def write_time_series(path: str | Path, result, attributes: dict | None = None) -> Path:
+def write_time_series(path: str | Path, result, attributes: dict | None = None,
+                      name: str = "out") -> Path:
     """Write the time series of ``result`` to ``path`` (``.csv`` or ``.nc``).
 
     ``attributes`` (the run's parameters, metrics, …) go into the NetCDF file's global
-    attributes as JSON text; the CSV holds the samples only. ``ValueError`` (``out: …``)
-    for another suffix or a target that must not be replaced.
+    attributes as JSON text; the CSV holds the samples only. ``ValueError`` naming the
+    option ``name`` (``out: …``) for another suffix, a target that must not be replaced
+    or a file that cannot be written (a full disk: the target is then as it was).
     """
     path = Path(path)
-    suffix = _suffix(path, (".csv", ".nc"), "the time-series file")
-    check_writable_target(path)
+    suffix = _suffix(path, (".csv", ".nc"), "the time-series file", name)
+    check_writable_target(path, name)
     columns = time_series_columns(result)
     if suffix == ".csv":
         def write(handle) -> None:
@@ -149,7 +159,7 @@ def write_time_series(path: str | Path, result, attributes: dict | None = None) 
             for start in range(0, matrix.shape[0], _CHUNK):
                 writer.writerows([[repr(float(v)) for v in row]
                                   for row in matrix[start:start + _CHUNK].tolist()])
-        return write_file(path, write)
+        return write_file(path, write, name=name)
     import xarray as xr
     t = columns[0][2]
     variables = {name: ("t", values, _cf_attributes(unit)) for name, unit, values in columns[1:]}
@@ -158,7 +168,7 @@ def write_time_series(path: str | Path, result, attributes: dict | None = None) 
     dataset = xr.Dataset(variables, coords={"t": ("t", t, _cf_attributes("s"))},
                          attrs=attrs)
     payload = dataset.to_netcdf(engine="scipy")
-    return write_file(path, lambda handle: handle.write(payload), binary=True)
+    return write_file(path, lambda handle: handle.write(payload), binary=True, name=name)
 
 
 def _cf_attributes(unit: str) -> dict:
@@ -190,17 +200,18 @@ def frequency_rows(responses: dict, omega) -> list[tuple]:
     return rows
 
 
-def write_frequency_csv(path: str | Path, responses: dict, omega) -> Path:
-    """Write :func:`frequency_rows` as CSV (``.csv`` only), numbers to 17 digits."""
+def write_frequency_csv(path: str | Path, responses: dict, omega, name: str = "out") -> Path:
+    """Write :func:`frequency_rows` as CSV (``.csv`` only), numbers to 17 digits; errors
+    name the option ``name``."""
     path = Path(path)
-    _suffix(path, (".csv",), "the frequency-response file")
+    _suffix(path, (".csv",), "the frequency-response file", name)
 
     def write(handle) -> None:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(FREQUENCY_COLUMNS)
         for row in frequency_rows(responses, omega):
             writer.writerow([*row[:3], *(repr(v) for v in row[3:])])
-    return write_file(path, write)
+    return write_file(path, write, name=name)
 
 
 def bode_figure(responses: dict, omega, labels: dict | None = None, title: str = ""):
@@ -243,14 +254,15 @@ def bode_figure(responses: dict, omega, labels: dict | None = None, title: str =
     return fig
 
 
-def write_figure(path: str | Path, fig) -> Path:
-    """Save ``fig`` to ``path`` (``.png`` or ``.svg``, by the suffix) whole; closes it."""
+def write_figure(path: str | Path, fig, name: str = "plot") -> Path:
+    """Save ``fig`` to ``path`` (``.png`` or ``.svg``, by the suffix) whole; closes it.
+    Errors name the option ``name`` (``freq --plot``'s by default)."""
     import matplotlib.pyplot as plt
     path = Path(path)
-    suffix = _suffix(path, (".png", ".svg"), "the figure file")
     try:
+        suffix = _suffix(path, (".png", ".svg"), "the figure file", name)
         return write_file(path, lambda handle: fig.savefig(handle, format=suffix[1:],
-                                                           dpi=110), binary=True)
+                                                           dpi=110), binary=True, name=name)
     finally:
         plt.close(fig)
 
