@@ -112,15 +112,18 @@ def test_interrupted_compilation_leaves_nothing_in_the_cache(tmp_path):
     process = _start(["simulate", "--backend", "c", "--duration", "0.01"], tmp_path,
                      env={"WORKBENCH_CACHE": str(cache)})
 
-    def compiling():
-        return cache.exists() and any(p.is_dir() for p in cache.iterdir())
+    def compiling():  # a build's temporary directory (the stores' own are not ".tmp-")
+        return cache.exists() and any(p.is_dir() and p.name.startswith(".tmp-")
+                                      for p in cache.iterdir())
 
     if not _wait_for(compiling, 120):
         process.kill()
         pytest.skip("the compilation finished before it could be interrupted")
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
-    leftovers = [p.name for p in cache.iterdir() if p.is_dir() or p.name.startswith(".")]
+    # Nothing temporary anywhere in the cache (its stores, such as forms/, may stay).
+    leftovers = [str(p.relative_to(cache)) for p in cache.rglob("*")
+                 if p.name.startswith(".")]
     assert leftovers == []
     if process.returncode == 0:
         pytest.skip("the run finished before the signal arrived")

@@ -87,7 +87,7 @@ def startup_benchmark(repeat: int = 7, progress: bool = False) -> dict:
     load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     commands = [(name, args, target) for name, args, target in COMMANDS]
     samples = {"floor": []} | {name: [] for name, _, _ in commands}
-    for name, args, _ in commands:  # warm the caches once (not timed)
+    for _name, args, _ in commands:  # warm the caches once (not timed)
         _time(launcher + [a.replace("{m_s}", "333.3") for a in args])
     for r in range(repeat):
         m_s = f"{260.0 + 180.0 * (r + 0.5) / repeat:.6g}"
