@@ -239,7 +239,8 @@ def test_memory_error_under_the_users_budget_is_one_line(tmp_path, monkeypatch, 
             raise MemoryError("Unable to allocate 7.28 TiB for an array with shape "
                               "(1000000000001,) and data type int64")
     monkeypatch.setenv("WORKBENCH_MEMORY_BUDGET", "1e30")
-    monkeypatch.setattr(cli, "make_road", lambda *a, **k: Road())
+    from workbench.sim import roads
+    monkeypatch.setattr(roads, "make_road", lambda *a, **k: Road())
     code, _, err = run(capsys, "road", "--out", str(tmp_path / "r.csv"), "--step", "1e-9",
                        "--duration", "1000")
     assert one_error_line(code, err, "out of memory", "Unable to allocate 7.28 TiB",
@@ -326,10 +327,11 @@ def test_lenient_numbers_are_one_error_line(tmp_path, monkeypatch, capsys, argv,
 ])
 def test_every_single_file_checks_its_suffix_before_any_work(tmp_path, monkeypatch, capsys,
                                                             argv, words):
+    from workbench.sim import roads
     from workbench.study import compare, gain_fit, sweep
     monkeypatch.chdir(tmp_path)
     for module, name in ((compare, "compare"), (gain_fit, "fit_gains"), (sweep, "_compute"),
-                         (cli, "make_road")):
+                         (roads, "make_road")):
         monkeypatch.setattr(module, name, lambda *a, **k: pytest.fail("worked"))
     code, _, err = run(capsys, *argv)
     assert one_error_line(code, err, words), err

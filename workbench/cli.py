@@ -32,7 +32,7 @@ from workbench.core.json_output import dumps
 from workbench.core.numerals import MAX_DIGITS, parse_integer, parse_real
 from workbench.core.params import SETTINGS_RANGES, SimulationSettings
 from workbench.models.registry import PLANTS, get_plant
-from workbench.sim.roads import DEFAULT_ISO_DURATION, ROAD_NAMES, make_road
+from workbench.sim.road_catalog import DEFAULT_ISO_DURATION, ROAD_NAMES, default_duration
 
 __all__ = ["main"]
 
@@ -150,7 +150,7 @@ def _settings(args, road_name: str) -> SimulationSettings:
         return SimulationSettings()
     duration = args.duration
     if duration is None:
-        duration = 5.0 if road_name == "bump" else DEFAULT_ISO_DURATION
+        duration = default_duration(road_name)
     return SimulationSettings(dt=args.dt, control_period=args.control_period, tau=args.tau,
                               duration=duration)
 
@@ -240,6 +240,7 @@ def _cmd_simulate(args) -> int:
     from workbench.sim.simulation import simulate
     loop = _loop(args, road_name=args.road)
     settings = loop.settings
+    from workbench.sim.roads import make_road
     road = make_road(args.road, args.speed, args.seed, duration=settings.duration)
     if args.out is not None:  # a bad suffix, target or directory: refused before the work
         from workbench.study.exports import check_output_file
@@ -337,10 +338,11 @@ def _cmd_road(args) -> int:
         raise ValueError(f"step must be in [1e-09, 1] s (got {args.step!r})")
     if args.duration is not None:
         SETTINGS_RANGES["duration"].check("duration", args.duration)
-    duration = args.duration or (5.0 if args.road == "bump" else DEFAULT_ISO_DURATION)
+    duration = args.duration or default_duration(args.road)
     count = round(duration / args.step) + 1
     require_fits(BYTES_PER_ROAD_SAMPLE * count, "duration/step",
                  f"a profile of {count} samples")
+    from workbench.sim.roads import make_road
     road = make_road(args.road, args.speed, args.seed, duration=duration)
     q, qdot = road.sample(args.step, count)
 
@@ -909,7 +911,6 @@ def _cmd_compare(args) -> int:
 
 def _cmd_sweep(args) -> int:
     from workbench.core.params import SimulationSettings
-    from workbench.sim.roads import ROAD_NAMES
     from workbench.study.exports import check_suffix
     from workbench.study.sweep import SweepSpec, parse_axis, parse_random, parse_seeds, run_sweep
     from workbench.study.sweep import validate as validate_sweep
@@ -1061,11 +1062,21 @@ def _cmd_reproduce(args) -> int:
 
 
 def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        return version("suspension-workbench")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+    import workbench
+    return workbench.__version__
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: ``workbench.__version__`` (the one definition, which the package's
+    metadata is built from)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help=None):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"{parser.prog} {_version()}")
+        parser.exit()
 
 
 def _add_controller_options(parser, default: str = "adaptive") -> None:
@@ -1082,7 +1093,8 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     parser = _Parser(prog="workbench", description="Control-design workbench for an active "
                      "quarter-car suspension with actuator delay (Yao et al., J. "
                      "Vibroengineering 21(3), 2019): simulate, verify, generate C, analyse.")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="show the version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("simulate", help="one time-domain run")

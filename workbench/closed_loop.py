@@ -30,14 +30,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from workbench.controllers.controller import Controller, LawNumbers
 from workbench.controllers.registry import get_controller
 from workbench.core.params import Parameters, SimulationSettings, delay_steps
 from workbench.models.plant import Plant
 from workbench.models.registry import get_plant
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["ClosedLoop"]
 
@@ -179,6 +181,7 @@ class ClosedLoop:
         in that order (a ``build`` law's literal numbers last)."""
         found = self.__dict__.get("_parameter_vector")
         if found is None:
+            import numpy as np
             values = self.numeric_values
             named = [values[name] for name in self.structure.named_parameters]
             literals = ()

@@ -51,12 +51,13 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
-
-import numpy as np
+from typing import TYPE_CHECKING, ClassVar
 
 from workbench.controllers.controller import Controller, LawNumbers
 from workbench.core.params import Interval, Parameters, delay_steps
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["LQR", "LQR_PREDICTOR", "LqrParameters", "lqr_gain", "zoh"]
 
@@ -117,6 +118,7 @@ def lqr_gain(plant, plant_params, params: LqrParameters) -> np.ndarray:
 
 def _gain(plant, lin: dict, params: LqrParameters) -> np.ndarray:
     """:func:`lqr_gain` from the plant's linearisation ``lin`` (computed once per law)."""
+    import numpy as np
     from scipy import linalg  # the Riccati solver: only when a gain is designed
     a, b = lin["a"], lin["b"][:, None]
     rows = [list(plant.output_names).index(name) for name in COST_OUTPUTS]
@@ -143,6 +145,7 @@ def _gain(plant, lin: dict, params: LqrParameters) -> np.ndarray:
 def zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation ``(A_d, B_d)`` over ``period`` (one matrix
     exponential of the augmented ``[[A, B], [0, 0]]``)."""
+    import numpy as np
     from scipy import linalg
     n = a.shape[0]
     m = np.zeros((n + 1, n + 1))
@@ -207,6 +210,7 @@ def _predictor_structure(plant, params, settings):
 
 
 def _predictor_numbers(plant, plant_params, params, settings) -> LawNumbers:
+    import numpy as np
     d = delay_steps(settings)
     if d == 0:
         return _lqr_numbers(plant, plant_params, params, settings)

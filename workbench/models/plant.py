@@ -35,10 +35,12 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from workbench.core.params import Parameters
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["REQUIRED_OUTPUTS", "Plant", "PlantModel", "PlantShape"]
 
@@ -272,6 +274,7 @@ class Plant:
         :attr:`outputs` order), ``c`` (m × n), ``d_u``, ``d_q``, ``d_qd`` (m). Generated
         code of the parameters (derived from the source once): no sympy at new numbers.
         """
+        import numpy as np
         jacobians = self.forms()["jacobians"]
         try:
             values = jacobians(self.numbers(params))

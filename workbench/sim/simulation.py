@@ -572,11 +572,11 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
     settings = loop.settings
     _check_real_law(loop)
     road = make_road(road, duration=settings.duration) if isinstance(road, str) else road
-    delay = BYTES_PER_DELAY_PERIOD * loop.delay_steps
-    require_fits(run_bytes(loop), "duration/dt" if delay < bytes_per_step(loop)
-                 * settings.steps else "tau/control_period",
-                 f"a run of {settings.steps} RK4 steps and a delay line of "
-                 f"{loop.delay_steps} commands")
+    if BYTES_PER_DELAY_PERIOD * loop.delay_steps < bytes_per_step(loop) * settings.steps:
+        require_fits(run_bytes(loop), "duration/dt", f"a run of {settings.steps} RK4 steps")
+    else:  # the delay line is what sizes it
+        require_fits(run_bytes(loop), "tau/control_period",
+                     f"a run with a delay line of {loop.delay_steps} commands")
     if backend in COMPILED_BACKENDS and backend not in BACKENDS:
         from workbench.sim import backends as compiled  # casadi and C: loaded when asked for
         BACKENDS.update(casadi=compiled.prepare_casadi, c=compiled.prepare_c)

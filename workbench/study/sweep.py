@@ -230,16 +230,13 @@ class SweepSpec:
     def key(self) -> str:
         """A hash of the spec, the plug-in files it names and the workbench's version: a
         partial sweep resumes only into the same sweep (an edited plug-in is another)."""
-        from importlib.metadata import PackageNotFoundError, version
+        import workbench
         files = {}
         for name in self.controllers:
             path = name.rpartition(":")[0] if ".py:" in name else ""
             if path and Path(path).is_file():
                 files[name] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-        try:
-            release = version("suspension-workbench")
-        except PackageNotFoundError:
-            release = "?"
+        release = workbench.__version__
         text = json.dumps({"spec": asdict(self), "plug-ins": files, "version": release},
                           sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -347,7 +344,7 @@ def _parts(spec: SweepSpec, controller: str, params: dict):
     point: every parameter routed to the part that declares it."""
     from workbench.controllers.registry import get_controller
     from workbench.models.registry import get_plant
-    from workbench.sim.roads import DEFAULT_ISO_DURATION
+    from workbench.sim.road_catalog import default_duration
     plant, law = get_plant(spec.plant), get_controller(controller)
     parts: dict[str, dict] = {"plant": {}, "controller": {}, "settings": {}, "road": {}}
     for name, value in {**spec.fixed, **params}.items():
@@ -356,7 +353,7 @@ def _parts(spec: SweepSpec, controller: str, params: dict):
             raise _not_a_parameter(name, controller, plant)
         parts[where][name] = value
     settings = parts["settings"]
-    settings.setdefault("duration", 5.0 if spec.road == "bump" else DEFAULT_ISO_DURATION)
+    settings.setdefault("duration", default_duration(spec.road))
     settings.setdefault("control_period", settings.get("dt", 1e-4))
     return plant, law, parts
 
