@@ -122,7 +122,8 @@ def test_the_chunks_running_at_once_are_counted(backend, tmp_path, monkeypatch):
     spec = SweepSpec(controllers=("passive",), backend=backend,
                      axes=(parse_axis("values", "m_s=300,400,500"),), fixed={"duration": 100})
     count, _, extent = sweep_module._validate(spec)
-    chunk, parameters = sweep_module._chunk_bytes(spec, extent, sweep_module._chunk_size(count))
+    chunk, parameters = sweep_module._chunk_bytes(spec, extent,
+                                                  sweep_module._chunk_size(count, backend))
     own = sweep_module._driver_bytes(spec, count)
     assert parameters == "duration/dt" and chunk > 100 * 10_000 * 100  # ≥ 100 B per step
     monkeypatch.setenv(BUDGET_ENV, str(int(own + 1.5 * chunk)))  # one chunk fits, not two
@@ -200,16 +201,18 @@ def test_a_chunk_builds_each_road_once(monkeypatch):
 
 def test_the_roads_of_a_chunk_are_counted(monkeypatch):
     # At 1000 m/s for 1000 s an ISO realisation holds 2.8 million harmonics (90 MB), and a
-    # chunk of four seeds holds four: they were not counted.
+    # chunk of many seeds holds as many: they were not counted.
     spec = SweepSpec(controllers=("passive",), road="iso-c", backend="c",
                      seeds=tuple(range(256)),
                      fixed={"duration": 1000.0, "dt": 1e-3, "speed": 1000.0})
     monkeypatch.setenv(BUDGET_ENV, "1T")
     count, _, extent = sweep_module._validate(spec)
-    assert len(extent.roads) == sweep_module._chunk_size(count) == 4
+    size = sweep_module._chunk_size(count, spec.backend)
+    assert size > 1 and len(extent.roads) == size
     assert extent.road_bytes >= 32 * 2.8e6  # what the realisation keeps
-    chunk, _ = sweep_module._chunk_bytes(spec, extent, 4)
-    without_half_the_roads = sweep_module._driver_bytes(spec, count) + chunk - 2 * extent.road_bytes
+    chunk, _ = sweep_module._chunk_bytes(spec, extent, size)
+    without_half_the_roads = (sweep_module._driver_bytes(spec, count) + chunk
+                              - size / 2 * extent.road_bytes)
     monkeypatch.setenv(BUDGET_ENV, str(int(without_half_the_roads)))
     with pytest.raises(ValueError, match=r"^duration/dt: a sweep of 256 runs of up to 1000000"):
         sweep_module.validate(spec)

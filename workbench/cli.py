@@ -913,7 +913,6 @@ def _cmd_sweep(args) -> int:
     from workbench.core.params import SimulationSettings
     from workbench.study.exports import check_suffix
     from workbench.study.sweep import SweepSpec, parse_axis, parse_random, parse_seeds, run_sweep
-    from workbench.study.sweep import validate as validate_sweep
     check_suffix(args.out, "out", (".nc",), "the sweep's file")  # its target: run_sweep's
     if args.csv is not None:
         check_suffix(args.csv, "csv", (".csv",), "the table")
@@ -943,9 +942,10 @@ def _cmd_sweep(args) -> int:
                      samples=args.samples or 0, sampler=args.sampler,
                      sample_seed=args.sample_seed or 0, seeds=seeds, fixed=fixed,
                      reference=args.reference or "")
-    count = validate_sweep(spec)
-    print(f"sweep: {count} runs ({' × '.join(f'{k} {len(v)}' for k, v in spec.dims().items())}"
-          f"), backend {args.backend}", file=sys.stderr)
+    def announce(count: int) -> None:  # once run_sweep's checks have all passed
+        sizes = " × ".join(f"{k} {n}" for k, n in spec.sizes().items())
+        print(f"sweep: {count} runs ({sizes}), backend {args.backend}", file=sys.stderr)
+
     # The command as it defines the results: how it is run (resumed, on which workers or
     # cluster) is left out, so a resumed sweep writes the file an uninterrupted one would.
     how = {"--resume": 0, "--workers": 1, "--scheduler": 1}
@@ -961,7 +961,8 @@ def _cmd_sweep(args) -> int:
     dataset = run_sweep(spec, Path(args.out), csv=Path(args.csv) if args.csv else None,
                         resume=args.resume, scheduler=args.scheduler, workers=args.workers,
                         progress=not args.json and sys.stderr.isatty(),
-                        command="workbench " + " ".join(shown))
+                        command="workbench " + " ".join(shown), announce=announce)
+    count = math.prod(int(v) for v in dataset.sizes.values())
     summary = {"out": str(args.out), "csv": args.csv, "runs": count,
                "dims": {k: int(v) for k, v in dataset.sizes.items()},
                "diverged": int(dataset["diverged"].sum()),

@@ -99,13 +99,13 @@ class LaneRun:
 
 def _common(loops) -> tuple:
     """What the lanes of one call must share; ``ValueError`` if they do not."""
-    from workbench.sim.casadi_loop import structure
+    from workbench.codegen.compiler import library_identity
     first = loops[0]
-    key = structure(first, period=False)
+    key = library_identity(first)  # the structure and dt: one compiled library
     settings = first.settings
     for loop in loops[1:]:
         s = loop.settings
-        if structure(loop, period=False) != key:
+        if library_identity(loop) != key:
             raise ValueError("simulate_batch: every loop of a batch must have the same "
                              "structure (plant, controller, dt)")
         if (s.steps, s.steps_per_control, s.control_period) != (
@@ -196,7 +196,10 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     bounded[list(structure.bounded)] = 1
     tracked = -1 if structure.tracked is None else structure.tracked
     runs: list[LaneRun] = []
-    lanes = lanes_per_call(rows, ring_rows)
+    most = lanes_per_call(rows, ring_rows)
+    # The calls share the loops evenly (157 loops: 79 + 78, not 128 + 29): a call of few
+    # lanes spends more per lane on the loop around them.
+    lanes = -(-len(loops) // -(-len(loops) // most))
     for first in range(0, len(loops), lanes):
         part = loops[first:first + lanes]
         runs.extend(_call(library, part, road, reference, samples.matrix, refs, settings, n,

@@ -317,7 +317,7 @@ def delay_mismatch_acceleration(result) -> np.ndarray:
     passive law. ``f`` is the quarter car's suspension force (below Eq. 2) with the
     run's vehicle numbers.
     """
-    if result.loop.law.is_passive:
+    if result.loop.is_passive:
         return np.zeros_like(result.t)
     import sympy as sp
 

@@ -419,13 +419,13 @@ def _run_chunk(spec: SweepSpec, points: list) -> list[dict]:
         return [{"index": list(index), **_row(simulate(loop, road, backend=spec.backend,
                                                         reference=reference))}
                 for index, loop, road in built]
+    from workbench.codegen.compiler import library_identity
     from workbench.sim.batch import simulate_batch
-    from workbench.sim.casadi_loop import structure
     groups: dict = {}
     for index, loop, road in built:
         s = loop.settings
-        key = (structure(loop, period=False), s.steps, s.steps_per_control,
-               s.control_period, road)
+        # One batch per compiled library (its structure and dt), horizon, period and road.
+        key = (library_identity(loop), s.steps, s.steps_per_control, s.control_period, road)
         groups.setdefault(key, []).append((index, loop))
     rows = {}
     for key, members in groups.items():
@@ -551,9 +551,14 @@ def _driver_bytes(spec: SweepSpec, count: int) -> float:
                                         + BYTES_PER_SAMPLE_VALUE * len(spec.random))
 
 
-def _chunk_size(count: int) -> int:
-    """Points per chunk, from the count alone (about 64 chunks, at most 256 points each):
-    a resumed sweep finds the same chunks whatever its number of workers or its cluster."""
+def _chunk_size(count: int, backend: str = "python") -> int:
+    """Points per chunk, from the count and the backend alone (a resumed sweep finds the
+    same chunks whatever its number of workers or its cluster): about 64 chunks of at most
+    256 points, or with the ``c`` backend about 16 of at most 1024 (its points run as
+    lanes of one batch, fast: what a chunk costs around its runs — a task, a partial file,
+    its checks — would otherwise be a third of the sweep)."""
+    if backend == "c":
+        return max(1, min(1024, math.ceil(count / 16)))
     return max(1, min(256, math.ceil(count / 64)))
 
 
@@ -578,7 +583,7 @@ def _require_memory(spec: SweepSpec, count: int, extent: _Extent, concurrent: in
     """Refuse (``ValueError`` naming the parameters) a sweep whose ``concurrent`` chunks
     at once, with this process's own share, exceed the memory budget."""
     from workbench.core.memory import require_fits
-    chunk, parameters = _chunk_bytes(spec, extent, _chunk_size(count))
+    chunk, parameters = _chunk_bytes(spec, extent, _chunk_size(count, spec.backend))
     at_once = f", {concurrent} chunks at once (--workers)," if concurrent > 1 else ""
     require_fits(_driver_bytes(spec, count) + concurrent * chunk, parameters,
                  f"a sweep of {count} runs of up to {extent.steps} RK4 steps (delays of up "
@@ -596,17 +601,18 @@ def validate(spec: SweepSpec, workers: int | None = None) -> int:
     """
     count, _, extent = _validate(spec)
     if workers is not None:
-        _require_memory(spec, count, extent, _local_workers(workers, count))
+        _require_memory(spec, count, extent, _local_workers(workers, count, spec.backend))
     return count
 
 
-def _local_workers(workers: int | None, count: int) -> int:
+def _local_workers(workers: int | None, count: int, backend: str = "python") -> int:
     """The local cluster's workers: ``workers`` (default: the cores), no more than the
     chunks (a spare one is a process or a thread for nothing)."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or not 1 <= workers <= MAX_WORKERS):
         raise ValueError(f"workers must be an integer in [1, {MAX_WORKERS}] (got {workers!r})")
-    return min(workers or os.cpu_count() or 1, math.ceil(count / _chunk_size(count)))
+    return min(workers or os.cpu_count() or 1,
+               math.ceil(count / _chunk_size(count, backend)))
 
 
 def _validate(spec: SweepSpec) -> tuple[int, dict, _Extent]:
@@ -620,7 +626,7 @@ def _validate(spec: SweepSpec) -> tuple[int, dict, _Extent]:
     require_fits(_driver_bytes(spec, count), _count_options(spec),
                  f"the results of a sweep of {count} runs")
     table = spec.sample_table()
-    extent = _Extent(_chunk_size(count))
+    extent = _Extent(_chunk_size(count, spec.backend))
     firsts = []  # each controller's first point: its law is built, its reference checked
     for point in sweep_points(spec, table):
         index, controller, params, seed = point
@@ -927,7 +933,7 @@ def _open_partial(path: Path, spec: SweepSpec, key: str, count: int, resume: boo
     """The partial directory: created (a new sweep), or (``resume``) checked whole — the
     marker and every chunk file — with the finished chunks' rows put into ``results``
     before any run."""
-    partial = _Partial(path, key, count, _chunk_size(count))
+    partial = _Partial(path, key, count, _chunk_size(count, spec.backend))
     try:
         info = os.lstat(path)
     except FileNotFoundError:
@@ -1011,7 +1017,7 @@ def _save_chunk(partial: _Partial | None, index: int, rows: list) -> None:
 
 def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = None,
               resume: bool = False, scheduler: str | None = None, workers: int | None = None,
-              progress: bool = False, command: str = ""):
+              progress: bool = False, command: str = "", announce=None):
     """Run a sweep and return its ``xarray.Dataset`` (written to ``out`` if given).
 
     Parameters
@@ -1031,6 +1037,9 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
         many chunks at once.
     progress : bool
         A progress bar with ETA on stderr.
+    announce : callable, optional
+        ``announce(count)`` once every check has passed, before any run (the command
+        line reports the sweep there: validating it once, not twice).
     """
     from workbench.core.interruption import checkpoint
     started = time.perf_counter()
@@ -1039,9 +1048,9 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     _local_workers(workers, 1)  # a bad value before the work
     count, table, extent = _validate(spec)
     partial_path = _check_outputs(out, csv)
-    size = _chunk_size(count)
+    size = _chunk_size(count, spec.backend)
     chunks = math.ceil(count / size)
-    workers = _local_workers(workers, count)
+    workers = _local_workers(workers, count, spec.backend)
     if scheduler is None:  # the local cluster runs this many chunks at once, here
         _require_memory(spec, count, extent, workers)
     key = spec.key()
@@ -1053,6 +1062,8 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     else:
         finished = set()
     todo = [i for i in range(chunks) if i not in finished]
+    if announce is not None:
+        announce(count)
     if todo:
         try:
             _compute(spec, table, size, count, todo, finished, results, partial, scheduler,
