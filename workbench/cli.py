@@ -1035,6 +1035,14 @@ def _cmd_baselines(args) -> int:
 
 def _cmd_bench(args) -> int:
     from workbench.study.benchmark import format_benchmark, run_benchmark
+    if args.startup:
+        from workbench.study.startup import format_startup, startup_benchmark
+        doc = startup_benchmark(repeat=args.repeat or 7,
+                                progress=not args.json and sys.stderr.isatty())
+        print(dumps(doc, indent=2) if args.json else format_startup(doc), end="")
+        if args.json:
+            print()
+        return 0
     if args.sweep:
         from workbench.study.benchmark import format_sweep_benchmark, sweep_benchmark
         doc = sweep_benchmark(progress=not args.json and sys.stderr.isatty())
@@ -1043,7 +1051,7 @@ def _cmd_bench(args) -> int:
             print()
         return 0
     loop = _loop(args)
-    doc = run_benchmark(repeat=args.repeat, progress=not args.json and sys.stderr.isatty(),
+    doc = run_benchmark(repeat=args.repeat or 20, progress=not args.json and sys.stderr.isatty(),
                         loop=loop)
     print(dumps(doc, indent=2) if args.json else format_benchmark(doc), end="")
     if args.json:
@@ -1323,10 +1331,15 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="speed of the backends, a hand-written C loop, "
                        "solve_ivp and the embedded controller step")
-    p.add_argument("--repeat", type=_integer("repeat", 1, MAX_REPEAT), default=20,
-                   help="runs per compiled backend (median; python: 5)")
+    p.add_argument("--repeat", type=_integer("repeat", 1, MAX_REPEAT), default=None,
+                   help="runs per compiled backend (median; default 20, python: 5); with "
+                   "--startup the runs of each command (default 7)")
     p.add_argument("--sweep", action="store_true", help="instead: sweeps of 1,000 and 10,000 "
                    "bump runs against as many single compiled runs")
+    p.add_argument("--startup", action="store_true", help="instead: whole commands "
+                   "(--version, --help, simulate --backend c, margin) in new processes, "
+                   "warm caches, beside the floor python -c 'import numpy'; and the exact "
+                   "delay margin at new numbers in process")
     _add_controller_options(p)
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     _add_parameter_options(p, plugins)
