@@ -34,8 +34,9 @@ from workbench.core.interruption import checkpoint
 from workbench.core.json_output import dumps
 from workbench.core.output_directory import new_sibling, replace_directory
 
-__all__ = ["NOTEBOOKS", "SHORT_ENV", "compare_html", "execute_notebook", "notebook_path",
-           "plain_math", "plain_reason", "run_notebook", "table3_html", "write_report"]
+__all__ = ["NOTEBOOKS", "SHORT_ENV", "compare_html", "execute_notebook", "kernel_environment",
+           "kill_running_kernels", "notebook_path", "plain_math", "plain_reason",
+           "run_notebook", "table3_html", "write_report"]
 
 #: Notebooks of the report, in order, with their titles.
 NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
@@ -100,29 +101,32 @@ def _kernel_config(specs: Path):
     return config
 
 
-def execute_notebook(name: str, workdir: Path, short: bool = False, timeout: int = 600):
+def execute_notebook(name: str, workdir: Path, short: bool = False, timeout: int = 600,
+                     environment_ready: bool = False):
     """Execute a notebook with nbclient (errors stop it) and return the executed node.
 
     The kernel is this interpreter (``sys.executable``), through a kernel spec made for the
-    run: a ``python3`` kernel spec elsewhere on the machine (another environment) must not
-    execute the report. It listens on ipc sockets (:func:`_kernel_config`); its own log
-    (stderr) goes to a file, attached to the error as a note when the run fails: the
-    kernel's log is not the report's output, and cell errors arrive through the protocol.
+    run (:func:`kernel_environment`): a ``python3`` kernel spec elsewhere on the machine
+    (another environment) must not execute the report. It listens on ipc sockets
+    (:func:`_kernel_config`); its own log (stderr) goes to a file, attached to the error as
+    a note when the run fails: the kernel's log is not the report's output, and cell
+    errors arrive through the protocol. ``environment_ready``: the caller made the
+    environment already (several notebooks at once).
     """
     import nbformat
 
     notebook = nbformat.read(notebook_path(name), as_version=4)
-    return run_notebook(notebook, workdir, short, timeout, name)[0]
+    return run_notebook(notebook, workdir, short, timeout, name,
+                        environment_ready=environment_ready)[0]
 
 
-def run_notebook(notebook, workdir: Path, short: bool = False, timeout: int = 600,
-                 name: str = "notebook"):
-    """Execute the notebook node ``notebook`` in ``workdir`` (see :func:`execute_notebook`);
-    return it and the kernel's log (its stderr)."""
+@contextlib.contextmanager
+def kernel_environment(short: bool = False, **extra: str):
+    """The environment the notebooks' kernels start in, for the duration of the block: the
+    run's own kernel spec (first on ``JUPYTER_PATH``), the short mode (:data:`SHORT_ENV`)
+    and ``extra`` variables. Made once for all the notebooks of a report (the process's
+    environment is not changed per notebook, so several can run at once)."""
     import sys
-
-    from nbclient import NotebookClient
-
     with tempfile.TemporaryDirectory() as specs:
         spec = Path(specs) / "kernels" / "workbench-python"
         spec.mkdir(parents=True)
@@ -131,12 +135,26 @@ def run_notebook(notebook, workdir: Path, short: bool = False, timeout: int = 60
             "display_name": "workbench", "language": "python",
             "metadata": {"supported_encryption": ["curve"]}}))
         path = os.pathsep.join([specs, os.environ.get("JUPYTER_PATH", "")]).rstrip(os.pathsep)
-        log = Path(specs) / "kernel.log"
-        with _environment(**{SHORT_ENV: "1" if short else "0", "JUPYTER_PATH": path}), \
-                log.open("w") as stderr:
+        with _environment(**{SHORT_ENV: "1" if short else "0", "JUPYTER_PATH": path},
+                          **extra):
+            yield
+
+
+def run_notebook(notebook, workdir: Path, short: bool = False, timeout: int = 600,
+                 name: str = "notebook", environment_ready: bool = False):
+    """Execute the notebook node ``notebook`` in ``workdir`` (see :func:`execute_notebook`);
+    return it and the kernel's log (its stderr)."""
+    if not environment_ready:
+        with kernel_environment(short):
+            return run_notebook(notebook, workdir, short, timeout, name, True)
+    from nbclient import NotebookClient
+
+    with tempfile.TemporaryDirectory() as own:  # this kernel's connection file and log
+        log = Path(own) / "kernel.log"
+        with log.open("w") as stderr:
             client = NotebookClient(notebook, timeout=timeout, kernel_name="workbench-python",
                                     resources={"metadata": {"path": str(workdir)}},
-                                    config=_kernel_config(Path(specs)))
+                                    config=_kernel_config(Path(own)))
             try:
                 _execute_interruptibly(client, stderr)
             except Exception as exc:
@@ -147,14 +165,26 @@ def run_notebook(notebook, workdir: Path, short: bool = False, timeout: int = 60
         return notebook, log.read_text(errors="replace")
 
 
+#: The notebook clients running now (their kernels are killed when the command is
+#: interrupted: a signal reaches only the main thread).
+_RUNNING: set = set()
+
+
+def _kill_kernel(client) -> None:
+    process = getattr(getattr(client.km, "provisioner", None), "process", None)
+    if process is not None and process.poll() is None:
+        process.kill()  # its worker then ends with DeadKernelError
+
+
 def _execute_interruptibly(client, stderr) -> None:
-    """``client.execute()`` in a worker thread, the main thread waiting for it.
+    """``client.execute()`` in a worker thread, the calling thread waiting for it.
 
     nbclient installs SIGINT/SIGTERM handlers of its own on the event loop when it runs in
     the main thread; they kill the kernel, make nbclient's clean-up fail with an
     AssertionError, and afterwards leave SIGTERM at its default (kill without clean-up).
     In a worker thread it installs none: a signal reaches the command's own handler in the
-    main thread (:mod:`workbench.core.interruption`), which stops the kernel and lets the
+    main thread (:mod:`workbench.core.interruption`), which stops the kernel (here when
+    this is the main thread, :func:`kill_running_kernels` otherwise) and lets the
     interrupt end the command cleanly.
     """
     errors: list[BaseException] = []
@@ -167,22 +197,80 @@ def _execute_interruptibly(client, stderr) -> None:
             # asyncio.run: a loop of the thread's own, closed at the end (nbclient's
             # synchronous wrapper would leave one open per thread).
             asyncio.run(client.async_execute(stdout=subprocess.DEVNULL, stderr=stderr))
-        except BaseException as exc:  # handed to the main thread
+        except BaseException as exc:  # handed to the calling thread
             errors.append(exc)
 
     worker = threading.Thread(target=work, name="notebook", daemon=True)
+    _RUNNING.add(client)
     worker.start()
     try:
         while worker.is_alive():
             worker.join(0.1)
     except BaseException:
-        process = getattr(getattr(client.km, "provisioner", None), "process", None)
-        if process is not None and process.poll() is None:
-            process.kill()  # the worker then ends with DeadKernelError
+        _kill_kernel(client)
         worker.join(30)
         raise
+    finally:
+        _RUNNING.discard(client)
     if errors:
         raise errors[0]
+
+
+def kill_running_kernels() -> None:
+    """Kill the kernel of every notebook running now (an interrupted report)."""
+    for client in list(_RUNNING):
+        _kill_kernel(client)
+
+
+#: How many notebooks a report executes at once: one kernel per core (each is a process;
+#: the report's own stages run beside them).
+NOTEBOOKS_AT_ONCE = max(1, min(4, os.cpu_count() or 1))
+#: The order the notebooks start in: the longest first (measured), so that the last to
+#: finish is a short one.
+_START_ORDER = ("04_codegen.ipynb", "07_stability.ipynb", "06_sweeps.ipynb",
+                "01_time_domain.ipynb", "08_calibration.ipynb", "03_frequency.ipynb",
+                "05_compare.ipynb", *NOTEBOOKS)
+#: Notebooks that show what the report computed before them (its ``derive.json``, named by
+#: ``WORKBENCH_DERIVATIONS``): started once it is written.
+_AFTER_DERIVATIONS = ("02_derivations.ipynb",)
+
+
+class _NotebookRun:
+    """The report's notebooks, executed :data:`NOTEBOOKS_AT_ONCE` at a time beside its
+    other stages; :meth:`results` waits for all, interruptibly (the main thread waits in
+    short steps, so that a signal reaches it; every kernel is killed when one arrives)."""
+
+    def __init__(self, tmp: Path, short: bool) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+        self.tmp, self.short = tmp, short
+        self.pool = ThreadPoolExecutor(NOTEBOOKS_AT_ONCE, thread_name_prefix="notebooks")
+        self.futures: dict = {}
+
+    def start(self, names) -> None:
+        for name in names:
+            if name not in self.futures:
+                self.futures[name] = self.pool.submit(execute_notebook, name, self.tmp,
+                                                      self.short, 600, True)
+
+    def results(self, done_one) -> dict:
+        """Every notebook's executed node, in :data:`NOTEBOOKS` order; ``done_one(name)``
+        as each finishes. The first failure is raised (the others stopped first)."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+        pending, out = set(self.futures.values()), {}
+        names = {future: name for name, future in self.futures.items()}
+        while pending:
+            finished, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+            for future in finished:
+                out[names[future]] = future.result()  # a failure: raised here
+                done_one(names[future])
+        return {name: out[name] for name in NOTEBOOKS if name in out}
+
+    def close(self) -> None:
+        """Stop every kernel still running and wait for the threads (on any way out)."""
+        kill_running_kernels()
+        for future in self.futures.values():
+            future.cancel()
+        self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 # --- the report's pages ------------------------------------------------------------------
@@ -1063,9 +1151,6 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
     """
     from tqdm import tqdm
 
-    from workbench.study.figures import FIG4_PANELS, fig4_panel
-    from workbench.study.table3 import compute_table3
-
     started = time.perf_counter()
     out = Path(out).resolve()
     stages = ["Table 3", "Fig. 4", "derivations", "frequency", "baselines", *NOTEBOOKS,
@@ -1073,59 +1158,19 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
     tmp = new_sibling(out, ("index.html", "table3.md", "table3.csv", "table3.json"))
     sections: dict = {"short": short, "figures": [], "notebooks": [], "files": []}
+    notebooks = None
     try:
-        bar.set_postfix_str("Table 3 (6 simulations)")
-        kwargs = {"iso_duration": 2.0, "bump_duration": 2.0} if short else {}
-        table = compute_table3(**kwargs)
-        (tmp / "table3.md").write_text(table.to_markdown())
-        (tmp / "table3.csv").write_text(table.to_csv())
-        (tmp / "table3.json").write_text(dumps(table.as_dict(), indent=2))
-        sections["table3"] = json.loads((tmp / "table3.json").read_text())
-        sections["files"] += [("table3.md", "Table 3 (Markdown)"),
-                              ("table3.csv", "Table 3 (CSV)"), ("table3.json", "Table 3 (JSON)")]
-        bar.update()
-        checkpoint()
-
-        bar.set_postfix_str("Fig. 4")
-        import matplotlib.pyplot as plt
-        for panel, (road, _, title) in FIG4_PANELS.items():
-            fig = fig4_panel(table.results, panel, (0.5, 3.0) if road == "bump" else None)
-            fig.savefig(tmp / f"fig4{panel}.png", dpi=120)
-            plt.close(fig)
-            zoomed = "" if road == "bump" else ", and a zoomed window around its largest excursion"
-            sections["figures"].append(
-                (f"fig4{panel}.png", f"Fig. 4{panel}.", f"{title[3:]}: the three cases "
-                 f"(legend: RMS over the whole run{zoomed})."))
-        bar.update()
-        checkpoint()
-
-        bar.set_postfix_str("symbolic verification")
-        import derivations
-        derived = derivations.run()
-        (tmp / "derive.json").write_text(dumps(derived, indent=2))
-        sections["derived"] = derived
-        sections["files"].append(("derive.json", "Symbolic verification: verdicts (JSON)"))
-        bar.update()
-        checkpoint()
-
-        bar.set_postfix_str("frequency domain")
-        _frequency_outputs(tmp, sections, short)
-        bar.update()
-        checkpoint()
-
-        bar.set_postfix_str("baselines")
-        _baseline_outputs(tmp, sections, short)
-        bar.update()
-        checkpoint()
-
-        for name, title in NOTEBOOKS.items():
-            bar.set_postfix_str(f"notebook {name}")
-            executed = execute_notebook(name, tmp, short=short)
+        with kernel_environment(short, WORKBENCH_DERIVATIONS=str(tmp / "derive.json")):
+            # The notebooks run in kernels of their own, beside the stages below.
+            notebooks = _NotebookRun(tmp, short)
+            notebooks.start(n for n in _START_ORDER if n not in _AFTER_DERIVATIONS)
+            _report_stages(tmp, sections, short, bar, notebooks)
+            executed = notebooks.results(lambda name: bar.update())
+        for name, node in executed.items():
             html_name = name.replace(".ipynb", ".html")
-            (tmp / html_name).write_text(_notebook_html(executed, title))
-            sections["notebooks"].append((html_name, title))
-            bar.update()
-            checkpoint()
+            (tmp / html_name).write_text(_notebook_html(node, NOTEBOOKS[name]))
+            sections["notebooks"].append((html_name, NOTEBOOKS[name]))
+        checkpoint()
 
         bar.set_postfix_str("index")
         sections["files"] = [(f, what, (tmp / f).stat().st_size)
@@ -1136,8 +1181,68 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
         checkpoint()
         replace_directory(tmp, out)
     except BaseException:
+        if notebooks is not None:
+            notebooks.close()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
+        if notebooks is not None:
+            notebooks.close()
         bar.close()
     return out / "index.html"
+
+
+def _report_stages(tmp: Path, sections: dict, short: bool, bar, notebooks) -> None:
+    """The report's own stages (in this process): Table 3, Fig. 4, the derivations (then
+    the notebooks that show them start), the frequency domain, the baselines."""
+    from workbench.study.compare import default_backend
+    from workbench.study.figures import FIG4_PANELS, fig4_panel
+    from workbench.study.table3 import compute_table3
+
+    bar.set_postfix_str("Table 3 (6 simulations)")
+    kwargs = {"iso_duration": 2.0, "bump_duration": 2.0} if short else {}
+    # The compiled backend where there is a compiler: the same numbers as the python
+    # reference to ~1e-14 (tests/test_backends.py), a fraction of the time.
+    table = compute_table3(**kwargs, backend=default_backend())
+    (tmp / "table3.md").write_text(table.to_markdown())
+    (tmp / "table3.csv").write_text(table.to_csv())
+    (tmp / "table3.json").write_text(dumps(table.as_dict(), indent=2))
+    sections["table3"] = json.loads((tmp / "table3.json").read_text())
+    sections["files"] += [("table3.md", "Table 3 (Markdown)"),
+                          ("table3.csv", "Table 3 (CSV)"), ("table3.json", "Table 3 (JSON)")]
+    bar.update()
+    checkpoint()
+
+    bar.set_postfix_str("Fig. 4")
+    import matplotlib.pyplot as plt
+    for panel, (road, _, title) in FIG4_PANELS.items():
+        fig = fig4_panel(table.results, panel, (0.5, 3.0) if road == "bump" else None)
+        fig.savefig(tmp / f"fig4{panel}.png", dpi=120)
+        plt.close(fig)
+        zoomed = "" if road == "bump" else ", and a zoomed window around its largest excursion"
+        sections["figures"].append(
+            (f"fig4{panel}.png", f"Fig. 4{panel}.", f"{title[3:]}: the three cases "
+             f"(legend: RMS over the whole run{zoomed})."))
+    bar.update()
+    checkpoint()
+
+    bar.set_postfix_str("symbolic verification")
+    import derivations
+    derived = derivations.run()
+    (tmp / "derive.json").write_text(dumps(derived, indent=2))
+    sections["derived"] = derived
+    sections["files"].append(("derive.json", "Symbolic verification: verdicts (JSON)"))
+    notebooks.start(_AFTER_DERIVATIONS)
+    bar.update()
+    checkpoint()
+
+    bar.set_postfix_str("frequency domain")
+    _frequency_outputs(tmp, sections, short)
+    bar.update()
+    checkpoint()
+
+    bar.set_postfix_str("baselines")
+    _baseline_outputs(tmp, sections, short)
+    bar.update()
+    checkpoint()
+    bar.set_postfix_str("notebooks")

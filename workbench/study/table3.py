@@ -19,7 +19,7 @@ from workbench.controllers.registry import CONTROLLERS
 from workbench.core.json_output import dumps
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
 from workbench.sim.metrics import comfort
-from workbench.sim.roads import DEFAULT_ISO_DURATION, Bump, IsoRoad, Road
+from workbench.sim.roads import BUMP_DURATION, DEFAULT_ISO_DURATION, Bump, IsoRoad, Road
 from workbench.sim.simulation import SimulationResult, simulate
 from workbench.study.paper import TABLE3, TABLE3_REDUCTIONS_PERCENT
 
@@ -199,7 +199,7 @@ class Table3:
 
 def compute_table3(vehicle: Vehicle | None = None, gains: ControllerGains | None = None,
                    backend: str = "python", iso_duration: float = DEFAULT_ISO_DURATION,
-                   bump_duration: float = 5.0, progress: bool = False) -> Table3:
+                   bump_duration: float = BUMP_DURATION, progress: bool = False) -> Table3:
     """Run the six simulations of Table 3 and compare them with the paper.
 
     Parameters
