@@ -101,9 +101,15 @@ def make_bad(path: Path, kind: str, elsewhere: Path) -> None:
     elif kind == "FIFO":
         os.mkfifo(path)
     elif kind == "socket":
-        server = socket.socket(socket.AF_UNIX)
-        server.bind(str(path))
-        server.close()
+        # Bound by a name relative to its directory: an AF_UNIX path holds ~107 bytes,
+        # less than a test's temporary path under pytest-xdist.
+        here = os.getcwd()
+        with socket.socket(socket.AF_UNIX) as server:
+            os.chdir(path.parent)
+            try:
+                server.bind(path.name)
+            finally:
+                os.chdir(here)
     elif kind == "symbolic link to a copy":
         elsewhere.write_bytes(saved)
         path.symlink_to(elsewhere)

@@ -88,12 +88,10 @@ def test_reproduce_interrupted_keeps_the_previous_report_and_leaves_no_debris(
     def at_stage():
         if stage == "Table 3":
             return bool(building())
-        return any((p / "fig5.png").exists() for p in building())  # notebooks next
+        return bool(building()) and _kernel_running(process.pid)  # the notebooks run
 
     try:
         assert _wait_for(at_stage, 600), "did not reach the stage"
-        if stage == "notebook":
-            time.sleep(2)  # a notebook kernel is running
         process.send_signal(signum)
         _, err = process.communicate(timeout=120)
     finally:
@@ -105,6 +103,23 @@ def test_reproduce_interrupted_keeps_the_previous_report_and_leaves_no_debris(
     assert (out / "index.html").read_text() == "previous report"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
     assert sorted(p.name for p in out.iterdir()) == [".workbench-manifest.json", "index.html"]
+
+
+def _kernel_running(pid: int) -> bool:
+    """Whether a notebook kernel (``ipykernel_launcher``) runs as a child of ``pid`` (read
+    from /proc: the event the notebook stage's interrupt waits for)."""
+    from pathlib import Path
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            parent = int(stat.rpartition(")")[2].split()[1])
+            if parent == pid and b"ipykernel_launcher" in (entry / "cmdline").read_bytes():
+                return True
+        except (OSError, ValueError, IndexError):
+            continue
+    return False
 
 
 def test_interrupted_compilation_leaves_nothing_in_the_cache(tmp_path):

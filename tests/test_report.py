@@ -25,6 +25,9 @@ from workbench.study.table3 import compute_table3 as _compute_table3
 _USER_FILES = {"my_settings.json": "{}", "figure_final_thesis.png": "png"}
 _BUILT: dict = {}
 
+#: One worker builds the short report and runs every test of it (pytest-xdist).
+pytestmark = pytest.mark.xdist_group("report")
+
 
 def build_short_report(tmp_path_factory) -> Path:
     """``workbench reproduce --short`` once per test session (about 45 s), into a directory

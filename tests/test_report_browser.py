@@ -30,7 +30,8 @@ from test_report import build_short_report
 
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
                  if shutil.which(n)), None)
-pytestmark = [pytest.mark.slow,
+# One worker builds the short report and runs every test of it (pytest-xdist's group).
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("report"),
               pytest.mark.skipif(CHROMIUM is None, reason="no chromium on PATH (Debian: "
                                  "apt-get install chromium; .ci/run installs it as root)")]
 websocket = pytest.importorskip("tornado.websocket", reason="tornado (the [test] extra)")

@@ -137,8 +137,8 @@ def test_iso_period_covers_the_run_and_keeps_short_runs_unchanged():
     assert make_road("iso-c", duration=20.0) == make_road("iso-c")  # Table 3 unchanged
     road = make_road("iso-c", duration=250.0)
     assert road.period == 250.0
-    q, _ = road.sample(0.01, 25_001)
-    assert np.max(np.abs(q[:10_001] - q[10_000:20_001])) > 1e-3  # no 100 s repetition
+    q, _ = road.sample(0.05, 4_001)  # 200 s: a 100 s period would repeat in it
+    assert np.max(np.abs(q[:2_001] - q[2_000:4_001])) > 1e-3  # no 100 s repetition
 
 
 def test_fft_and_direct_evaluation_agree_when_the_period_grid_is_too_big(monkeypatch):

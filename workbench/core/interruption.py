@@ -81,6 +81,9 @@ def signal_handlers():
         sys.unraisablehook = hook
         for s, handler in previous.items():
             signal.signal(s, handler)
+        # The command is over: its signal must not end a later one in this process (a
+        # library call's checkpoint, another command run in-process).
+        _received.clear()
 
 
 def _unraisable(hook):

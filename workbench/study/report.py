@@ -206,18 +206,34 @@ def _execute_interruptibly(client, stderr) -> None:
     try:
         while worker.is_alive():
             worker.join(0.1)
+            if _STOP.is_set():  # the report was interrupted: no kernel outlives it
+                _kill_kernel(client)  # (again and again: it may still be starting)
     except BaseException:
         _kill_kernel(client)
         worker.join(30)
         raise
     finally:
         _RUNNING.discard(client)
+        # nbclient registers an atexit clean-up while it starts the kernel and removes it
+        # only once the kernel ran: a kernel killed while starting would leave it, and it
+        # fails at exit with a traceback. The kernel is ours and stopped here.
+        import atexit
+        atexit.unregister(client._cleanup_kernel)
+    if _STOP.is_set():
+        raise RuntimeError("stopped: the report was interrupted")
     if errors:
         raise errors[0]
 
 
+#: Set when the report is interrupted: the notebooks running in other threads (where no
+#: signal arrives) kill their kernels and end.
+_STOP = threading.Event()
+
+
 def kill_running_kernels() -> None:
-    """Kill the kernel of every notebook running now (an interrupted report)."""
+    """Kill the kernel of every notebook running now, and of those still starting (an
+    interrupted report)."""
+    _STOP.set()
     for client in list(_RUNNING):
         _kill_kernel(client)
 
@@ -242,6 +258,7 @@ class _NotebookRun:
 
     def __init__(self, tmp: Path, short: bool) -> None:
         from concurrent.futures import ThreadPoolExecutor
+        _STOP.clear()
         self.tmp, self.short = tmp, short
         self.pool = ThreadPoolExecutor(NOTEBOOKS_AT_ONCE, thread_name_prefix="notebooks")
         self.futures: dict = {}
@@ -251,6 +268,13 @@ class _NotebookRun:
             if name not in self.futures:
                 self.futures[name] = self.pool.submit(execute_notebook, name, self.tmp,
                                                       self.short, 600, True)
+
+    def check(self) -> None:
+        """Raise the error of a notebook that failed already (the report stops at once,
+        not after its other stages)."""
+        for future in self.futures.values():
+            if future.done() and not future.cancelled() and future.exception() is not None:
+                raise future.exception()
 
     def results(self, done_one) -> dict:
         """Every notebook's executed node, in :data:`NOTEBOOKS` order; ``done_one(name)``
@@ -267,10 +291,12 @@ class _NotebookRun:
 
     def close(self) -> None:
         """Stop every kernel still running and wait for the threads (on any way out)."""
-        kill_running_kernels()
         for future in self.futures.values():
             future.cancel()
+        if any(not f.done() for f in self.futures.values()):
+            kill_running_kernels()
         self.pool.shutdown(wait=True, cancel_futures=True)
+        _STOP.clear()
 
 
 # --- the report's pages ------------------------------------------------------------------
@@ -1212,6 +1238,7 @@ def _report_stages(tmp: Path, sections: dict, short: bool, bar, notebooks) -> No
                           ("table3.csv", "Table 3 (CSV)"), ("table3.json", "Table 3 (JSON)")]
     bar.update()
     checkpoint()
+    notebooks.check()
 
     bar.set_postfix_str("Fig. 4")
     import matplotlib.pyplot as plt
@@ -1225,6 +1252,7 @@ def _report_stages(tmp: Path, sections: dict, short: bool, bar, notebooks) -> No
              f"(legend: RMS over the whole run{zoomed})."))
     bar.update()
     checkpoint()
+    notebooks.check()
 
     bar.set_postfix_str("symbolic verification")
     import derivations
@@ -1235,14 +1263,17 @@ def _report_stages(tmp: Path, sections: dict, short: bool, bar, notebooks) -> No
     notebooks.start(_AFTER_DERIVATIONS)
     bar.update()
     checkpoint()
+    notebooks.check()
 
     bar.set_postfix_str("frequency domain")
     _frequency_outputs(tmp, sections, short)
     bar.update()
     checkpoint()
+    notebooks.check()
 
     bar.set_postfix_str("baselines")
     _baseline_outputs(tmp, sections, short)
     bar.update()
     checkpoint()
+    notebooks.check()
     bar.set_postfix_str("notebooks")
