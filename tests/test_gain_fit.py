@@ -207,6 +207,43 @@ def test_source_hash_sees_code_not_comments(tmp_path):
     assert len(gain_fit.source_hash()) == 64
 
 
+#: Modules a calibrate run imports that parse, store, report or register but compute none of
+#: the fit's numbers (everything else it imports must be in CALIBRATE_SOURCES).
+_NOT_NUMBERS = {"__init__.py", "cli.py", "launcher.py", "core/__init__.py",
+                "core/cache.py", "core/interruption.py", "core/json_output.py",
+                "core/memory.py", "core/numerals.py", "core/output_file.py",
+                "core/output_directory.py", "core/source_digest.py", "codegen/__init__.py",
+                "controllers/registry.py", "models/registry.py", "lti/__init__.py",
+                "study/__init__.py", "study/exports.py"}
+
+
+@needs_compiler
+def test_calibrate_sources_cover_what_a_calibrate_run_imports(tmp_path):
+    # A module that decides the fit's numbers but is not hashed would let a stale result
+    # pass for fresh. A new process with an empty cache (so the code generators run too).
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    probe = ("import sys\nfrom workbench.cli import main\ntry:\n"
+             "    main(['calibrate', '--budget', '4', '--starts', '0', '--json'])\n"
+             "except SystemExit:\n    pass\n"
+             "print('\\n'.join(sorted(m.__file__ for n, m in list(sys.modules.items())\n"
+             "      if n.split('.')[0] == 'workbench' and getattr(m, '__file__', None))),"
+             " file=sys.stderr)\n")
+    env = {**os.environ, "WORKBENCH_CACHE": str(tmp_path / "cache")}
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          env=env, timeout=600)
+    package = Path(gain_fit.__file__).resolve().parents[1]
+    imported = {Path(line).resolve().relative_to(package).as_posix()
+                for line in done.stderr.splitlines() if line.endswith(".py")}
+    assert "study/gain_fit.py" in imported and "codegen/lane_code.py" in imported, \
+        done.stderr[-2000:]
+    hashed = {p.relative_to(package).as_posix() for pattern in gain_fit.CALIBRATE_SOURCES
+              for p in package.glob(pattern)}
+    assert imported - hashed - _NOT_NUMBERS == set()
+
+
 def test_the_shipped_result_reproduces_and_names_its_provenance():
     document, samples = gain_fit.cached_fit()
     provenance = document["provenance"]

@@ -1003,10 +1003,14 @@ def delay_margins(gains: ControllerGains) -> dict:
 
 #: The sources whose code decides the fit's numbers (relative to the package ``workbench/``):
 #: the fit, the sweep engine, Table 3's scenarios and values, the parameters, the laws, the
-#: models, the loop, the simulation (every backend, the sweep's batched lanes) and the C it
-#: compiles, the margins.
+#: models, the loop and its structure, the code generated from the expressions, the
+#: simulation (every backend, the sweep's batched lanes) and the C it compiles, the
+#: linearisation and the margins with their root finder. What a calibrate run imports
+#: beyond these parses, stores or prints (``tests/test_gain_fit.py`` keeps the list whole).
 CALIBRATE_SOURCES = ("study/gain_fit.py", "study/sweep.py", "study/table3.py",
-                     "study/paper.py", "core/params.py", "closed_loop.py", "lti/margins.py",
+                     "study/paper.py", "core/params.py", "core/expression.py",
+                     "core/numeric_code.py", "core/brent.py", "closed_loop.py",
+                     "loop_structure.py", "lti/linear_loop.py", "lti/margins.py",
                      "sim/*.py", "controllers/*.py", "models/*.py", "codegen/compiler.py",
                      "codegen/lane_code.py", "codegen/c/simulate.c",
                      "codegen/c/simulate_lanes.c", "codegen/c/wb_delay_line.h")
