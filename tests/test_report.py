@@ -347,6 +347,35 @@ def test_failed_reproduce_creates_nothing(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_full_disk_is_one_line_and_leaves_previous_report(tmp_path, monkeypatch, capsys):
+    from workbench.core.output_directory import new_sibling, replace_directory
+    out = tmp_path / "report"
+    previous = new_sibling(out)
+    (previous / "index.html").write_text("old")
+    replace_directory(previous, out)
+    monkeypatch.setattr(report, "execute_notebook",
+                        lambda *a, **k: (_ for _ in ()).throw(AssertionError("not reached")))
+    monkeypatch.setattr("workbench.study.table3.compute_table3", lambda **kw: _tiny_table())
+    # The disk fills as Table 3 is written.
+    monkeypatch.setattr(Path, "write_text", _failing_write_text(Path.write_text, "table3.md"))
+    assert main(["reproduce", "--out", str(out), "--short"]) == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].startswith("error: out: cannot write") and \
+        "No space left" in err and "Traceback" not in err
+    assert (out / "index.html").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["report"]
+
+
+def _failing_write_text(write_text, name):
+    import errno
+
+    def failing(self, *args, **kwargs):
+        if self.name == name:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write_text(self, *args, **kwargs)
+    return failing
+
+
 def test_out_must_be_a_directory(tmp_path, capsys):
     target = tmp_path / "file"
     target.write_text("x")

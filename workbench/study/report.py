@@ -22,7 +22,6 @@ import contextlib
 import html
 import json
 import os
-import shutil
 import subprocess
 import tempfile
 import threading
@@ -32,7 +31,7 @@ from pathlib import Path
 
 from workbench.core.interruption import checkpoint
 from workbench.core.json_output import dumps
-from workbench.core.output_directory import new_sibling, replace_directory
+from workbench.core.output_directory import building
 
 __all__ = ["NOTEBOOKS", "SHORT_ENV", "compare_html", "execute_notebook", "kernel_environment",
            "kill_running_kernels", "notebook_path", "plain_math", "plain_reason",
@@ -1182,40 +1181,46 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
     stages = ["Table 3", "Fig. 4", "derivations", "frequency", "baselines", *NOTEBOOKS,
               "index"]
     bar = tqdm(total=len(stages), desc="reproduce", unit="step", disable=not progress)
-    tmp = new_sibling(out, ("index.html", "table3.md", "table3.csv", "table3.json"))
     sections: dict = {"short": short, "figures": [], "notebooks": [], "files": []}
-    notebooks = None
+    running: list = []  # the notebooks' run, once started
     try:
-        with kernel_environment(short, WORKBENCH_DERIVATIONS=str(tmp / "derive.json")):
-            # The notebooks run in kernels of their own, beside the stages below.
-            notebooks = _NotebookRun(tmp, short)
-            notebooks.start(n for n in _START_ORDER if n not in _AFTER_DERIVATIONS)
-            _report_stages(tmp, sections, short, bar, notebooks)
-            executed = notebooks.results(lambda name: bar.update())
-        for name, node in executed.items():
-            html_name = name.replace(".ipynb", ".html")
-            (tmp / html_name).write_text(_notebook_html(node, NOTEBOOKS[name]))
-            sections["notebooks"].append((html_name, NOTEBOOKS[name]))
-        checkpoint()
-
-        bar.set_postfix_str("index")
-        sections["files"] = [(f, what, (tmp / f).stat().st_size)
-                             for f, what in sections["files"]]
-        sections["provenance"] = provenance(short, time.perf_counter() - started)
-        (tmp / "index.html").write_text(_index_html(sections))
-        bar.update()
-        checkpoint()
-        replace_directory(tmp, out)
-    except BaseException:
-        if notebooks is not None:
-            notebooks.close()
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        # building: a failure (a full disk too: "out: cannot write ...") or an interrupt
+        # removes the sibling it yields and leaves out as it was.
+        with building(out, ("index.html", "table3.md", "table3.csv", "table3.json")) as tmp:
+            try:
+                _write_report(tmp, sections, short, started, bar, running)
+            finally:  # the kernels stop before their directory goes
+                for notebooks in running:
+                    notebooks.close()
     finally:
-        if notebooks is not None:
-            notebooks.close()
         bar.close()
     return out / "index.html"
+
+
+def _write_report(tmp: Path, sections: dict, short: bool, started: float, bar,
+                  running: list) -> None:
+    """Every stage of :func:`write_report` into the directory ``tmp`` (the notebooks' run
+    appended to ``running`` for the caller to close)."""
+    with kernel_environment(short, WORKBENCH_DERIVATIONS=str(tmp / "derive.json")):
+        # The notebooks run in kernels of their own, beside the stages below.
+        notebooks = _NotebookRun(tmp, short)
+        running.append(notebooks)
+        notebooks.start(n for n in _START_ORDER if n not in _AFTER_DERIVATIONS)
+        _report_stages(tmp, sections, short, bar, notebooks)
+        executed = notebooks.results(lambda name: bar.update())
+    for name, node in executed.items():
+        html_name = name.replace(".ipynb", ".html")
+        (tmp / html_name).write_text(_notebook_html(node, NOTEBOOKS[name]))
+        sections["notebooks"].append((html_name, NOTEBOOKS[name]))
+    checkpoint()
+
+    bar.set_postfix_str("index")
+    sections["files"] = [(f, what, (tmp / f).stat().st_size)
+                         for f, what in sections["files"]]
+    sections["provenance"] = provenance(short, time.perf_counter() - started)
+    (tmp / "index.html").write_text(_index_html(sections))
+    bar.update()
+    checkpoint()
 
 
 def _report_stages(tmp: Path, sections: dict, short: bool, bar, notebooks) -> None:
