@@ -225,18 +225,23 @@ def test_calibrate_sources_cover_what_a_calibrate_run_imports(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
-    probe = ("import sys\nfrom workbench.cli import main\ntry:\n"
+    # The probe names its modules relative to the package it imported, and runs outside
+    # the checkout, so that it imports the installed package as this test does (a plain
+    # install copies the sources; ``-c`` would put the checkout first on the path).
+    probe = ("import sys\nfrom pathlib import Path\nimport workbench\n"
+             "from workbench.cli import main\ntry:\n"
              "    main(['calibrate', '--budget', '4', '--starts', '0', '--json'])\n"
              "except SystemExit:\n    pass\n"
-             "print('\\n'.join(sorted(m.__file__ for n, m in list(sys.modules.items())\n"
+             "root = Path(workbench.__file__).resolve().parent\n"
+             "print('\\n'.join(sorted(Path(m.__file__).resolve().relative_to(root).as_posix()\n"
+             "      for n, m in list(sys.modules.items())\n"
              "      if n.split('.')[0] == 'workbench' and getattr(m, '__file__', None))),"
              " file=sys.stderr)\n")
     env = {**os.environ, "WORKBENCH_CACHE": str(tmp_path / "cache")}
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          env=env, timeout=600)
+                          env=env, timeout=600, cwd=tmp_path)
     package = Path(gain_fit.__file__).resolve().parents[1]
-    imported = {Path(line).resolve().relative_to(package).as_posix()
-                for line in done.stderr.splitlines() if line.endswith(".py")}
+    imported = {line for line in done.stderr.splitlines() if line.endswith(".py")}
     assert "study/gain_fit.py" in imported and "codegen/lane_code.py" in imported, \
         done.stderr[-2000:]
     hashed = {p.relative_to(package).as_posix() for pattern in gain_fit.CALIBRATE_SOURCES

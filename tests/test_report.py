@@ -465,3 +465,13 @@ def test_fig5_does_not_draw_unresolved_bins():
     assert any("not resolved" in t.get_text() for t in fig.legends[0].get_texts())
     fig.canvas.draw()  # every legend entry inside the figure (review: one was cut)
     assert _inside(fig.legends[0].get_window_extent(fig.canvas.get_renderer()), fig.bbox)
+
+
+@pytest.mark.parametrize("name", sorted(report.NOTEBOOKS))
+def test_every_shipped_notebook_is_valid_nbformat(name):
+    # nbformat warns (an error under this suite) on a cell without an id; reproduce reads
+    # the notebooks the same way, so a missing id would fail every report.
+    import nbformat
+    nb = nbformat.read(report.notebook_path(name), as_version=4)
+    nbformat.validate(nb)
+    assert all(cell.get("id") for cell in nb.cells)
