@@ -47,6 +47,16 @@ def _start(argv, cwd, env=None):
                             env={**os.environ, **(env or {})})
 
 
+def _finish(process):
+    """Kill ``process`` if it still runs and close its pipes (a pipe left open is a
+    ResourceWarning in whichever later test the collector happens to run)."""
+    process.kill()
+    process.wait()
+    for pipe in (process.stdout, process.stderr):
+        if pipe is not None:
+            pipe.close()
+
+
 def _wait_for(predicate, timeout):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -64,8 +74,7 @@ def test_a_long_simulation_ends_with_one_line(tmp_path, signum):
         process.send_signal(signum)
         _, err = process.communicate(timeout=60)
     finally:
-        process.kill()
-        process.wait()
+        _finish(process)
     assert process.returncode == 128 + signum
     assert err.strip().splitlines() == [f"error: interrupted ({signal.Signals(signum).name})"]
 
@@ -95,8 +104,7 @@ def test_reproduce_interrupted_keeps_the_previous_report_and_leaves_no_debris(
         process.send_signal(signum)
         _, err = process.communicate(timeout=120)
     finally:
-        process.kill()
-        process.wait()
+        _finish(process)
     assert process.returncode == 128 + signum, err
     assert "Traceback" not in err
     assert err.strip().splitlines()[-1] == f"error: interrupted ({signal.Signals(signum).name})"
@@ -132,10 +140,13 @@ def test_interrupted_compilation_leaves_nothing_in_the_cache(tmp_path):
                                       for p in cache.iterdir())
 
     if not _wait_for(compiling, 120):
-        process.kill()
+        _finish(process)
         pytest.skip("the compilation finished before it could be interrupted")
-    process.send_signal(signal.SIGTERM)
-    _, err = process.communicate(timeout=60)
+    try:
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=60)
+    finally:
+        _finish(process)
     # Nothing temporary anywhere in the cache (its stores, such as forms/, may stay).
     leftovers = [str(p.relative_to(cache)) for p in cache.rglob("*")
                  if p.name.startswith(".")]

@@ -475,3 +475,44 @@ def test_every_shipped_notebook_is_valid_nbformat(name):
     nb = nbformat.read(report.notebook_path(name), as_version=4)
     nbformat.validate(nb)
     assert all(cell.get("id") for cell in nb.cells)
+
+
+def test_an_interrupted_notebook_does_not_wait_for_a_clean_up_that_hangs():
+    # nbclient's clean-up of a kernel killed while it started can block in zmq's
+    # Context.term (seen for minutes on a loaded machine): once the kernel is dead, the
+    # interrupted notebook gives up on its worker after the grace instead of hanging.
+    import sys
+    import threading
+    kernel = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    hang = threading.Event()
+
+    class Client:  # what _execute_interruptibly uses of nbclient's NotebookClient
+        km = SimpleNamespace(provisioner=SimpleNamespace(process=kernel))
+
+        async def async_execute(self, **_):
+            hang.wait()  # a clean-up blocked in C: never returns by itself
+
+        def _cleanup_kernel(self):
+            pass
+
+    outcome = []
+
+    def notebook():
+        try:
+            report._execute_interruptibly(Client(), subprocess.DEVNULL)
+        except RuntimeError as exc:
+            outcome.append(str(exc))
+    runner = threading.Thread(target=notebook, daemon=True)
+    report._STOP.set()
+    try:
+        runner.start()
+        runner.join(60 + report.STOP_GRACE)
+        alive = runner.is_alive()
+    finally:
+        report._STOP.clear()
+        hang.set()
+        kernel.kill()
+        kernel.wait()
+    assert not alive, "the interrupted notebook waited for its worker's clean-up"
+    assert outcome == ["stopped: the report was interrupted"]
+    assert kernel.returncode == -9  # killed by the stop, not by this test's clean-up

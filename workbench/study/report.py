@@ -169,10 +169,22 @@ def run_notebook(notebook, workdir: Path, short: bool = False, timeout: int = 60
 _RUNNING: set = set()
 
 
+def _kernel_process(client):
+    return getattr(getattr(getattr(client, "km", None), "provisioner", None), "process", None)
+
+
 def _kill_kernel(client) -> None:
-    process = getattr(getattr(client.km, "provisioner", None), "process", None)
+    process = _kernel_process(client)
     if process is not None and process.poll() is None:
         process.kill()  # its worker then ends with DeadKernelError
+
+
+#: Seconds an interrupted notebook's worker may take to end once its kernel is dead.
+#: nbclient's clean-up of a kernel killed while it started can block in zmq's
+#: ``Context.term`` for seconds, on a loaded machine for minutes: past this the worker (a
+#: daemon thread, holding no file of ours and no process) is left to the interpreter's
+#: exit, so that an interrupt ends the command promptly.
+STOP_GRACE = 2.0
 
 
 def _execute_interruptibly(client, stderr) -> None:
@@ -202,11 +214,20 @@ def _execute_interruptibly(client, stderr) -> None:
     worker = threading.Thread(target=work, name="notebook", daemon=True)
     _RUNNING.add(client)
     worker.start()
+    kernel = dead_since = None
     try:
         while worker.is_alive():
             worker.join(0.1)
+            # The kernel's process, kept once seen (its provisioner forgets it once reaped).
+            kernel = kernel or _kernel_process(client)
             if _STOP.is_set():  # the report was interrupted: no kernel outlives it
                 _kill_kernel(client)  # (again and again: it may still be starting)
+                if kernel is not None and kernel.poll() is not None:
+                    # The kernel was started and is dead: the worker can only be cleaning
+                    # up (it starts one kernel); it is not waited for past the grace.
+                    dead_since = dead_since or time.monotonic()
+                    if time.monotonic() - dead_since > STOP_GRACE:
+                        break
     except BaseException:
         _kill_kernel(client)
         worker.join(30)
