@@ -3,6 +3,7 @@
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -11,12 +12,15 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_ruff_clean():
-    if shutil.which("ruff") is None:
+    # The environment's own ruff first (pytest run as .venv/bin/pytest, not activated).
+    beside = Path(sys.executable).with_name("ruff")
+    ruff = str(beside) if beside.is_file() else shutil.which("ruff")
+    if ruff is None:
         # Under CI the test extra installs ruff: its absence is a broken install, not a
         # reason to skip the check. Elsewhere (a bare checkout) say why it did not run.
         if os.environ.get("CI"):
             pytest.fail("ruff is not installed (pip install '.[test]')")
         pytest.skip("ruff not installed")
-    done = subprocess.run(["ruff", "check", "--no-cache", str(ROOT)], capture_output=True,
+    done = subprocess.run([ruff, "check", "--no-cache", str(ROOT)], capture_output=True,
                           text=True, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr

@@ -516,3 +516,17 @@ def test_an_interrupted_notebook_does_not_wait_for_a_clean_up_that_hangs():
     assert not alive, "the interrupted notebook waited for its worker's clean-up"
     assert outcome == ["stopped: the report was interrupted"]
     assert kernel.returncode == -9  # killed by the stop, not by this test's clean-up
+
+
+def test_the_notebook_threads_find_ipython_imported_whole():
+    # A kernel-spec lookup in a notebook thread imports IPython; half-imported, it broke
+    # matplotlib's first figure in the main thread (seen under load). The runner imports
+    # it in the main thread before its threads start.
+    import sys
+    probe = ("import sys\nfrom pathlib import Path\nfrom workbench.study import report\n"
+             "assert 'IPython' not in sys.modules\n"
+             "run = report._NotebookRun(Path('.'), True)\n"
+             "print('IPython.paths' in sys.modules)\nrun.close()\n")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120)
+    assert done.stdout.strip() == "True", done.stderr

@@ -278,6 +278,13 @@ class _NotebookRun:
 
     def __init__(self, tmp: Path, short: bool) -> None:
         from concurrent.futures import ThreadPoolExecutor
+
+        # Imported here, in the main thread, before any notebook thread: jupyter_client's
+        # kernel-spec lookup imports IPython in the thread, and a module being imported is
+        # visible half-initialised in sys.modules, where matplotlib's first figure (the
+        # report's stages, in the main thread) looks for IPython's display hook: an
+        # AttributeError under load.
+        import IPython.paths  # noqa: F401
         _STOP.clear()
         self.tmp, self.short = tmp, short
         self.pool = ThreadPoolExecutor(NOTEBOOKS_AT_ONCE, thread_name_prefix="notebooks")
