@@ -14,16 +14,16 @@ WITH_EXAMPLES = ["core.params", "models.quarter_car", "models.plant", "models.ac
                  "controllers.skyhook", "controllers.lqr", "controllers.registry",
                  "closed_loop", "sim.lowering", "sim.casadi_loop", "sim.delay_line",
                  "sim.roads", "sim.simulation", "sim.metrics", "study.paper",
-                 "study.calibration"]
+                 "study.calibration", "", "lti.loop_analysis"]
 #: Every module of the package (examples anywhere are run).
-ALL = sorted(m.name.removeprefix("workbench.") for m in
-             pkgutil.walk_packages(workbench.__path__, "workbench.")
-             if not m.name.startswith("workbench.notebooks"))
+ALL = ["", *sorted(m.name.removeprefix("workbench.") for m in
+                  pkgutil.walk_packages(workbench.__path__, "workbench.")
+                  if not m.name.startswith("workbench.notebooks"))]
 
 
 @pytest.mark.parametrize("name", ALL)
 def test_docstring_examples(name):
-    module = importlib.import_module(f"workbench.{name}")
+    module = importlib.import_module(f"workbench.{name}".rstrip("."))  # "": the package
     failures, tried = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     if name in WITH_EXAMPLES:
         assert tried > 0, f"workbench.{name} has no example"

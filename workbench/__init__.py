@@ -2,6 +2,41 @@
 
 Implements and checks Yao et al., "Adaptive control of a nonlinear suspension with
 time-delay compensation", J. Vibroengineering 21(3), 2019.
+
+The public API: ``import workbench as wb`` gives the nouns and verbs, each loaded on first
+use (SPEC 1, through ``lazy_loader``: importing the package costs nothing of sympy, scipy
+or casadi)::
+
+    wb.Plant, wb.Controller, wb.ClosedLoop, wb.SimulationSettings   the nouns
+    wb.simulate -> wb.SimulationResult                               one run
+    wb.sweep -> xarray.Dataset (wb.SweepSpec, wb.Axis)               many runs
+    wb.margins -> wb.Margins, wb.roots -> wb.Roots,                  the loop at rest
+    wb.certify -> wb.Certificate
+    wb.codegen.write_package                                         the embedded C
+
+Examples
+--------
+>>> import workbench as wb
+>>> result = wb.simulate("adaptive", "bump", settings=wb.SimulationSettings(duration=0.1))
+>>> float(round(result.t[-1], 4))
+0.0999
 """
 
+import lazy_loader as _lazy
+
 __version__ = "0.1.0"
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submodules=["codegen"],
+    submod_attrs={
+        "closed_loop": ["ClosedLoop"],
+        "controllers.controller": ["Controller"],
+        "core.params": ["SimulationSettings"],
+        "lti.loop_analysis": ["Certificate", "Margins", "Roots", "certify", "margins",
+                              "roots"],
+        "models.plant": ["Plant"],
+        "sim.simulation": ["SimulationResult", "simulate"],
+        "study.sweep": ["Axis", "SweepSpec", "sweep"],
+    },
+)

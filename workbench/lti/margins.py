@@ -101,7 +101,8 @@ from workbench.core import brent
 from workbench.lti.linear_loop import LinearLoop, linearize
 
 __all__ = ["DEFAULT_BAND", "DelayMargin", "crossing_polynomial", "delay_margin",
-           "loop_at_actuator", "loop_margins", "margin_summary", "rightmost_roots"]
+           "loop_at_actuator", "loop_margins", "margin_record", "margin_summary",
+           "rightmost_roots"]
 
 _EPS = np.finfo(float).eps
 
@@ -761,13 +762,23 @@ def margin_summary(loop: ClosedLoop, all_margins: bool = False,
         For a law :func:`~workbench.lti.linear_loop.linearize` does not support (one line
         naming the controller and why).
     """
+    record = margin_record(loop, all_margins, band)
+    keys = ("delay_margin", "crossing_frequency", "stable_without_delay", "reason",
+            *(("loop_margins",) if all_margins else ()))
+    return {key: record[key] for key in keys}
+
+
+def margin_record(loop: ClosedLoop, all_margins: bool = False,
+                  band: tuple[float, float] = DEFAULT_BAND) -> dict:
+    """:func:`delay_margin` of ``loop`` linearised at rest at its τ (its control period
+    when it has none), every key of :class:`DelayMargin`; with ``all_margins`` also
+    ``loop_margins`` (:func:`margin_summary` shows a part of it, and
+    :func:`workbench.lti.loop_analysis.margins` types it)."""
     tau = loop.settings.tau if loop.settings.tau > 0 else loop.settings.control_period
     linear = linearize(loop, tau)
-    m = delay_margin(linear)
-    out = {key: m[key] for key in ("delay_margin", "crossing_frequency",
-                                   "stable_without_delay", "reason")}
+    record = dict(delay_margin(linear))
     if all_margins:
-        bound = m["delay_margin"]
-        stable = bool(m["stable_without_delay"] and (bound is None or tau < bound))
-        out["loop_margins"] = loop_margins(linear, band, stable=stable)
-    return out
+        bound = record["delay_margin"]
+        stable = bool(record["stable_without_delay"] and (bound is None or tau < bound))
+        record["loop_margins"] = loop_margins(linear, band, stable=stable)
+    return record

@@ -60,7 +60,7 @@ from workbench.core.params import SimulationSettings
 from workbench.sim.metrics import METRIC_KEYS
 
 __all__ = ["MAX_POINTS", "Axis", "RandomAxis", "SweepSpec", "parse_axis", "parse_random",
-           "parse_seeds", "run_sweep", "sweep_points"]
+           "parse_seeds", "run_sweep", "sweep", "sweep_points"]
 
 #: Most points in one sweep: a hundred thousand runs is hours even batched; more is a
 #: mistake in a grid, not a study.
@@ -1086,6 +1086,50 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     if partial is not None:  # only once every output is in place: else --resume writes them
         partial.remove()
     return dataset
+
+
+def sweep(controllers, road: str = "bump", *, grid=None, plant: str = "quarter-car",
+          backend: str = "c", seeds=(), fixed=None, out: Path | None = None,
+          workers: int | None = None, progress: bool = False):
+    """A sweep from keywords (the public API's verb): :func:`run_sweep` of the
+    :class:`SweepSpec` they describe.
+
+    Parameters
+    ----------
+    controllers : str or sequence of str
+        One controller name or several (a dimension ``controller``).
+    road : str
+        ``"bump"`` or ``"iso-a"`` … ``"iso-h"``.
+    grid : mapping of str to sequence of float
+        The swept parameters and their values (a dimension each; every combination runs).
+    plant, backend : str
+    seeds : sequence of int
+        Road seeds (a dimension ``seed``, ISO roads).
+    fixed : mapping of str to float, optional
+        Parameters held at one value other than the default.
+    out : path, optional
+        NetCDF file written at the end (see :func:`run_sweep`).
+    workers : int, optional
+    progress : bool
+
+    Returns
+    -------
+    xarray.Dataset
+
+    Examples
+    --------
+    >>> from workbench.study.sweep import sweep
+    >>> data = sweep("adaptive", grid={"m_s": [250.0, 450.0]}, backend="python",
+    ...              fixed={"duration": 0.05})
+    >>> data.sizes["m_s"]
+    2
+    """
+    names = (controllers,) if isinstance(controllers, str) else tuple(controllers)
+    axes = tuple(Axis(str(name), tuple(float(v) for v in values))
+                 for name, values in dict(grid or {}).items())
+    spec = SweepSpec(controllers=names, plant=plant, road=road, backend=backend, axes=axes,
+                     seeds=tuple(int(s) for s in seeds), fixed=dict(fixed or {}))
+    return run_sweep(spec, out, workers=workers, progress=progress)
 
 
 def _write_outputs(dataset, out: Path | None, csv: Path | None) -> None:

@@ -1,0 +1,139 @@
+"""The public API: ``import workbench as wb`` — lazy, complete, and the same numbers as
+the engines behind it."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import workbench as wb
+from workbench.closed_loop import ClosedLoop
+from workbench.lti.delay_certificate import certify_loop
+from workbench.lti.linear_loop import linearize
+from workbench.lti.margins import delay_margin
+from workbench.lti.spectral_roots import characteristic_roots
+
+HEAVY = ("sympy", "scipy", "casadi", "xarray", "dask", "matplotlib", "cvxpy", "control",
+         "numpy")
+
+
+def test_importing_the_package_loads_nothing_heavy_and_lists_every_name():
+    probe = ("import sys, json\nimport workbench as wb\n"
+             f"heavy = [m for m in {HEAVY!r} if m in sys.modules]\n"
+             "print(json.dumps([heavy, wb.__all__, sorted(dir(wb))]))\n")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120, check=True)
+    heavy, names, listed = json.loads(done.stdout)
+    assert heavy == []
+    assert {"Plant", "Controller", "ClosedLoop", "simulate", "sweep", "margins", "roots",
+            "certify", "codegen"} <= set(names)
+    assert set(names) <= set(listed)
+
+
+@pytest.mark.parametrize("name", wb.__all__)
+def test_every_public_name_resolves_to_a_documented_object(name):
+    value = getattr(wb, name)
+    assert (value.__doc__ or "").strip(), name
+
+
+def test_an_unknown_name_is_an_attribute_error():
+    with pytest.raises(AttributeError):
+        wb.no_such_thing  # noqa: B018
+
+
+def test_margins_are_the_crossing_method_s_numbers_typed():
+    loop = ClosedLoop.build("lqr")
+    m = wb.margins(loop, all_margins=True)
+    exact = delay_margin(linearize(loop, loop.settings.tau))
+    assert m.delay_margin == exact["delay_margin"]
+    assert m.crossing_frequency == exact["crossing_frequency"]
+    assert m.stable_without_delay is True and m.reason is None
+    from workbench.lti.margins import DEFAULT_BAND, loop_margins
+    classical = loop_margins(linearize(loop, loop.settings.tau), DEFAULT_BAND, stable=True)
+    assert m.loop_margins == classical
+    record = m.to_dict()
+    assert record["crossings"] == exact["crossings"]
+    json.dumps(record)  # JSON-ready
+    record["delay_margin"] = -1.0  # a copy: the result stays what it was
+    assert m.to_dict()["delay_margin"] == exact["delay_margin"]
+    with pytest.raises(AttributeError):
+        m.delay_margin = 0.0  # frozen
+
+
+def test_a_passive_loop_has_no_margin_and_says_why():
+    m = wb.margins("passive")
+    assert m.delay_margin is None and m.reason == "passive"
+
+
+def test_roots_are_the_collocation_s_roots_typed():
+    loop = ClosedLoop.build("lqr")
+    tau = loop.settings.tau
+    r = wb.roots(loop, count=6)
+    raw = characteristic_roots(linearize(loop, tau), tau, count=6)
+    assert r.tau == tau and r.verified is raw["verified"]
+    assert np.allclose([z.real for z in r.roots], [z[0] for z in raw["roots"]], rtol=0,
+                       atol=1e-12 * max(1.0, abs(r.spectral_abscissa)))
+    assert r.spectral_abscissa == max(z.real for z in r.roots)
+    assert r.stable is (r.spectral_abscissa < 0)
+
+
+def test_roots_and_margin_agree_on_stability_across_the_margin():
+    # Independent engines: collocation roots just inside and just beyond the crossing
+    # method's margin lie left and right of the imaginary axis.
+    loop = ClosedLoop.build("lqr")
+    margin = wb.margins(loop).delay_margin
+    assert wb.roots(loop, tau=0.9 * margin).spectral_abscissa < 0
+    assert wb.roots(loop, tau=1.1 * margin).spectral_abscissa > 0
+
+
+def test_a_name_builds_the_loop_and_anything_else_is_a_value_error():
+    assert wb.margins("lqr") == wb.margins(ClosedLoop.build("lqr"))
+    with pytest.raises(ValueError, match="loop: a ClosedLoop or a controller name"):
+        wb.margins(3.0)
+
+
+@pytest.mark.slow
+def test_certify_is_certify_loop_typed():
+    loop = ClosedLoop.build("lqr")
+    c = wb.certify(loop, orders=range(0, 1))
+    raw = certify_loop(linearize(loop, loop.settings.tau), range(0, 1), 1e-4)
+    assert c.bound == pytest.approx(raw["bound"], rel=1e-4)  # bisection to rtol
+    assert c.verified and c.bound <= c.exact_margin
+    assert c.ratio == pytest.approx(c.bound / c.exact_margin)
+
+
+def test_the_keyword_sweep_is_the_spec_s_sweep():
+    from workbench.study.sweep import Axis, SweepSpec, run_sweep
+    fixed = {"duration": 0.05}
+    data = wb.sweep("adaptive", grid={"m_s": [250.0, 450.0]}, backend="python", fixed=fixed)
+    spec = SweepSpec(controllers=("adaptive",), backend="python", fixed=fixed,
+                     axes=(Axis("m_s", (250.0, 450.0)),))
+    again = run_sweep(spec)
+    for name in again.data_vars:
+        np.testing.assert_array_equal(data[name].values, again[name].values)
+
+
+def test_the_readme_s_first_example_runs_and_prints_what_it_says():
+    # The README's Python example is at most five lines, and its comments quote numbers
+    # that a run must reproduce (to the digits quoted).
+    import contextlib
+    import io
+    import re
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = readme.split("## In Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    lines = block.strip().splitlines()
+    assert len(lines) <= 5
+    printed = io.StringIO()
+    scope: dict = {}
+    with contextlib.redirect_stdout(printed):
+        exec(compile(block, "README.md", "exec"), scope)  # our own documentation
+    shown = [float(v) for v in printed.getvalue().split()]
+    quoted = [re.search(r"# ([0-9.]+)\.\.\.", line).group(1) for line in lines[2:4]]
+    for value, text in zip(shown, quoted, strict=True):
+        assert str(value).startswith(text), (value, text)  # far from a rounding edge
+    swept = scope["data"]["rms_sprung_acc"].values.ravel()
+    expected = [float(v) for v in lines[4].split("rms_sprung_acc", 1)[1].split()]
+    np.testing.assert_allclose(swept, expected, rtol=0, atol=5e-4)

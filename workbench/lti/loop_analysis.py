@@ -1,0 +1,238 @@
+"""The analysis of a closed loop at rest, as three verbs of the public API: its delay
+margin, its characteristic roots and a certified delay bound — each a typed result.
+
+Each verb takes a :class:`~workbench.closed_loop.ClosedLoop` (or a controller name, built
+with the defaults, as :func:`~workbench.sim.simulation.simulate` takes one), linearises it
+at rest once (:func:`~workbench.lti.linear_loop.linearize`, derived once per structure)
+and hands the linear loop to the engine that does the work:
+
+* :func:`margins` — the exact delay margin by the crossing method
+  (:func:`~workbench.lti.margins.delay_margin`: the smallest τ with a root on the imaginary
+  axis), optionally the classical margins of the loop broken at the actuator;
+* :func:`roots` — the rightmost roots of the characteristic quasi-polynomial at one delay
+  (:func:`~workbench.lti.spectral_roots.characteristic_roots`: spectral collocation,
+  counted by the argument principle);
+* :func:`certify` — the Bessel-Legendre Lyapunov-Krasovskii bound, every certificate
+  verified after solving (:func:`~workbench.lti.delay_certificate.certify_loop`).
+
+The results are frozen dataclasses: the numbers a reader asks for as typed fields, and
+``to_dict()`` for the complete JSON-ready record the engine produced (what ``--json`` of
+the matching command prints for a loop).
+
+Examples
+--------
+>>> from workbench.lti.loop_analysis import margins
+>>> m = margins("lqr")
+>>> m.stable_without_delay and 0.0 < m.delay_margin < 1.0
+True
+>>> sorted(m.to_dict())[:2]
+['crossing_frequency', 'crossings']
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+__all__ = ["Certificate", "Margins", "Roots", "certify", "margins", "roots"]
+
+
+def _loop(loop):
+    """A ClosedLoop from a loop or a controller name (the defaults for the rest)."""
+    from workbench.closed_loop import ClosedLoop
+    if isinstance(loop, ClosedLoop):
+        return loop
+    if isinstance(loop, str):
+        return ClosedLoop.build(loop)
+    raise ValueError(f"loop: a ClosedLoop or a controller name (got {type(loop).__name__})")
+
+
+def _tau(loop, tau) -> float:
+    """The delay of the analysis: ``tau`` if given, else the loop's (its control period
+    when the loop has none: the linearisation needs τ > 0)."""
+    if tau is not None:
+        return tau
+    settings = loop.settings
+    return settings.tau if settings.tau > 0 else settings.control_period
+
+
+@dataclass(frozen=True)
+class Margins:
+    """The delay margin of a loop linearised at rest (:func:`margins`).
+
+    Attributes
+    ----------
+    delay_margin : float or None
+        Smallest delay [s] with a closed-loop root on the imaginary axis; None when there
+        is none (``reason`` says why).
+    crossing_frequency : float or None
+        Frequency [rad/s] of that root (0.0 for a real root through s = 0).
+    stable_without_delay : bool
+        Whether the loop at τ → 0 has every root in Re s < 0.
+    reason : str or None
+        None when a finite margin exists; ``"passive"``, ``"unstable without delay"``,
+        ``"no crossing"`` (stable for every delay) or ``"marginally stable …"``.
+    loop_margins : dict or None
+        The classical margins of the loop broken at the actuator at the loop's τ (gain,
+        phase, the delay and disk margins), when asked for.
+    """
+
+    delay_margin: float | None
+    crossing_frequency: float | None
+    stable_without_delay: bool
+    reason: str | None
+    loop_margins: dict | None = None
+    record: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """The complete JSON-ready record: every crossing (``omega``, ``tau``,
+        ``direction``, ``abs_z``) besides the fields."""
+        return copy.deepcopy(self.record)
+
+
+@dataclass(frozen=True)
+class Roots:
+    """The rightmost characteristic roots of a loop linearised at rest (:func:`roots`).
+
+    Attributes
+    ----------
+    tau : float
+        The delay [s].
+    roots : tuple of complex
+        By decreasing real part (complex pairs both), the spurious ones excluded.
+    spectral_abscissa : float
+        The largest real part among them.
+    stable : bool or None
+        ``spectral_abscissa < 0`` when ``verified``; None otherwise (no verdict).
+    verified : bool
+        Whether the argument principle counted as many roots right of the reported ones'
+        half plane as were found (none is missing).
+    reason : str or None
+        Why the result is not verified.
+    """
+
+    tau: float
+    roots: tuple[complex, ...]
+    spectral_abscissa: float
+    stable: bool | None
+    verified: bool
+    reason: str | None
+    record: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """The complete JSON-ready record (roots as ``[Re, Im]``, the degree, the
+        residuals, the argument principle's count, the spurious roots)."""
+        return copy.deepcopy(self.record)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A certified delay bound of a loop linearised at rest (:func:`certify`).
+
+    Attributes
+    ----------
+    bound : float or None
+        The largest delay [s] whose certificate was verified: exponentially stable for
+        every constant delay in (0, bound]. None when none verified (``reason``).
+    order : int or None
+        The Bessel-Legendre order that gave it.
+    verified : bool
+    reason : str or None
+    exact_margin : float or None
+        The exact delay margin (crossing method), for comparison.
+    ratio : float or None
+        ``bound / exact_margin`` (≤ 1 for a valid bound).
+    """
+
+    bound: float | None
+    order: int | None
+    verified: bool
+    reason: str | None
+    exact_margin: float | None
+    ratio: float | None
+    record: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """The complete record: every order's bound, solver, status and time, the form of
+        the equation certified, and the verified certificate's matrices."""
+        return copy.deepcopy(self.record)
+
+
+def margins(loop, *, all_margins: bool = False, band: tuple[float, float] | None = None
+            ) -> Margins:
+    """The exact delay margin of ``loop`` linearised at rest.
+
+    Parameters
+    ----------
+    loop : ClosedLoop or str
+        A loop, or a controller name (the default plant and numbers).
+    all_margins : bool
+        Also the classical margins of the loop broken at the actuator at the loop's τ (a
+        frequency scan, ~0.1 s).
+    band : (float, float), optional
+        The band [rad/s] that scan searches for crossings (default
+        :data:`~workbench.lti.margins.DEFAULT_BAND`).
+
+    Returns
+    -------
+    Margins
+
+    Raises
+    ------
+    ValueError
+        For a law the linearisation does not support (one line naming why).
+    """
+    from workbench.lti.margins import DEFAULT_BAND, margin_record
+    record = margin_record(_loop(loop), all_margins, DEFAULT_BAND if band is None else band)
+    classical = record.get("loop_margins")
+    return Margins(record["delay_margin"], record["crossing_frequency"],
+                   bool(record["stable_without_delay"]), record["reason"], classical, record)
+
+
+def roots(loop, tau: float | None = None, count: int = 8) -> Roots:
+    """The ``count`` rightmost characteristic roots of ``loop`` at delay ``tau``.
+
+    Parameters
+    ----------
+    loop : ClosedLoop or str
+    tau : float, optional
+        Delay [s] (default the loop's own, its control period if it has none).
+    count : int
+        How many roots (a complex pair is not split).
+
+    Returns
+    -------
+    Roots
+    """
+    from workbench.lti.linear_loop import linearize
+    from workbench.lti.spectral_roots import characteristic_roots
+    loop = _loop(loop)
+    tau = _tau(loop, tau)
+    record = dict(characteristic_roots(linearize(loop, tau), tau, count=count))
+    return Roots(float(record["tau"]), tuple(complex(re, im) for re, im in record["roots"]),
+                 float(record["spectral_abscissa"]), record["stable"],
+                 bool(record["verified"]), record["reason"], record)
+
+
+def certify(loop, orders: Iterable[int] = range(0, 3), rtol: float = 1e-4) -> Certificate:
+    """A delay bound of ``loop`` linearised at rest, certified by verified LMIs.
+
+    Parameters
+    ----------
+    loop : ClosedLoop or str
+    orders : iterable of int
+        The Bessel-Legendre orders to try (higher: less conservative, slower).
+    rtol : float
+        Relative tolerance of the bisection on the bound.
+
+    Returns
+    -------
+    Certificate
+    """
+    from workbench.lti.delay_certificate import certify_loop
+    from workbench.lti.linear_loop import linearize
+    loop = _loop(loop)
+    record = dict(certify_loop(linearize(loop, _tau(loop, None)), orders, rtol))
+    return Certificate(record["bound"], record["order"], bool(record["verified"]),
+                       record["reason"], record["exact_margin"], record["ratio"], record)
