@@ -301,7 +301,7 @@ def test_every_number_option_refuses_what_float_and_int_would_take(text):
     (["freq", "--points", "1"], "points must be an integer >= 2"),
     (["freq", "--pade-order", "1_0"], "pade_order must be an integer >= 1"),
     (["sweep", "--out", "s.nc", "--workers", "100000"], "workers must be an integer in [1, "),
-    (["calibrate", "--workers", "1_0"], "workers must be an integer in [1, "),
+    (["calibrate", "--threads", "1_0"], "threads must be an integer in [1, "),
     (["calibrate", "--budget", "１２"], "budget must be an integer in [4, 131072]"),
     (["calibrate", "--budget", "1_0"], "budget must be an integer in [4, 131072]"),
 ])
@@ -323,7 +323,7 @@ def test_lenient_numbers_are_one_error_line(tmp_path, monkeypatch, capsys, argv,
     (["sweep", "--out", "s.csv"], "out: the sweep's file must end in .nc"),
     (["sweep", "--out", "s.nc", "--csv", "s.txt"], "csv: the table must end in .csv"),
     (["calibrate", "--out", "fit.txt"], "out: the result must end in .json"),
-    (["calibrate", "--samples", "s.json"], "samples: the samples must end in .npz"),
+    (["calibrate", "--samples-out", "s.json"], "samples_out: the samples must end in .npz"),
 ])
 def test_every_single_file_checks_its_suffix_before_any_work(tmp_path, monkeypatch, capsys,
                                                             argv, words):
@@ -544,3 +544,40 @@ def test_a_huge_manifest_is_not_read(tmp_path, monkeypatch):
         (tmp / "a").write_text("ours")
     monkeypatch.setattr(output_directory, "MAX_MANIFEST_BYTES", 10)
     assert output_directory.read_manifest(out) == {}
+
+
+@pytest.mark.parametrize("old, new, value", [("--seed", "--sample-seed", "3"),
+                                             ("--workers", "--threads", "1")])
+def test_a_renamed_calibrate_option_still_works_and_says_it_is_deprecated(
+        monkeypatch, capsys, old, new, value):
+    # One vocabulary: calibrate's sampler seed is --sample-seed (as in sweep) and its
+    # threads --threads (sweep's --workers are processes); the old names stay for a
+    # release, each use one warning line, the same value reaching the fit.
+    from workbench.study import gain_fit
+    seen = {}
+
+    def fit(budget, seed, **kwargs):
+        seen.update(seed=seed, workers=kwargs["workers"])
+        raise ValueError("stop here")
+    monkeypatch.setattr(gain_fit, "fit_gains", fit)
+    assert main(["calibrate", "--budget", "4", old, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == (f"warning: {old} is deprecated, use {new} (the old name goes in "
+                      "0.3.0)")
+    assert err[1:] == ["error: stop here"]
+    through_old = dict(seen)
+    assert main(["calibrate", "--budget", "4", new, value]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == ["error: stop here"]
+    assert seen == through_old
+
+
+def test_the_renamed_options_are_hidden_from_help_but_listed_in_the_changelog(capsys):
+    from pathlib import Path
+    with pytest.raises(SystemExit):
+        main(["calibrate", "--help"])
+    shown = capsys.readouterr().out
+    changelog = (Path(__file__).resolve().parents[1] / "CHANGELOG.md").read_text()
+    for old, new in (("--seed", "--sample-seed"), ("--workers", "--threads"),
+                     ("--samples", "--samples-out")):
+        assert f"{new} " in shown and f"{old} " not in shown
+        assert f"`{old}`" in changelog and f"`{new}`" in changelog

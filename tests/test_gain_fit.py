@@ -370,7 +370,7 @@ def _fake_fit(value=0.1):
 
 def test_out_and_samples_must_differ(tmp_path, capsys):
     path = tmp_path / "fit.json"
-    assert main(["calibrate", "--budget", "4", "--out", str(path), "--samples",
+    assert main(["calibrate", "--budget", "4", "--out", str(path), "--samples-out",
                  str(path)]) == 2
     assert "same file" in capsys.readouterr().err and not path.exists()
     # The same file under two names (a hard link): refused too, nothing written.
@@ -391,7 +391,7 @@ def test_refuses_to_replace_a_file_calibrate_did_not_write(tmp_path, capsys):
     assert notes.read_text() == "my notes\n"
     npz = tmp_path / "other.npz"
     np.savez(npz, unit=np.zeros(3))
-    with pytest.raises(ValueError, match=r"samples: .* not a previous calibrate output"):
+    with pytest.raises(ValueError, match=r"samples_out: .* not a previous calibrate output"):
         gain_fit.write_fit(_fake_fit(), None, npz, command="workbench calibrate")
     # Its own previous outputs are replaced.
     out, samples = tmp_path / "fit.json", tmp_path / "fit.npz"
@@ -592,10 +592,10 @@ def test_workers_are_bounded_before_any_run(workers, monkeypatch):
 
 def test_command_line_refuses_too_many_workers(capsys):
     # The option may check its bound itself (argparse) or leave it to fit_gains: either
-    # way one line naming workers and its range, before any run.
-    assert main(["calibrate", "--budget", "4", "--workers", "100000"]) == 2
+    # way one line naming threads and its range, before any run.
+    assert main(["calibrate", "--budget", "4", "--threads", "100000"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "workers must be an integer in [1, " in err
+    assert err.startswith("error: ") and "threads must be an integer in [1, " in err
     assert len(err.splitlines()) == 1
 
 
@@ -604,7 +604,7 @@ def test_calibrate_budget_4_writes_its_result(tmp_path, capsys):
     # The review's payload as given: 4 is inside 4-131072, so a result is written (both
     # files) even though the best point cannot be linearised (its θ̂(0) is on a bound).
     out, samples = tmp_path / "fit.json", tmp_path / "fit.npz"
-    assert main(["calibrate", "--budget", "4", "--out", str(out), "--samples",
+    assert main(["calibrate", "--budget", "4", "--out", str(out), "--samples-out",
                  str(samples), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert json.loads(out.read_text())["best"] == doc["best"] and samples.stat().st_size

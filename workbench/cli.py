@@ -183,7 +183,7 @@ def _max_order() -> int:
 
 
 def _max_workers() -> int:
-    """The sweep's (and calibrate's) bound of ``--workers``: one place for it."""
+    """The bound of sweep's ``--workers`` and calibrate's ``--threads``: one place."""
     from workbench.study.sweep import MAX_WORKERS
     return MAX_WORKERS
 
@@ -992,19 +992,21 @@ def _cmd_calibrate(args) -> int:
                              f"{args.budget!r})") from None
     # Before minutes of work, not after: one path for both, a file calibrate did not
     # write, an unwritable directory.
-    check_targets(args.out, args.samples)
+    check_targets(args.out, args.samples_out)
     from workbench.study.exports import check_suffix
     for path, option, suffix, what in ((args.out, "out", ".json", "the result"),
-                                       (args.samples, "samples", ".npz", "the samples")):
+                                       (args.samples_out, "samples_out", ".npz",
+                                        "the samples")):
         if path is not None:
             check_suffix(path, option, (suffix,), what)
     # Progress goes to stderr, the JSON to stdout: it follows stderr's terminal only.
     progress = sys.stderr.isatty()
-    fit = fit_gains(budget, args.seed, sampler=args.sampler, starts=args.starts,
-                    local_evaluations=args.local_evaluations, workers=args.workers,
+    fit = fit_gains(budget, args.sample_seed, sampler=args.sampler, starts=args.starts,
+                    local_evaluations=args.local_evaluations, workers=args.threads,
                     progress=progress)
-    if args.out is not None or args.samples is not None:
-        write_fit(fit, args.out, args.samples, command="workbench " + " ".join(args.argv))
+    if args.out is not None or args.samples_out is not None:
+        write_fit(fit, args.out, args.samples_out,
+                  command="workbench " + " ".join(args.argv))
     if args.json:
         print(dumps(fit.as_dict(), indent=2))
         return 0
@@ -1073,6 +1075,30 @@ def _cmd_reproduce(args) -> int:
 def _version() -> str:
     import workbench
     return workbench.__version__
+
+
+#: The release that removes the deprecated option names (CHANGELOG.md lists them).
+ALIASES_REMOVED_IN = "0.3.0"
+
+
+class _DeprecatedAlias(argparse.Action):
+    """An option's former name, kept for a release: it stores what the new name stores and
+    says so in one line on stderr."""
+
+    def __init__(self, option_strings, dest, new: str = "", **kwargs):
+        self.new = new
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"warning: {option_string} is deprecated, use {self.new} (the old name goes "
+              f"in {ALIASES_REMOVED_IN})", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def _deprecated_alias(parser, old: str, new: str, dest: str, type=None) -> None:
+    """Accept ``old`` for ``new`` (hidden from --help; :class:`_DeprecatedAlias`)."""
+    parser.add_argument(old, dest=dest, type=type, action=_DeprecatedAlias, new=new,
+                        default=argparse.SUPPRESS, help=argparse.SUPPRESS)
 
 
 class _VersionAction(argparse.Action):
@@ -1302,8 +1328,10 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--budget", default=None,
                    help="points of the global stage, 4-131072 (6 runs each; default 8192: "
                    "2-4 min on a 2-core machine, 21 min when it is shared)")
-    p.add_argument("--seed", type=_integer("seed", 0, MAX_SEED), default=0,
-                   help="seed of the sampler (default 0)")
+    p.add_argument("--sample-seed", type=_integer("sample_seed", 0, MAX_SEED), default=0,
+                   help="seed of the sampler (default 0; as sweep's --sample-seed)")
+    _deprecated_alias(p, "--seed", "--sample-seed", "sample_seed",
+                      _integer("sample_seed", 0, MAX_SEED))
     p.add_argument("--sampler", default="sobol", choices=["sobol", "lhs"],
                    help="scipy.stats.qmc sampler of the global stage (default sobol)")
     p.add_argument("--starts", type=_integer("starts", 0), default=2,
@@ -1312,13 +1340,16 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
     p.add_argument("--local-evaluations", type=_integer("local_evaluations", 0), default=None,
                    help="objective evaluations per local refinement (default "
                    "min(200, max(20, budget/16)))")
-    p.add_argument("--workers", type=_integer("workers", 1, _max_workers),
-                   help="threads (default: cores)")
+    p.add_argument("--threads", type=_integer("threads", 1, _max_workers),
+                   help="threads of the simulations (default: cores)")
+    _deprecated_alias(p, "--workers", "--threads", "threads",
+                      _integer("threads", 1, _max_workers))
     p.add_argument("--out", help="also write the result with its provenance (command, "
                    "version, git commit, source hash, date) as JSON; an existing file is "
                    "replaced only if it is a previous calibrate output")
-    p.add_argument("--samples", help="also write the global samples (.npz; as --out, and "
-                   "not the same file); both files are written or neither")
+    p.add_argument("--samples-out", help="also write the global samples (.npz; as --out, "
+                   "and not the same file); both files are written or neither")
+    _deprecated_alias(p, "--samples", "--samples-out", "samples_out")
     p.add_argument("--json", action="store_true", help="JSON on stdout")
     p.set_defaults(func=_cmd_calibrate)
 

@@ -90,7 +90,7 @@ MAX_WORKERS = SWEEP_MAX_WORKERS
 #: 5 %, about the passive C road's own gap (−4.4 %) and its seed-to-seed spread (4.1 %).
 REACH_TOLERANCE = 0.05
 #: The cached full result shipped with the package (``workbench calibrate --out`` at the
-#: default budget; its provenance inside) and its global samples (``--samples``).
+#: default budget; its provenance inside) and its global samples (``--samples-out``).
 CACHED_RESULT = "data/gain_fit.json"
 CACHED_SAMPLES = "data/gain_fit_samples.npz"
 #: The unit-cube coordinates, in order (θ̂(0) as a fraction of [θ_min, θ_max]).
@@ -1129,18 +1129,20 @@ def check_targets(out=None, samples=None) -> None:
         if not same and a.exists() and b.exists():
             same = os.path.samefile(a, b)
         if same:
-            raise ValueError(f"out and samples name the same file ({out}): choose two paths")
-    for path, name in ((out, "out"), (samples, "samples")):
+            raise ValueError(f"out and samples_out name the same file ({out}): choose two "
+                             "paths")
+    # The messages name the command's options (--out, --samples-out).
+    for path, name, option in ((out, "out", "out"), (samples, "samples", "samples_out")):
         if path is None:
             continue
-        if check_writable_target(Path(path), name) is not None and \
+        if check_writable_target(Path(path), option) is not None and \
                 not previous_output(path, name):
-            raise ValueError(f"{name}: {path} exists and is not a previous calibrate output "
+            raise ValueError(f"{option}: {path} exists and is not a previous calibrate output "
                              "(no calibrate provenance in it); refusing to replace it (move "
                              "it away or choose another path)")
         parent = Path(path).parent
         if not (parent.is_dir() and os.access(parent, os.W_OK | os.X_OK)):
-            raise ValueError(f"{name}: cannot write {path} (its directory {parent} does not "
+            raise ValueError(f"{option}: cannot write {path} (its directory {parent} does not "
                              "exist or is not writable)")
 
 
@@ -1170,7 +1172,7 @@ def write_fit(fit: GainFit, out=None, samples=None, command: str = "") -> dict:
                 arrays[f"{reading}:{cell}"] = np.array(
                     [np.nan if v is None else v for v in values], dtype=float)
         writes.append((samples, lambda handle: np.savez_compressed(handle, **arrays), True,
-                       "samples"))
+                       "samples_out"))  # the option's name, for a failing disk's line
     temporaries: list[str] = []
     backups: dict = {}
     try:
