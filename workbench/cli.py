@@ -357,6 +357,8 @@ def _cmd_road(args) -> int:
 
 
 def _cmd_derive(args) -> int:
+    from workbench.core.extras import require
+    require("certify", "derive (its certified delay bounds)")  # before the checks run
     import derivations
     from derivations.checks import Check, format_table
     document = derivations.run()
@@ -1393,6 +1395,7 @@ def main(argv: list[str] | None = None) -> int:
     the command); 141 when the reader of stdout went away (``| head``).
     """
     from workbench.codegen.compiler import CompilerError
+    from workbench.core.extras import MissingExtra
     argv = sys.argv[1:] if argv is None else list(argv)
     with signal_handlers(), _guarded_stdout():
         try:
@@ -1409,8 +1412,8 @@ def main(argv: list[str] | None = None) -> int:
             return _interrupted(received() or 2)
         except BrokenPipeError:
             return _stdout_gone()
-        except (UsageError, ValueError, CompilerError, _StdoutFailed, MemoryError,
-                OSError) as exc:
+        except (UsageError, ValueError, CompilerError, MissingExtra, _StdoutFailed,
+                MemoryError, OSError) as exc:
             if received():  # a library turned the interrupt into another error
                 return _interrupted(received())
             print(f"error: {_one_line(exc)}", file=sys.stderr)

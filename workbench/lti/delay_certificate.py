@@ -479,6 +479,8 @@ def certify_equation(equation: DelayEquation, order: int, rtol: float = 1e-4,
     starts from it, so this order's bound is never below that one even where the solver
     fails near it (``lifted_from`` in the result says when the bound is the lifted one).
     """
+    from workbench.core.extras import require
+    require("certify", "a certified delay bound")
     if not (isinstance(order, int | np.integer) and 0 <= order <= MAX_ORDER):
         raise ValueError(f"order must be an integer in [0, {MAX_ORDER}] (got {order!r})")
     if not (isinstance(rtol, float | int) and 1e-8 <= rtol <= 0.5):

@@ -90,6 +90,9 @@ def check_suffix(path: str | Path, name: str, allowed: tuple[str, ...],
     if suffix not in allowed:
         raise ValueError(f"{name}: {what} must end in {' or '.join(allowed)} "
                          f"(got {str(path)!r})")
+    if suffix == ".nc":  # NetCDF is written by xarray: checked with the name, before work
+        from workbench.core.extras import require
+        require("sweep", f"{name}: a NetCDF file")
     return suffix
 
 

@@ -1204,6 +1204,9 @@ def write_report(out: Path, short: bool = False, progress: bool = True) -> Path:
     """
     from tqdm import tqdm
 
+    from workbench.core.extras import require
+    for extra in ("report", "sweep", "certify"):  # every study of the report runs
+        require(extra, "the report (reproduce)")
     started = time.perf_counter()
     out = Path(out).resolve()
     stages = ["Table 3", "Fig. 4", "derivations", "frequency", "baselines", *NOTEBOOKS,

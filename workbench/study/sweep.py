@@ -1041,7 +1041,9 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
         ``announce(count)`` once every check has passed, before any run (the command
         line reports the sweep there: validating it once, not twice).
     """
+    from workbench.core.extras import require
     from workbench.core.interruption import checkpoint
+    require("sweep", "a sweep")  # before any work
     started = time.perf_counter()
     out = None if out is None else Path(out)
     csv = None if csv is None else Path(csv)
