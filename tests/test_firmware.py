@@ -30,7 +30,12 @@ from workbench.codegen.firmware_source import (
     single_precision_literals,
     unused_parameters_cast,
 )
-from workbench.codegen.package import build_demo, control_function, run_demo, write_package
+from workbench.codegen.package import (
+    build_demo,
+    package_control_function,
+    run_demo,
+    write_package,
+)
 from workbench.core.params import SimulationSettings
 from workbench.sim.roads import make_road
 
@@ -99,7 +104,7 @@ def test_unused_parameters_are_cast_only_where_unused():
 def test_float_source_has_no_double_left():
     loop = ClosedLoop.build("adaptive")
     with tempfile.TemporaryDirectory() as tmp:
-        generate_c([control_function(loop, "wb_control_f32")], "g", Path(tmp),
+        generate_c([package_control_function(loop, "wb_control_f32")], "g", Path(tmp),
                    options={**CASADI_OPTIONS, "casadi_real": "wb_ctrl_real", "prefix": "g"})
         raw_c, raw_h = (Path(tmp) / "g.c").read_text(), (Path(tmp) / "g.h").read_text()
     assert "fmax(" in raw_c and "casadi_int int" in raw_h  # what casadi writes (its option)

@@ -227,7 +227,9 @@ def test_the_commit_names_untracked_sources(tmp_path):
         pytest.skip("no git")
     root = tmp_path / "repo"
     (root / "workbench" / "study").mkdir(parents=True)
+    (root / "workbench" / "core").mkdir(parents=True)
     (root / "workbench" / "study" / "report.py").write_text("# stand-in\n")
+    (root / "workbench" / "core" / "provenance.py").write_text("# a workbench checkout\n")
     (root / ".gitignore").write_text("__pycache__/\n")
     env = {**os.environ, "GIT_CONFIG_NOSYSTEM": "1", "HOME": str(tmp_path)}
 
@@ -530,3 +532,31 @@ def test_the_notebook_threads_find_ipython_imported_whole():
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=120)
     assert done.stdout.strip() == "True", done.stderr
+
+
+def test_calibrate_and_the_report_read_one_git_state(tmp_path):
+    # One provenance: calibrate's dirty flag is the report's state restricted to
+    # workbench/ (a change elsewhere leaves calibrate's sources clean).
+    import shutil
+
+    from workbench.core.provenance import git_state
+    if shutil.which("git") is None:
+        pytest.skip("no git")
+    root = tmp_path / "repo"
+    (root / "workbench" / "core").mkdir(parents=True)
+    (root / "workbench" / "core" / "provenance.py").write_text("# a workbench checkout\n")
+    (root / "notebooks").mkdir()
+    (root / "notebooks" / "a.ipynb").write_text("{}\n")
+    env = {**os.environ, "GIT_CONFIG_NOSYSTEM": "1", "HOME": str(tmp_path)}
+    subprocess.run(["git", "-C", str(root), "init", "-q"], env=env, check=True)
+    subprocess.run(["git", "-C", str(root), "add", "-A"], env=env, check=True)
+    subprocess.run(["git", "-C", str(root), "-c", "user.name=t", "-c", "user.email=t@t",
+                    "commit", "-q", "-m", "x"], env=env, check=True)
+    assert git_state(root).changed == () and not git_state(root).dirty_under("workbench")
+    (root / "notebooks" / "a.ipynb").write_text("{ }\n")
+    state = git_state(root)
+    assert state.changed == ("notebooks/a.ipynb",)
+    assert not state.dirty_under("workbench") and state.dirty_under("notebooks")
+    (root / "workbench" / "new.py").write_text("x = 1\n")
+    assert git_state(root).dirty_under("workbench")
+    assert git_state(tmp_path) is None  # not a checkout

@@ -1075,8 +1075,8 @@ def _cmd_reproduce(args) -> int:
 
 
 def _version() -> str:
-    import workbench
-    return workbench.__version__
+    from workbench.core.provenance import version
+    return version()
 
 
 #: The release that removes the deprecated option names (CHANGELOG.md lists them).

@@ -17,7 +17,7 @@ force:
 * ``wb_control_gen.c/.h`` — generated in the package's precision (in float: single
   precision only, :mod:`workbench.codegen.firmware_source`): the law as one function,
   ``wb_control_<f32|f64>_<id>(x, ref, I, u_applied, m) -> (u, m_increment, signals)``,
-  from the same casadi Function as the simulations (:func:`control_function`);
+  from the same casadi Function as the simulations (:func:`package_control_function`);
 * ``wb_precision.h``, ``wb_controller.h/.c`` — the wrapper (templates in
   ``workbench/codegen/c``): ``wb_controller_init`` / ``reset`` (memory and a warm start of
   the delay line) / ``step`` (a status: input checks, law faults, command saturation and
@@ -78,8 +78,8 @@ from workbench.codegen.firmware_source import CASADI_OPTIONS, firmware_source
 from workbench.core.output_directory import building
 
 __all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "PRECISIONS", "build_demo",
-           "c_identifier", "configuration_id", "control_function", "memory_bounds",
-           "memory_increment", "packaged_delay_line", "run_demo", "write_package"]
+           "c_identifier", "configuration_id", "memory_bounds", "memory_increment",
+           "package_control_function", "packaged_delay_line", "run_demo", "write_package"]
 
 #: Longest delay line the C package accepts, in control periods (``WB_MAX_DELAY_STEPS``).
 #: 100 000 periods are 10 s of delay at the default 0.1 ms period, 1000 times the paper's
@@ -252,7 +252,7 @@ def configuration_id(texts) -> str:
     return digest.hexdigest()[:8]
 
 
-def control_function(loop, name: str = "wb_control"):
+def package_control_function(loop, name: str = "wb_control"):
     """The law as the package's casadi Function ``name(x, ref, I, u_applied, m) -> (u,
     m_increment, signals)``.
 
@@ -483,7 +483,7 @@ def write_package(out: Path, loop, precision: str = "double", name: str = "out")
     fields = _fields(loop, precision)  # before anything is written: a bad number raises
     out = Path(out).resolve()
     functions = casadi_functions(loop)
-    control = control_function(loop, fields["CONTROL_FUNCTION"])
+    control = package_control_function(loop, fields["CONTROL_FUNCTION"])
     # A full disk, a quota or a read-only directory: one line naming the option, the old
     # package intact and no debris (the shared mechanism of every output directory).
     with building(out, PACKAGE_FILES, name) as tmp:

@@ -11,6 +11,8 @@ Examples
 
 from __future__ import annotations
 
+from workbench.core.params import SimulationSettings
+
 __all__ = ["BUMP_DURATION", "DEFAULT_ISO_DURATION", "DEFAULT_ISO_PERIOD", "DEFAULT_ISO_SPEED",
            "ISO_CLASSES", "ROAD_NAMES", "default_duration"]
 
@@ -35,8 +37,8 @@ DEFAULT_ISO_DURATION = 20.0
 #: get a longer period (:func:`iso_period`), so that no run sees the road repeat.
 DEFAULT_ISO_PERIOD = 100.0
 #: Duration [s] of a bump run when none is given: Table 3's bump runs (Eq. 20: the bump
-#: from 1 s to 1.25 s, then the car settles).
-BUMP_DURATION = 5.0
+#: from 1 s to 1.25 s, then the car settles) — the default horizon of a run, one number.
+BUMP_DURATION = SimulationSettings.duration
 
 
 def default_duration(road: str) -> float:

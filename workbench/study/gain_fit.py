@@ -61,6 +61,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from workbench.core.params import GAIN_RANGES, ControllerGains
+from workbench.sim.road_catalog import BUMP_DURATION
 from workbench.study.paper import TABLE3
 from workbench.study.sweep import MAX_WORKERS as SWEEP_MAX_WORKERS
 from workbench.study.sweep import RandomAxis, SweepSpec, run_sweep
@@ -263,7 +264,7 @@ def _scenario(road: str, bump_duration: float, iso_duration: float):
     return table3_scenarios(iso_duration, bump_duration)[road]
 
 
-def table3_runs(gains: ControllerGains, *, backend: str = "c", bump_duration: float = 5.0,
+def table3_runs(gains: ControllerGains, *, backend: str = "c", bump_duration: float = BUMP_DURATION,
                 iso_duration: float | None = None, workers: int | None = None) -> dict:
     """The four controlled runs of Table 3 with ``gains``: ``{cell: SimulationResult}``.
 
@@ -366,7 +367,7 @@ def _percent(gap) -> str:
 
 def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None = None,
               sampler: str = "sobol", starts: int = 2, local_evaluations: int | None = None,
-              oat_points: int = 9, backend: str = "c", bump_duration: float = 5.0,
+              oat_points: int = 9, backend: str = "c", bump_duration: float = BUMP_DURATION,
               iso_duration: float | None = None, workers: int | None = None,
               progress: bool = False) -> GainFit:
     """Search the box for the parameters that reproduce Table 3's controlled cells.
@@ -1051,25 +1052,13 @@ def source_hash() -> str:
 
 def _git_state() -> tuple[str | None, bool | None]:
     """``(commit, dirty)`` of the git work tree this package runs from (``None, None``
-    outside one). Dirty: a tracked or untracked change under ``workbench/``.
-    ``GIT_OPTIONAL_LOCKS=0``: reading the state never writes git's index."""
-    import os
-    import subprocess
-    from pathlib import Path
-    root = Path(__file__).resolve().parents[2]
-    env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}
-
-    def git(*args):
-        return subprocess.run(["git", "-C", str(root), *args], capture_output=True,
-                              text=True, timeout=10, env=env, check=True).stdout.strip()
-    try:
-        if Path(git("rev-parse", "--show-toplevel")).resolve() != root:
-            return None, None
-        commit = git("rev-parse", "HEAD")
-        dirty = bool(git("status", "--porcelain", "--", "workbench"))
-    except (OSError, subprocess.SubprocessError):
+    outside one; :func:`workbench.core.provenance.git_state`). Dirty: a tracked or
+    untracked change under ``workbench/``."""
+    from workbench.core.provenance import git_state
+    state = git_state()
+    if state is None:
         return None, None
-    return commit, dirty
+    return state.commit, state.dirty_under("workbench")
 
 
 def source_provenance() -> dict:
@@ -1085,8 +1074,8 @@ def _provenance(command: str, fit: GainFit) -> dict:
     import os
     import platform
 
-    import workbench
-    return {"command": command, "workbench_version": workbench.__version__,
+    from workbench.core.provenance import version
+    return {"command": command, "workbench_version": version(),
             **(fit.sources or source_provenance()),
             "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "seconds": fit.document["seconds"], "cpus": os.cpu_count(),

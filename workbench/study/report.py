@@ -904,50 +904,32 @@ def _notebook_html(notebook, title: str) -> str:
     return body[:at] + back + body[at:end] + back + body[end:]
 
 
-#: The folders of the source tree whose files make the report: an untracked file there
-#: (a new module, a notebook) changes what the commit alone would reproduce.
-SOURCE_DIRS = ("workbench", "derivations", "notebooks")
-
-
 def _git_commit(root: Path | None = None) -> str:
-    """The commit of the source tree this workbench runs from, or why there is none.
+    """The commit of the source tree this workbench runs from, or why there is none
+    (:func:`workbench.core.provenance.git_state`).
 
-    Only when the package's own directory (``root``: default this file's checkout) is the
-    ``workbench/`` of a git work tree (an installed copy inside some other repository,
-    e.g. a ``.venv`` in the checkout, is not that commit). The commit alone names the
-    sources only if nothing differs from it: a tracked file changed anywhere, or an
-    untracked, not ignored file under :data:`SOURCE_DIRS`, is named in the text with the
-    SHA-256 of the source tree as it is (:func:`_source_digest`). ``GIT_OPTIONAL_LOCKS=0``:
-    reading the state never writes git's index.
+    The commit alone names the sources only if nothing differs from it: a tracked file
+    changed anywhere, or an untracked, not ignored file under
+    :data:`~workbench.core.provenance.SOURCE_DIRS`, is named in the text with the SHA-256
+    of the source tree as it is (:func:`_source_digest`).
     """
-    root = Path(root).resolve() if root is not None else Path(__file__).resolve().parents[2]
-    env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}
-
-    def git(*args):
-        return subprocess.run(["git", "-C", str(root), *args], capture_output=True,
-                              text=True, timeout=10, env=env, check=True).stdout
-    try:
-        top = Path(git("rev-parse", "--show-toplevel").strip()).resolve()
-        if top != root or not (top / "workbench" / "study" / "report.py").is_file():
-            return "not a git checkout"
-        commit = git("rev-parse", "HEAD").strip()
-        changed = git("status", "--porcelain", "--untracked-files=no").splitlines()
-        untracked = [f for f in git("ls-files", "-z", "--others", "--exclude-standard", "--",
-                                    *SOURCE_DIRS).split("\0") if f]
-        files = [f for f in git("ls-files", "-z", "--cached", "--others",
-                                "--exclude-standard", "--", *SOURCE_DIRS).split("\0") if f]
-    except (OSError, subprocess.SubprocessError):
+    from workbench.core.provenance import SOURCE_DIRS, git_state
+    state = git_state(root)
+    if state is None:
         return "not a git checkout"
     notes = []
-    if changed:
-        notes.append(f"{len(changed)} tracked file{'s' * (len(changed) != 1)} changed")
-    if untracked:
-        notes.append(f"{len(untracked)} untracked file{'s' * (len(untracked) != 1)} in "
+    if state.changed:
+        n = len(state.changed)
+        notes.append(f"{n} tracked file{'s' * (n != 1)} changed")
+    if state.untracked:
+        n = len(state.untracked)
+        notes.append(f"{n} untracked file{'s' * (n != 1)} in "
                      + ", ".join(f"{d}/" for d in SOURCE_DIRS))
     if not notes:
-        return commit
-    return (f"{commit} plus uncommitted changes ({'; '.join(notes)}): the commit alone does "
-            f"not reproduce this report; source tree SHA-256 {_source_digest(root, files)}")
+        return state.commit
+    return (f"{state.commit} plus uncommitted changes ({'; '.join(notes)}): the commit alone "
+            "does not reproduce this report; source tree SHA-256 "
+            f"{_source_digest(state.root, list(state.files))}")
 
 
 def _source_digest(root: Path, files: list[str]) -> str:
@@ -964,16 +946,8 @@ def _source_digest(root: Path, files: list[str]) -> str:
 
 
 def _version() -> str:
-    import workbench
-    version = getattr(workbench, "__version__", None)
-    if version:
-        return str(version)
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as installed
-    try:
-        return installed("suspension-workbench")
-    except PackageNotFoundError:
-        return "unknown"
+    from workbench.core.provenance import version
+    return version()
 
 
 #: Libraries named in the report's provenance (distribution names).

@@ -21,14 +21,16 @@ import math
 
 import numpy as np
 
+from workbench.sim.road_catalog import BUMP_DURATION
 from workbench.study.sweep import Axis, SweepSpec, run_sweep
 
 __all__ = ["load_gap", "map_figure", "monte_carlo", "monte_carlo_figure", "robustness_map",
            "summarise_monte_carlo"]
 
 
-def robustness_map(controllers, masses, taus, *, backend: str = "c", duration: float = 5.0,
-                   workers: int | None = None, progress: bool = False):
+def robustness_map(controllers, masses, taus, *, backend: str = "c",
+                   duration: float = BUMP_DURATION, workers: int | None = None,
+                   progress: bool = False):
     """The bump over ``masses`` [kg] × ``taus`` [s] for each controller: a Dataset (the
     sweep's) with a variable ``delay_margin`` (controller × m_s, NaN where none or not
     linearisable)."""

@@ -230,14 +230,13 @@ class SweepSpec:
     def key(self) -> str:
         """A hash of the spec, the plug-in files it names and the workbench's version: a
         partial sweep resumes only into the same sweep (an edited plug-in is another)."""
-        import workbench
+        from workbench.core.provenance import version
         files = {}
         for name in self.controllers:
             path = name.rpartition(":")[0] if ".py:" in name else ""
             if path and Path(path).is_file():
                 files[name] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-        release = workbench.__version__
-        text = json.dumps({"spec": asdict(self), "plug-ins": files, "version": release},
+        text = json.dumps({"spec": asdict(self), "plug-ins": files, "version": version()},
                           sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -683,7 +682,7 @@ class _Results:
 def _dataset(spec: SweepSpec, results: _Results, command: str, table: dict):
     import xarray as xr
 
-    import workbench
+    from workbench.core.provenance import version
     dims = spec.dims()
     shape = tuple(len(v) for v in dims.values())
     variables = {}
@@ -698,7 +697,7 @@ def _dataset(spec: SweepSpec, results: _Results, command: str, table: dict):
     attrs = {"plant": spec.plant, "road": spec.road, "backend": spec.backend,
              "fixed_parameters": json.dumps(spec.fixed, sort_keys=True),
              "command": command,
-             "versions": json.dumps({"workbench": getattr(workbench, "__version__", "?"),
+             "versions": json.dumps({"workbench": version(),
                                      "numpy": np.__version__, "xarray": xr.__version__,
                                      "dask": dask.__version__, "scipy": scipy.__version__}),
              "sampler": spec.sampler if spec.random else "", "sample_seed": spec.sample_seed}

@@ -36,7 +36,8 @@ COMFORT_KEYS = {"wk_rms_sprung_acc": ("Wk RMS z̈_s", "m/s²"),
                 "crest_factor_sprung_acc": ("crest factor", "1")}
 
 
-def table3_scenarios(iso_duration: float = DEFAULT_ISO_DURATION, bump_duration: float = 5.0,
+def table3_scenarios(iso_duration: float = DEFAULT_ISO_DURATION,
+                     bump_duration: float = BUMP_DURATION,
                      ) -> dict[str, tuple[Road, SimulationSettings]]:
     """The two roads of Table 3 with their settings (bump 5 s; C road at the default
     speed and seed for :data:`workbench.sim.roads.DEFAULT_ISO_DURATION`)."""
