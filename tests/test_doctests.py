@@ -14,7 +14,7 @@ WITH_EXAMPLES = ["core.params", "models.quarter_car", "models.plant", "models.ac
                  "controllers.skyhook", "controllers.lqr", "controllers.registry",
                  "closed_loop", "sim.lowering", "sim.casadi_loop", "sim.delay_line",
                  "sim.roads", "sim.simulation", "sim.metrics", "study.paper",
-                 "study.calibration", "", "lti.loop_analysis"]
+                 "study.omitted_values", "", "lti.loop_analysis"]
 #: Every module of the package (examples anywhere are run).
 ALL = ["", *sorted(m.name.removeprefix("workbench.") for m in
                   pkgutil.walk_packages(workbench.__path__, "workbench.")

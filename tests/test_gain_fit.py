@@ -212,7 +212,8 @@ def test_source_hash_sees_code_not_comments(tmp_path):
 _NOT_NUMBERS = {"__init__.py", "cli.py", "launcher.py", "core/__init__.py",
                 "core/cache.py", "core/interruption.py", "core/json_output.py",
                 "core/memory.py", "core/numerals.py", "core/output_file.py",
-                "core/output_directory.py", "core/source_digest.py", "codegen/__init__.py",
+                "core/output_directory.py", "core/source_digest.py", "core/provenance.py",
+                "core/extras.py", "codegen/__init__.py",
                 "controllers/registry.py", "models/registry.py", "lti/__init__.py",
                 "study/__init__.py", "study/exports.py"}
 

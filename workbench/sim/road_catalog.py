@@ -24,14 +24,14 @@ ROAD_NAMES = ("bump", *(f"iso-{c.lower()}" for c in ISO_CLASSES))
 #: Vehicle speed [m/s] on ISO roads when none is given (C road of Table 3). The paper does
 #: not state it: it is the speed at which the linearised passive car's expected RMS sprung
 #: acceleration on a class C road equals Table 3's passive value, 1.1139 m/s²
-#: (computed by :func:`workbench.study.calibration.iso_speed_for_passive_rms`: 19.08 m/s;
+#: (computed by :func:`workbench.study.omitted_values.iso_speed_for_passive_rms`: 19.08 m/s;
 #: rounded to the nearest whole m/s, 19 m/s = 68.4 km/h, checked by
-#: ``tests/test_calibration.py``).
+#: ``tests/test_omitted_values.py``).
 DEFAULT_ISO_SPEED = 19.0
 #: Duration [s] of an ISO road run when none is given (not stated in the paper): the
 #: shortest of 5, 10, 20, 40 s at which the passive RMS sprung acceleration varies by less
 #: than 5 % between seeds (measured at 19 m/s over seeds 1-10: 13.8 %, 7.3 %, 4.1 %,
-#: 3.3 %, by :func:`workbench.study.calibration.iso_duration_spread`).
+#: 3.3 %, by :func:`workbench.study.omitted_values.iso_duration_spread`).
 DEFAULT_ISO_DURATION = 20.0
 #: Shortest period [s] of an ISO realisation (frequency resolution 0.01 Hz); longer runs
 #: get a longer period (:func:`iso_period`), so that no run sees the road repeat.

@@ -5,7 +5,7 @@ import pytest
 from workbench.core.params import SimulationSettings, Vehicle
 from workbench.sim.roads import DEFAULT_ISO_DURATION, DEFAULT_ISO_SPEED, IsoRoad
 from workbench.sim.simulation import simulate
-from workbench.study.calibration import (
+from workbench.study.omitted_values import (
     damping_digit_study,
     expected_passive_rms_acc,
     iso_speed_for_passive_rms,
