@@ -11,7 +11,7 @@ from workbench.cli import main
 from workbench.closed_loop import ClosedLoop
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
 from workbench.lti.linear_loop import linearize, pade_window_integral
-from workbench.lti.margins import delay_margin, rightmost_roots
+from workbench.lti.margins import abscissa_over_delays, delay_margin
 from workbench.sim.simulation import simulate
 from workbench.study.frequency_study import (
     DEFAULT_OMEGA,
@@ -137,7 +137,7 @@ def test_delay_margin_is_a_root_on_the_axis_and_padé_agrees(controller):
     tau, omega = m["delay_margin"], m["crossing_frequency"]
     assert 0.01 < tau < 1.0
     assert abs(loop.characteristic(1j * omega, tau)[0]) < 1e-9
-    below, above = rightmost_roots(loop, [0.98 * tau, 1.02 * tau], pade_order=12)
+    below, above = abscissa_over_delays(loop, [0.98 * tau, 1.02 * tau], pade_order=12)
     assert below < 0 < above
 
 
@@ -274,7 +274,7 @@ def test_figures_label_the_paper_cases_and_take_other_controllers():
              "my_law.py:LAW": linearize(ClosedLoop.build("lqr"))}
     margins = {name: delay_margin(lp) for name, lp in loops.items() if not lp.is_passive}
     taus = np.array([0.01, 0.05])
-    figures.append(roots_plot(taus, {n: rightmost_roots(loops[n], taus, 6) for n in margins},
+    figures.append(roots_plot(taus, {n: abscissa_over_delays(loops[n], taus, 6) for n in margins},
                               margins))
     assert [line.get_label() for line in figures[-1].axes[0].get_lines()][:-2:2] == [
         *labels[1:], CONTROLLERS["skyhook"].label, "my_law.py:LAW"]

@@ -22,7 +22,7 @@ from workbench.controllers.controller import Controller, Law
 from workbench.controllers.skyhook import SkyhookParameters
 from workbench.core.params import ControllerGains, SimulationSettings
 from workbench.lti.linear_loop import LinearLoop, linearize
-from workbench.lti.margins import delay_margin, margin_summary, rightmost_roots
+from workbench.lti.margins import abscissa_over_delays, delay_margin, margin_summary
 from workbench.models.actuator_lag import ActuatorVehicle
 from workbench.study.paper import PAPER_CONTROLLERS
 
@@ -270,7 +270,7 @@ def test_margins_of_other_loops_against_a_direct_solve_and_the_argument_principl
                        and math.isclose(c["omega"], w, rel_tol=1e-6) for t, w in direct), c
     counts = [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.5, 0.99, 1.01)]
     assert counts == [0, 0, 2]
-    below, above = rightmost_roots(loop, [0.98 * m["delay_margin"], 1.02 * m["delay_margin"]])
+    below, above = abscissa_over_delays(loop, [0.98 * m["delay_margin"], 1.02 * m["delay_margin"]])
     assert below < 0 < above
 
 

@@ -100,9 +100,17 @@ from workbench.closed_loop import ClosedLoop
 from workbench.core import brent
 from workbench.lti.linear_loop import LinearLoop, linearize
 
-__all__ = ["DEFAULT_BAND", "DelayMargin", "crossing_polynomial", "delay_margin",
-           "loop_at_actuator", "loop_margins", "margin_record", "margin_summary",
-           "rightmost_roots"]
+__all__ = [
+    "DEFAULT_BAND",
+    "DelayMargin",
+    "abscissa_over_delays",
+    "crossing_polynomial",
+    "delay_margin",
+    "loop_at_actuator",
+    "loop_margins",
+    "margin_record",
+    "margin_summary",
+]
 
 _EPS = np.finfo(float).eps
 
@@ -553,7 +561,8 @@ def delay_margin(loop: LinearLoop) -> DelayMargin:
     return result(first["tau"], first["omega"], crossings)
 
 
-def rightmost_roots(loop: LinearLoop, taus, pade_order: int | None = None) -> np.ndarray:
+def abscissa_over_delays(loop: LinearLoop, taus, pade_order: int | None = None
+                         ) -> np.ndarray:
     """Largest real part of the closed-loop roots at each τ, for plotting them against τ.
 
     By default the spectral roots of :func:`workbench.lti.spectral_roots.spectral_abscissa`
