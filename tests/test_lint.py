@@ -24,3 +24,18 @@ def test_ruff_clean():
     done = subprocess.run([ruff, "check", "--no-cache", str(ROOT)], capture_output=True,
                           text=True, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.slow
+def test_the_public_api_type_checks():
+    # mypy on the modules pyproject.toml names ([tool.mypy] files); no cache written into
+    # the checkout (--cache-dir=/dev/null).
+    beside = Path(sys.executable).with_name("mypy")
+    mypy = str(beside) if beside.is_file() else shutil.which("mypy")
+    if mypy is None:
+        if os.environ.get("CI"):
+            pytest.fail("mypy is not installed (pip install '.[test]')")
+        pytest.skip("mypy not installed")
+    done = subprocess.run([mypy, "--cache-dir=/dev/null"], capture_output=True, text=True,
+                          cwd=ROOT)
+    assert done.returncode == 0, done.stdout + done.stderr

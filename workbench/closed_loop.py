@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from workbench.controllers.controller import Controller, LawNumbers
 from workbench.controllers.registry import get_controller
@@ -79,8 +79,10 @@ class ClosedLoop:
             raise ValueError(f"plant {self.plant.name}: parameters must be a "
                              f"{self.plant.parameters.__name__} "
                              f"(got {type(self.plant_params).__name__})")
-        seen = _parameter_groups(type(self.plant_params), type(self.settings),
-                                 type(self.params), self.controller.name)
+        # (Classes are hashable: mypy reads the dataclasses' __eq__ as unhashing them.)
+        seen = _parameter_groups(
+            type(self.plant_params), type(self.settings),  # type: ignore[arg-type]
+            type(self.params), self.controller.name)  # type: ignore[arg-type]
         settings = _one_step(self.settings)
         if self.controller.split:
             numbers = _numbers(self.controller, self.plant, self.plant_params, self.params,
@@ -115,7 +117,7 @@ class ClosedLoop:
 
     def replace(self, **changes) -> ClosedLoop:
         """A copy with some of the five inputs changed (the numbers made again)."""
-        inputs = {"plant": self.plant, "controller": self.controller,
+        inputs: dict[str, Any] = {"plant": self.plant, "controller": self.controller,
                   "plant_params": self.plant_params, "params": self.params,
                   "settings": self.settings}
         inputs.update(changes)
@@ -184,7 +186,7 @@ class ClosedLoop:
             import numpy as np
             values = self.numeric_values
             named = [values[name] for name in self.structure.named_parameters]
-            literals = ()
+            literals: tuple[float, ...] = ()
             if self.structure.literals:
                 from workbench.controllers.lifting import lifted_law
                 literals = lifted_law(self.law).numbers
