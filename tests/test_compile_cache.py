@@ -711,3 +711,17 @@ def test_sanitizers_catch_an_overrun(sanitizer_compiler, tmp_path):
     run, *_ = sanitized_run(sanitizer_compiler, tmp_path, "adaptive", ControllerGains(),
                             settings, "-DWB_DRIVER_SHORT=1")
     assert run.returncode != 0 and "heap-buffer-overflow" in run.stderr, run.stderr[-2000:]
+
+
+def test_the_library_key_names_the_cpu_s_flags_not_only_its_model():
+    # -march=native code for one VM may not run on another of the same model name (with
+    # or without AVX-512): the key of a shared cache must tell them apart.
+    from pathlib import Path
+
+    from workbench.codegen import compiler
+    text = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").is_file() else ""
+    flags = next((line.strip() for line in text.splitlines() if line.startswith("flags")), "")
+    if not flags:
+        pytest.skip("no CPU flags to read here")
+    assert flags in compiler._cpu()
+    assert flags in compiler._identity(tuple(compiler.compiler_command()))

@@ -199,3 +199,91 @@ def test_brent_against_scipy(rng):
         assert fx <= best.fun * (1 + 1e-15)
     with pytest.raises(ValueError, match="differ in sign"):
         brent.root(lambda x: x * x + 1, -1.0, 1.0)
+
+
+# --- the review of the cache keys: only the workbench's own code is keyed by name -----------
+
+def _skyhook_on_the_wheel(plant, params, settings):
+    from workbench.controllers.law import Law
+    c = sp.Symbol("c_sky", real=True)
+    return Law(command=-c * plant.states[3], parameters=(c,))  # ż_u, not ż_s
+
+
+def test_a_built_in_with_replaced_functions_is_not_served_the_built_in_s_forms():
+    import dataclasses
+
+    from workbench.controllers.registry import get_controller
+    skyhook = get_controller("skyhook")
+    built_in = ClosedLoop.build(skyhook)
+    warm = built_in.structure  # the built-in's entry, in memory and on disk
+    replaced = dataclasses.replace(skyhook, name="wheelhook", structure=_skyhook_on_the_wheel)
+    assert skyhook.own_source_key is not None and replaced.own_source_key is None
+    loop = ClosedLoop.build(replaced)
+    values = dict(zip(loop.structure.parameters, loop.parameter_vector.tolist()))
+    row = loop.structure.law_at_rest(values, ())["command_row"]
+    states = [str(s) for s in loop.plant.symbolic.states]
+    # The law's own expression: −c ż_u, nothing on ż_s (the built-in's row is the reverse).
+    expected = [float(sp.diff(loop.law.command, s).subs(loop.values)) for s in
+                loop.plant.symbolic.states]
+    assert list(row[:len(states)]) == pytest.approx(expected, abs=0)
+    built_row = warm.law_at_rest(dict(zip(warm.parameters, built_in.parameter_vector.tolist())),
+                                 ())["command_row"]
+    assert list(row[:len(states)]) != list(built_row[:len(states)])
+
+
+def test_a_plant_with_a_replaced_model_is_not_keyed_as_the_built_in():
+    import dataclasses
+    quarter_car = PLANTS["quarter-car"]
+    replaced = dataclasses.replace(quarter_car, model=lambda: quarter_car.symbolic)
+    assert quarter_car.own_source_key is not None and replaced.own_source_key is None
+    assert replaced.key != quarter_car.key  # keyed by its expressions, not by the name
+
+
+PLUGIN = '''
+from dataclasses import dataclass
+from typing import ClassVar
+from workbench.controllers.controller import Controller, LawNumbers
+from workbench.core.params import Interval, Parameters
+
+@dataclass(frozen=True)
+class P(Parameters):
+    c: float = 1000.0
+    ranges: ClassVar[dict] = {"c": Interval(0.0, 1e6, "N s/m")}
+
+def structure(plant, params, settings):
+    import sympy as sp
+    from workbench.controllers.law import Law
+    c = sp.Symbol("c_my", real=True)
+    return Law(command=-c * plant.states[STATE], parameters=(c,))
+
+def numbers(plant, plant_params, params, settings):
+    return LawNumbers(values={"c_my": params.c})
+
+mine = Controller("mine", "Mine", parameters=P, structure=structure, numbers=numbers,
+                  source_key=("mine",))
+'''
+
+
+@pytest.mark.slow
+def test_an_edited_plug_in_that_claims_a_source_key_is_derived_again(tmp_path):
+    # A plug-in may declare a source_key, but no digest covers its file: it must be keyed
+    # by its expressions, or an edit of its law would be served the old compiled library.
+    import subprocess
+    import sys
+    plugin = tmp_path / "mine.py"
+    probe = ("import numpy as np\nfrom workbench.sim.simulation import simulate\n"
+             "from workbench.core.params import SimulationSettings\n"
+             "s = SimulationSettings(duration=1.5)\n"
+             f"print(*[float(np.max(np.abs(simulate('{plugin}:mine', 'bump', settings=s, "
+             "backend=b).series['u']))) for b in ('python', 'c')])\n")
+    env = {**os.environ, "WORKBENCH_CACHE": str(tmp_path / "cache")}
+    results = []
+    for state in (1, 3):  # ż_s, then ż_u
+        plugin.write_text(PLUGIN.replace("STATE", str(state)))
+        done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                              env=env, timeout=300, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        python, c = map(float, done.stdout.split())
+        assert c == pytest.approx(python, rel=1e-9)  # the c backend runs the file's law
+        results.append(python)
+    assert results[0] != pytest.approx(results[1], rel=1e-3)  # the edit changed the law

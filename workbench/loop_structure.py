@@ -18,12 +18,14 @@ symbol: the compiled and generated forms depend on it, not on the numbers. A
   is a call, not a sympy session. Every ``Min``/``Max``/``Piecewise`` branch is kept, so a
   memory sitting on its clip (θ̂(0) = θ_max) is treated as sympy would.
 
-For a loop of a built-in plant and a built-in controller (both with a ``source_key``) the
-key is computable without sympy (:func:`workbench.core.source_digest.derivation_key` of the
-names, the controller's structural choices and the workbench's sources), and the
-structure is cached on disk (:class:`workbench.core.cache.Store` ``"forms"``): a warm
-command reads two small files. Any other loop (a plug-in, a plant built in a script) is
-derived from its expressions, keyed by them, once per process.
+For a loop of a built-in plant and a built-in controller (both with a ``source_key`` and
+both defined by the workbench's own functions:
+:func:`~workbench.core.source_digest.own_source_key`) the key is computable without sympy
+(:func:`workbench.core.source_digest.derivation_key` of the names, the controller's
+structural choices and the workbench's sources), and the structure is cached on disk
+(:class:`workbench.core.cache.Store` ``"forms"``): a warm command reads two small files.
+Any other loop (a plug-in, a plant built in a script, a built-in whose functions were
+replaced) is derived from its expressions, keyed by them, once per process.
 
 Examples
 --------
@@ -164,10 +166,10 @@ def loop_structure(loop) -> LoopStructure:
     ``ValueError`` if the structure is unusable (a law reading what it may not, signal
     names clashing with the rows)."""
     plant, controller = loop.plant, loop.controller
-    if plant.source_key is not None and controller.source_key is not None \
-            and controller.split:
+    plant_source, controller_source = plant.own_source_key, controller.own_source_key
+    if plant_source is not None and controller_source is not None and controller.split:
         from workbench.core.source_digest import derivation_key
-        key = "loop-" + derivation_key("loop", plant.source_key, controller.source_key,
+        key = "loop-" + derivation_key("loop", plant_source, controller_source,
                                        controller.key_of(loop.params, loop.settings))
         found = _MEMO.get(key)
         if found is None:

@@ -402,15 +402,26 @@ def _identity(command: tuple[str, ...]) -> str:
     import platform
     _, output = _run([*command, "--version"], command, "printing its version",
                      VERSION_TIMEOUT)
-    cpu = ""
+    version = output.splitlines()[0] if output else command[0]
+    return "|".join([version, platform.machine(), platform.processor(), _cpu()])
+
+
+def _cpu() -> str:
+    """The CPU's model name and its feature flags (what -march=native compiles for: two
+    machines of one model name may differ in their flags, e.g. AVX-512 on one VM and not
+    on another), from the first processor of /proc/cpuinfo."""
+    found: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo") as handle:
-            cpu = next((line for line in handle if line.startswith(("model name", "flags"))),
-                       "")
+            for line in handle:
+                for prefix in ("model name", "flags"):
+                    if line.startswith(prefix) and prefix not in found:
+                        found[prefix] = line.strip()
+                if len(found) == 2:
+                    break
     except OSError:
         pass
-    version = output.splitlines()[0] if output else command[0]
-    return "|".join([version, platform.machine(), platform.processor(), cpu])
+    return "|".join(found.get(prefix, "") for prefix in ("model name", "flags"))
 
 
 def _build_key(source: str, flags, command: list[str]) -> str:

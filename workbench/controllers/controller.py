@@ -134,6 +134,15 @@ class Controller:
     structure_key: Callable | None = None
     source_key: tuple | None = None
 
+    @property
+    def own_source_key(self) -> tuple | None:
+        """:attr:`source_key` if this controller is the workbench's own code, with the
+        names of its functions (:func:`workbench.core.source_digest.own_source_key`); else
+        None (its loops are then keyed by their expressions)."""
+        from workbench.core.source_digest import own_source_key
+        return own_source_key(self.source_key, (self.build, self.structure, self.numbers,
+                                                self.structure_key))
+
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError("controller: name must be a non-empty string")

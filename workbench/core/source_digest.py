@@ -30,7 +30,7 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-__all__ = ["TOOLS", "derivation_key", "package_digest", "tool_versions"]
+__all__ = ["TOOLS", "derivation_key", "own_source_key", "package_digest", "tool_versions"]
 
 #: The tools whose versions change the derived artefacts.
 TOOLS = ("sympy", "casadi", "numpy")
@@ -88,6 +88,39 @@ def tool_versions() -> tuple[tuple[str, str], ...]:
                 version = f"unversioned {init}"
         out.append((tool, version))
     return tuple(out)
+
+
+def own_source_key(source_key, callables) -> tuple | None:
+    """``source_key`` and the names of the ``callables`` that define a plant or a
+    controller, if every one of them is the workbench's own code (which
+    :func:`package_digest` covers); None otherwise.
+
+    A ``source_key`` says "derived from the workbench's sources": it is believed only when
+    that is so. A plug-in that declares one, or a built-in whose functions were replaced
+    (``dataclasses.replace``), defines its structure in code no digest covers: it is keyed
+    by its expressions instead (derived once per process), never by a built-in's entry.
+    The callables' names are in the key, so a built-in rebuilt from other built-in
+    functions is another entry.
+
+    Examples
+    --------
+    >>> from workbench.controllers.skyhook import SKYHOOK
+    >>> own_source_key(SKYHOOK.source_key, [SKYHOOK.structure])[0]
+    'skyhook'
+    >>> own_source_key(("skyhook",), [len]) is None  # a function from elsewhere
+    True
+    """
+    if source_key is None:
+        return None
+    names = []
+    for function in callables:
+        if function is None:
+            continue
+        module = getattr(function, "__module__", None) or ""
+        if not (module == "workbench" or module.startswith("workbench.")):
+            return None
+        names.append(f"{module}.{getattr(function, '__qualname__', '?')}")
+    return (*source_key, *names)
 
 
 def derivation_key(*parts) -> str:

@@ -217,8 +217,8 @@ class Plant:
         key = self.__dict__.get("_key")
         if key is None:
             from workbench.core.source_digest import derivation_key
-            if self.source_key is not None:
-                key = "plant-" + derivation_key("plant", self.source_key)
+            if self.own_source_key is not None:
+                key = "plant-" + derivation_key("plant", self.own_source_key)
             else:
                 import sympy as sp
                 m = self.symbolic
@@ -227,6 +227,14 @@ class Plant:
                      tuple(m.symbols.items()), m.bounded, m.tracked)))
             object.__setattr__(self, "_key", key)
         return key
+
+    @property
+    def own_source_key(self) -> tuple | None:
+        """:attr:`source_key` if this plant is the workbench's own code, with the names of
+        its functions (:func:`workbench.core.source_digest.own_source_key`); else None."""
+        from workbench.core.source_digest import own_source_key
+        return own_source_key(self.source_key, (self.model, self.numbers, self.static_load,
+                                                self.travel_limit))
 
     @property
     def shape(self) -> PlantShape:
@@ -239,7 +247,7 @@ class Plant:
 
     def _derived_shape(self) -> PlantShape:
         from workbench.core.cache import Store
-        if self.source_key is not None:
+        if self.own_source_key is not None:
             store, name = Store("forms"), f"{self.key}.shape.json"
             data = store.load(name)
             if data is not None:
@@ -252,7 +260,7 @@ class Plant:
                            tuple(m.symbols), str(m.actuator),
                            tuple(m.states.index(s) for s in m.bounded),
                            None if m.tracked is None else m.states.index(m.tracked))
-        if self.source_key is not None:
+        if self.own_source_key is not None:
             store.save(name, shape.to_json())
         return shape
 
@@ -293,7 +301,7 @@ class Plant:
         """The generated numeric functions of this plant (``jacobians(v)``)."""
         from workbench.core.cache import Store
         from workbench.core.numeric_code import load_functions
-        if self.source_key is None:  # derived per process, like the key
+        if self.own_source_key is None:  # derived per process, like the key
             return self._memory_forms()
         return load_functions(Store("forms"), f"{self.key}.py", self._forms_source)
 
