@@ -219,15 +219,15 @@ def test_a_built_in_with_replaced_functions_is_not_served_the_built_in_s_forms()
     replaced = dataclasses.replace(skyhook, name="wheelhook", structure=_skyhook_on_the_wheel)
     assert skyhook.own_source_key is not None and replaced.own_source_key is None
     loop = ClosedLoop.build(replaced)
-    values = dict(zip(loop.structure.parameters, loop.parameter_vector.tolist()))
+    values = dict(zip(loop.structure.parameters, loop.parameter_vector.tolist(), strict=False))
     row = loop.structure.law_at_rest(values, ())["command_row"]
     states = [str(s) for s in loop.plant.symbolic.states]
     # The law's own expression: −c ż_u, nothing on ż_s (the built-in's row is the reverse).
     expected = [float(sp.diff(loop.law.command, s).subs(loop.values)) for s in
                 loop.plant.symbolic.states]
     assert list(row[:len(states)]) == pytest.approx(expected, abs=0)
-    built_row = warm.law_at_rest(dict(zip(warm.parameters, built_in.parameter_vector.tolist())),
-                                 ())["command_row"]
+    built_values = dict(zip(warm.parameters, built_in.parameter_vector.tolist(), strict=False))
+    built_row = warm.law_at_rest(built_values, ())["command_row"]
     assert list(row[:len(states)]) != list(built_row[:len(states)])
 
 
