@@ -287,3 +287,39 @@ def test_an_edited_plug_in_that_claims_a_source_key_is_derived_again(tmp_path):
         assert c == pytest.approx(python, rel=1e-9)  # the c backend runs the file's law
         results.append(python)
     assert results[0] != pytest.approx(results[1], rel=1e-3)  # the edit changed the law
+
+
+@pytest.mark.parametrize("foreign", ["writable by every user", "owned by another user"])
+def test_an_entry_another_user_could_have_written_is_never_executed(store, tmp_path, foreign,
+                                                                   monkeypatch):
+    # The record guards against corruption only: whoever can write the cache can write a
+    # matching record too. Generated code another user could have planted is not run.
+    from workbench.core import numeric_code
+    from workbench.core.numeric_code import load_functions
+    monkeypatch.setattr(numeric_code, "_loaded", {})  # this process has loaded nothing
+    marker = tmp_path / "ran"
+    planted = f"open({str(marker)!r}, 'w').close()\ndef f():\n    return 1\n".encode()
+    path = store.save("m.py", planted)  # a sound entry, record and all
+    if foreign == "owned by another user":
+        if os.geteuid() != 0:
+            pytest.skip("only root can give a file to another user")
+        os.chown(path, 65534, 65534)
+        os.chown(path.with_name("m.py.record"), 65534, 65534)
+    else:
+        os.chmod(path, 0o666)
+    functions = load_functions(store, "m.py", lambda: "def f():\n    return 2\n")
+    assert not marker.exists()
+    assert functions["f"]() == 2  # generated again by the workbench
+    assert store.load("m.py") == b"def f():\n    return 2\n"  # and the entry healed
+
+
+def test_a_cache_directory_every_user_can_write_is_not_used(tmp_path, monkeypatch, capsys):
+    from workbench.core import cache
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("WORKBENCH_CACHE", str(shared))
+    monkeypatch.setattr(cache, "_warned", set())
+    root = cache.cache_root()
+    assert root != shared
+    assert "writable by every user" in capsys.readouterr().err

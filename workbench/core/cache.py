@@ -12,7 +12,11 @@ it), so a changed source is a new name, never a stale hit.
 
 The cache heals itself: an entry is used only if both files are regular files (``lstat``:
 a directory, FIFO, symlink or device at either path is not read, and never blocks), the
-artefact is no larger than the store allows, and its bytes match the record. Anything
+artefact is no larger than the store allows, its bytes match the record, and both are
+this user's own (owned by the user, not writable by every user). The record guards
+against corruption, not against someone who can write the cache — he could write a
+matching record as well, and an entry is executed (generated code) or loaded (a compiled
+library) — so a file another user owns or can write is never trusted. Anything
 else is removed and treated as missing; the caller derives the artefact again and
 :meth:`Store.save` writes it (to a temporary file in the store, renamed into place with
 the signals of :mod:`workbench.core.interruption` held back, so an interrupt leaves
@@ -21,7 +25,8 @@ either the old entry or the new one, and never a temporary file). The bytes retu
 cannot change what it already read.
 
 An unusable root (not a directory, cannot be created or written: a read-only home, a file
-in its place) falls back to a temporary directory for the process, removed at exit, with
+in its place; owned by another user or writable by every user: a shared ``/tmp`` folder)
+falls back to a temporary directory for the process, removed at exit, with
 one ``warning:`` line on stderr per unusable path.
 
 Examples
@@ -83,6 +88,12 @@ def unusable_reason(path: Path) -> str | None:
         return "not a directory"
     except OSError as exc:
         return f"cannot create it: {exc.strerror or exc}"
+    try:
+        foreign = _foreign(path.stat())
+    except OSError as exc:
+        return f"cannot be examined: {exc.strerror or exc}"
+    if foreign:  # another user could plant entries in it (module docstring)
+        return foreign
     try:
         handle, probe = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".probe", dir=path)
     except OSError as exc:
@@ -148,6 +159,19 @@ _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISLNK, "a symbolic link"),
           (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
 
 
+def _foreign(info: os.stat_result) -> str | None:
+    """Why a cache file or directory is not this user's alone (None: it is). An entry's
+    record guards against corruption, not against someone who can write the cache: he can
+    write the record too, and an entry is executed (generated code) or loaded (a compiled
+    library). So only what this user owns and no other user can write is trusted (group
+    write is allowed: a user-private group is the usual umask 002)."""
+    if hasattr(os, "geteuid") and info.st_uid != os.geteuid():
+        return f"owned by another user (uid {info.st_uid})"
+    if info.st_mode & stat.S_IWOTH:
+        return "writable by every user"
+    return None
+
+
 def read_regular(path: Path, limit: int) -> tuple[bytes | None, str | None]:
     """``(bytes, None)`` of a regular file of at most ``limit`` bytes, else ``(None, why
     not)``: read without following a link and without blocking (a FIFO is never opened
@@ -161,6 +185,9 @@ def read_regular(path: Path, limit: int) -> tuple[bytes | None, str | None]:
     if not stat.S_ISREG(info.st_mode):
         return None, next((kind for test, kind in _KINDS if test(info.st_mode)),
                           "not a regular file")
+    foreign = _foreign(info)
+    if foreign:
+        return None, foreign
     if info.st_size > limit:
         return None, f"larger than {limit} bytes"
     flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
