@@ -323,3 +323,23 @@ def test_a_cache_directory_every_user_can_write_is_not_used(tmp_path, monkeypatc
     root = cache.cache_root()
     assert root != shared
     assert "writable by every user" in capsys.readouterr().err
+
+
+def test_sources_changed_during_the_process_bypass_the_derived_caches(store, monkeypatch):
+    # A source file modified after the package was imported: the code running may not be
+    # the code the keys hash (the review edited a law file under a running process and a
+    # fresh process was served the old law). Then nothing is read or written by key.
+    import workbench
+    from workbench.codegen import compiler
+    from workbench.core.source_digest import sources_changed
+    path = store.save("a", b"before")
+    assert not sources_changed() and store.load("a") == b"before"
+    monkeypatch.setattr(workbench, "_IMPORTED_AT", 0)  # every file is newer than that
+    assert sources_changed()
+    assert store.load("a") is None and path.exists()  # not read, not removed either
+    assert store.save("b", b"after") is None and not path.with_name("b").exists()
+    calls = []
+    monkeypatch.setattr(compiler, "load_shared", lambda source, stem, flags: calls.append(
+        (source, stem)) or "library")
+    assert compiler.load_derived("some identity", lambda: "int x;", "wb_x") == "library"
+    assert calls == [("int x;", "wb_x")]  # keyed by the source it generated, not by name

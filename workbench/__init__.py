@@ -22,9 +22,16 @@ Examples
 0.0999
 """
 
+import time as _time
+
 import lazy_loader as _lazy
 
 __version__ = "0.1.0"
+#: When this process imported the package [ns since the epoch]: a source file modified
+#: later means the code running may not be the code on disk, and the derived-artefact
+#: cache (keyed by the files' contents) is then bypassed
+#: (:func:`workbench.core.source_digest.sources_changed`).
+_IMPORTED_AT = _time.time_ns()
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,

@@ -791,13 +791,23 @@ def load_derived(identity: str, make_source, stem: str, flags=SPEED_FLAGS) -> ct
     the tools' versions and the structure), so that a cached library is found without
     generating its source (no sympy, no casadi) and the source is generated only to build
     one. The flags, the compiler and the machine are in the key too, as for
-    :func:`load_shared`."""
+    :func:`load_shared`. When the workbench's sources changed on disk during this process
+    (:func:`~workbench.core.source_digest.sources_changed`), the identity may not name the
+    code running: the library is then keyed by its generated source, as
+    :func:`load_shared` keys one."""
+    from workbench.core.source_digest import sources_changed
+    if sources_changed():
+        return load_shared(make_source(), stem, flags)
     return _load(make_source, stem, flags, _derived_key(identity, flags, compiler_command()))
 
 
 def compile_derived(identity: str, make_source, stem: str, flags=SPEED_FLAGS) -> Path:
     """:func:`compile_shared` keyed as :func:`load_derived`: the library's path in the
-    cache, built if its entry is not sound."""
+    cache, built if its entry is not sound (keyed by the source when the sources changed
+    during this process, as :func:`load_derived`)."""
+    from workbench.core.source_digest import sources_changed
+    if sources_changed():
+        return compile_shared(make_source(), stem, flags)
     command = compiler_command()
     key = _derived_key(identity, flags, command)
     target, key, command, data, _ = _compile(None, stem, flags, key)

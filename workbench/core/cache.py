@@ -246,6 +246,9 @@ class Store:
         """The artefact ``name`` if its entry is sound (see the module docstring), else
         ``None`` — and an unsound entry is removed."""
         _check_name(name)
+        from workbench.core.source_digest import sources_changed
+        if sources_changed():  # the keys may not name the code running: no disk
+            return None
         try:
             directory = self.directory()
         except (OSError, ValueError):  # no directory at all: nothing cached, only slower
@@ -276,6 +279,9 @@ class Store:
         again."""
         from workbench.core.interruption import deferred_signals
         _check_name(name)
+        from workbench.core.source_digest import sources_changed
+        if sources_changed():
+            return None
         try:
             directory = self.directory()
         except (OSError, ValueError):  # no directory at all: the artefact stays in memory

@@ -30,7 +30,8 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-__all__ = ["TOOLS", "derivation_key", "own_source_key", "package_digest", "tool_versions"]
+__all__ = ["TOOLS", "derivation_key", "own_source_key", "package_digest", "sources_changed",
+           "tool_versions"]
 
 #: The tools whose versions change the derived artefacts.
 TOOLS = ("sympy", "casadi", "numpy")
@@ -39,12 +40,42 @@ _SOURCE_SUFFIXES = (".py", ".c", ".h")
 
 
 @lru_cache(maxsize=1)
+def _source_files() -> tuple[Path, ...]:
+    """The package's source files (listed once per process: a file added later is not
+    code this process imported before it, and changes the digest of the next one)."""
+    root = Path(__file__).resolve().parents[1]
+    return tuple(sorted(p for p in root.rglob("*") if p.suffix in _SOURCE_SUFFIXES
+                        and "__pycache__" not in p.parts and p.is_file()))
+
+
+def sources_changed() -> bool:
+    """Whether a source file of the package was modified after this process imported it.
+
+    Then the code running may differ from the files a key hashes (a module imported before
+    an edit runs the old code; one imported after, the new), so the caches of derived
+    artefacts neither read nor write (:class:`workbench.core.cache.Store`, the compiled
+    libraries): the process derives what it needs in memory. One ``stat`` per file
+    (about a millisecond), asked only on a disk access. A clock that puts files in the
+    future only makes the cache unused (slower, never wrong)."""
+    import workbench
+    imported = getattr(workbench, "_IMPORTED_AT", None)
+    if imported is None:
+        return False
+    for path in _source_files():
+        try:
+            if path.stat().st_mtime_ns > imported:
+                return True
+        except OSError:  # removed meanwhile: changed
+            return True
+    return False
+
+
+@lru_cache(maxsize=1)
 def package_digest() -> str:
     """SHA-256 over every ``.py``, ``.c`` and ``.h`` file of the installed ``workbench``
     package (relative path and bytes, in path order), once per process."""
     root = Path(__file__).resolve().parents[1]
-    files = sorted(p for p in root.rglob("*") if p.suffix in _SOURCE_SUFFIXES
-                   and "__pycache__" not in p.parts and p.is_file())
+    files = _source_files()
     h = hashlib.sha256()
     for path in files:
         h.update(path.relative_to(root).as_posix().encode() + b"\0")
