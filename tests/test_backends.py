@@ -39,7 +39,7 @@ def test_backends_agree_on_table3(road, controller):
 @pytest.mark.parametrize("backend", ["casadi", "c"])
 def test_backends_agree_with_held_commands_reference_and_oracle(backend):
     settings = SimulationSettings(control_period=5e-4, duration=2.0)
-    kwargs = dict(gains=ControllerGains(e2_theta="true"), settings=settings,
+    kwargs = dict(controller_params=ControllerGains(e2_theta="true"), settings=settings,
                   reference="0.01*sin(2*pi*t)")
     assert_agree(simulate("adaptive", "bump", **kwargs, backend="python"),
                  simulate("adaptive", "bump", **kwargs, backend=backend))
@@ -57,8 +57,9 @@ def test_backends_agree_with_a_partial_last_period(backend):
 def test_backends_agree_on_divergence(backend):
     gains = ControllerGains(k1=60.0, k2=60.0)
     settings = SimulationSettings(tau=0.05, duration=5.0)
-    a = simulate("adaptive-nocomp", "bump", gains=gains, settings=settings)
-    b = simulate("adaptive-nocomp", "bump", gains=gains, settings=settings, backend=backend)
+    a = simulate("adaptive-nocomp", "bump", controller_params=gains, settings=settings)
+    b = simulate("adaptive-nocomp", "bump", controller_params=gains, settings=settings,
+                 backend=backend)
     assert a.diverged and b.diverged and a.diverged_at == b.diverged_at
     assert_agree(a, b, rtol=1e-6)  # diverging: relative agreement degrades as it grows
 
@@ -81,7 +82,7 @@ def test_casadi_runs_in_chunks_that_join_exactly(monkeypatch):
                  simulate("adaptive", "bump", settings=settings, backend="casadi"))
     gains = ControllerGains(k1=60.0, k2=60.0)
     diverging = SimulationSettings(tau=0.05, duration=2.0)
-    a = simulate("adaptive", "bump", gains=gains, settings=diverging, backend="python")
-    b = simulate("adaptive", "bump", gains=gains, settings=diverging, backend="casadi")
+    a = simulate("adaptive", "bump", controller_params=gains, settings=diverging, backend="python")
+    b = simulate("adaptive", "bump", controller_params=gains, settings=diverging, backend="casadi")
     assert a.diverged and b.diverged and a.diverged_at == b.diverged_at
     assert_agree(a, b)

@@ -117,7 +117,7 @@ def source_for(gains=None, settings=SETTINGS) -> str:
 
 
 def run_c(gains=None):
-    return simulate("adaptive", ROAD, gains=gains, settings=SETTINGS, backend="c")
+    return simulate("adaptive", ROAD, controller_params=gains, settings=SETTINGS, backend="c")
 
 
 def run_python():
@@ -687,7 +687,7 @@ def test_backend_library_under_sanitizers(case, sanitizer_compiler, tmp_path):
         name, gains = "adaptive-nocomp", ControllerGains(k1=60.0, k2=60.0)
         settings = SimulationSettings(tau=0.05, duration=1.5)
     assert (delay_steps(settings) > 0) == (case != "no delay")
-    reference = simulate(name, "bump", gains=gains, settings=settings)  # python backend
+    reference = simulate(name, "bump", controller_params=gains, settings=settings)  # python backend
     assert reference.diverged == (case == "diverging")
 
     run, steps, final_state, samples = sanitized_run(sanitizer_compiler, tmp_path, name,

@@ -109,9 +109,9 @@ def test_no_compensation_ignores_the_reading_of_eq6():
     # The global stage runs adaptive-nocomp once for both readings: e2 without the
     # compensation integral holds no θ.
     settings = SimulationSettings(duration=1.5)
-    a = simulate("adaptive-nocomp", "bump", gains=ControllerGains(e2_theta="estimate"),
+    a = simulate("adaptive-nocomp", "bump", controller_params=ControllerGains(e2_theta="estimate"),
                  settings=settings, backend="c").series["sprung_acc"]
-    b = simulate("adaptive-nocomp", "bump", gains=ControllerGains(e2_theta="true"),
+    b = simulate("adaptive-nocomp", "bump", controller_params=ControllerGains(e2_theta="true"),
                  settings=settings, backend="c").series["sprung_acc"]
     np.testing.assert_array_equal(a, b)
 
@@ -171,7 +171,7 @@ def test_calibrate_end_to_end_best_is_what_simulate_gives(capsys):
     gains = ControllerGains(**doc["best"]["parameters"])
     for cell, value in doc["best"]["table3"].items():
         controller, road = cell.split("/")
-        again = simulate(controller, "bump" if road == "bump" else "iso-c", gains=gains,
+        again = simulate(controller, "bump" if road == "bump" else "iso-c", controller_params=gains,
                          settings=SimulationSettings(duration=5.0 if road == "bump"
                                                      else 20.0),
                          backend="python" if road == "bump" else "c")

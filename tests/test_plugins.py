@@ -243,7 +243,7 @@ def test_reference_runs_unchanged_since_controllers_became_plugins():
     from workbench.core.params import ControllerGains
     for key, recorded in RECORDED["runs"].items():
         controller, e2, _ = key.split("/")
-        result = simulate(controller, "bump", gains=ControllerGains(e2_theta=e2),
+        result = simulate(controller, "bump", controller_params=ControllerGains(e2_theta=e2),
                           reference="0.01*sin(2*pi*t)")
         metrics = result.metrics()
         for name in ("rms_sprung_acc", "rms_tracking_error", "max_suspension_travel"):

@@ -126,7 +126,7 @@ def test_oracle_equals_estimate_when_estimate_is_exact():
 
 def test_projection_keeps_estimate_in_bounds():
     gains = ControllerGains(r=1.0)  # absurdly fast adaptation: it must hit the bounds
-    result = simulate("adaptive-nocomp", "bump", gains=gains,
+    result = simulate("adaptive-nocomp", "bump", controller_params=gains,
                       settings=SimulationSettings(duration=2.0))
     assert result.theta_hat.min() >= gains.theta_min
     assert result.theta_hat.max() <= gains.theta_max
@@ -139,7 +139,7 @@ def test_divergence_is_a_result():
     # Without compensation, high gains and a long delay the loop is unstable.
     gains = ControllerGains(k1=60.0, k2=60.0)
     settings = SimulationSettings(tau=0.05, duration=5.0)
-    result = simulate("adaptive-nocomp", "bump", gains=gains, settings=settings)
+    result = simulate("adaptive-nocomp", "bump", controller_params=gains, settings=settings)
     assert result.diverged and 1.0 < result.diverged_at < 5.0
     assert result.t.size == round(result.diverged_at / settings.dt)
     assert all(v is None for v in result.metrics().values())
@@ -156,7 +156,7 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="backend must be one of"):
         simulate("passive", "bump", backend="fortran")
     with pytest.raises(ValueError, match="e2_theta must be one of 'estimate', 'true'"):
-        simulate("adaptive", "bump", gains=ControllerGains(e2_theta="maybe"))
+        simulate("adaptive", "bump", controller_params=ControllerGains(e2_theta="maybe"))
     with pytest.raises(ValueError, match="reference: unknown name 'x'"):
         Reference("x + t")
     import sympy as sp
@@ -261,3 +261,19 @@ def test_an_interrupt_during_a_long_python_run_is_one_line(signum, status, monke
     out, err = capsys.readouterr()
     assert out == "" and err == f"error: interrupted ({signum})\n"
     assert 1000 <= len(calls) < 1_000_000  # stopped at once, not at the end of the run
+
+
+def test_the_former_keywords_still_work_and_warn():
+    # One vocabulary: plant_params / controller_params (as ClosedLoop names them); the
+    # former vehicle= / gains= warn and give the same run for a release.
+    from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+    settings = SimulationSettings(duration=0.05)
+    v, g = Vehicle(m_s=300.0), ControllerGains(k1=12.0)
+    new = simulate("adaptive", "bump", plant_params=v, controller_params=g, settings=settings)
+    with pytest.warns(DeprecationWarning, match="vehicle= is deprecated, use plant_params="):
+        with pytest.warns(DeprecationWarning, match="gains= is deprecated"):
+            old = simulate("adaptive", "bump", vehicle=v, gains=g, settings=settings)
+    np.testing.assert_array_equal(new.sprung_acc, old.sprung_acc)
+    assert new.plant_params == v and new.controller_params == g
+    with pytest.raises(ValueError, match="give plant_params only"):
+        simulate("adaptive", "bump", plant_params=v, vehicle=v, settings=settings)

@@ -269,13 +269,23 @@ class SimulationResult:
         return self.loop.plant
 
     @property
-    def vehicle(self):
+    def plant_params(self):
         """The plant's parameters (a :class:`Vehicle` for the quarter cars)."""
         return self.loop.plant_params
 
     @property
-    def gains(self):
+    def controller_params(self):
         """The controller's parameters."""
+        return self.loop.params
+
+    @property
+    def vehicle(self):
+        """:attr:`plant_params` under its former name (removed in 0.3.0)."""
+        return self.loop.plant_params
+
+    @property
+    def gains(self):
+        """:attr:`controller_params` under its former name (removed in 0.3.0)."""
         return self.loop.params
 
     @property
@@ -529,11 +539,26 @@ def run_bytes(loop: ClosedLoop) -> float:
             + BYTES_PER_DELAY_PERIOD * loop.delay_steps)
 
 
+def _renamed(old: str, old_value, new: str, new_value):
+    """The value of a keyword given under its deprecated name ``old`` or its name ``new``
+    (both: ``ValueError``)."""
+    if old_value is None:
+        return new_value
+    if new_value is not None:
+        raise ValueError(f"simulate: give {new} only ({old} is its deprecated name)")
+    import warnings
+    warnings.warn(f"simulate: {old}= is deprecated, use {new}= (removed in 0.3.0)",
+                  DeprecationWarning, stacklevel=3)
+    return old_value
+
+
 def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump",
-             vehicle: Parameters | None = None, gains: Parameters | None = None,
+             plant_params: Parameters | None = None,
+             controller_params: Parameters | None = None,
              settings: SimulationSettings | None = None,
              *, backend: str = "python", reference: Reference | str | None = None,
-             plant: str | Plant = "quarter-car") -> SimulationResult:
+             plant: str | Plant = "quarter-car", vehicle: Parameters | None = None,
+             gains: Parameters | None = None) -> SimulationResult:
     """Simulate one closed loop on one road.
 
     Parameters
@@ -541,13 +566,13 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
     controller : str, Controller or ClosedLoop
         A controller name (``"passive"``, ``"adaptive"``, ``"adaptive-nocomp"``,
         ``"skyhook"``, ``"lqr"``, ``"lqr-predictor"``, ``"PATH.py:NAME"``), a
-        :class:`Controller`, or a whole :class:`ClosedLoop` (then ``vehicle``, ``gains``,
-        ``settings`` and ``plant`` must not be given).
+        :class:`Controller`, or a whole :class:`ClosedLoop` (then ``plant_params``,
+        ``controller_params``, ``settings`` and ``plant`` must not be given).
     road : str or Road
         ``"bump"``, ``"iso-a"`` … ``"iso-h"`` (default speed and seed) or a :class:`Road`.
-    vehicle : Parameters, optional
+    plant_params : Parameters, optional
         The plant's parameters (default: the plant's defaults).
-    gains : Parameters, optional
+    controller_params : Parameters, optional
         The controller's parameters (default: the controller's defaults).
     settings : SimulationSettings, optional
     backend : str
@@ -557,18 +582,23 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
         ``x1r(t)`` (default 0).
     plant : str or Plant
         ``"quarter-car"`` (default) or ``"quarter-car-actuator"``.
+    vehicle, gains : Parameters, optional
+        Deprecated names of ``plant_params`` and ``controller_params`` (a
+        ``DeprecationWarning``; removed in 0.3.0).
 
     Returns
     -------
     SimulationResult
     """
+    plant_params = _renamed("vehicle", vehicle, "plant_params", plant_params)
+    controller_params = _renamed("gains", gains, "controller_params", controller_params)
     if isinstance(controller, ClosedLoop):
-        if vehicle is not None or gains is not None or settings is not None \
-                or plant != "quarter-car":
+        if plant_params is not None or controller_params is not None \
+                or settings is not None or plant != "quarter-car":
             raise ValueError("simulate: give either a ClosedLoop or its parts, not both")
         loop = controller
     else:
-        loop = ClosedLoop.build(controller, plant, vehicle, gains, settings)
+        loop = ClosedLoop.build(controller, plant, plant_params, controller_params, settings)
     settings = loop.settings
     _check_real_law(loop)
     road = make_road(road, duration=settings.duration) if isinstance(road, str) else road

@@ -46,7 +46,7 @@ def damping_digit_study(digits=range(1, 10), vehicle: Vehicle | None = None,
     vehicle = vehicle or Vehicle()
     out = {}
     for digit in digits:
-        result = simulate("passive", "bump", vehicle=vehicle.replace(c_s=1000.0 * digit))
+        result = simulate("passive", "bump", plant_params=vehicle.replace(c_s=1000.0 * digit))
         out[1000.0 * digit] = result.metrics()["rms_sprung_acc"]
     return out
 
