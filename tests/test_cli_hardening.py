@@ -581,3 +581,14 @@ def test_the_renamed_options_are_hidden_from_help_but_listed_in_the_changelog(ca
                      ("--samples", "--samples-out")):
         assert f"{new} " in shown and f"{old} " not in shown
         assert f"`{old}`" in changelog and f"`{new}`" in changelog
+
+
+@pytest.mark.parametrize("argv", [["--seed", "3", "--sample-seed", "5"],
+                                  ["--sample-seed", "5", "--seed", "3"],
+                                  ["--threads", "1", "--workers", "2"],
+                                  ["--samples-out", "a.npz", "--samples", "b.npz"]])
+def test_an_option_under_both_its_names_is_refused(capsys, argv):
+    assert main(["calibrate", "--budget", "4", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and "are one option" in err[-1]
+    assert "give it once" in err[-1]

@@ -70,6 +70,8 @@ def test_a_plain_install_simulates_and_analyses(tmp_path):
     (["certify", "--controller", "lqr", "--order", "0"], "certify"),
     (["reproduce", "--short", "--out", "report"], "report"),
     (["derive"], "certify"),
+    (["bench", "--sweep"], "sweep"),
+    (["calibrate", "--budget", "4"], "sweep"),
 ])
 def test_a_command_without_its_extra_is_one_line_and_writes_nothing(tmp_path, argv, extra):
     done = _without_extras(argv, tmp_path)

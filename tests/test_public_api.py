@@ -52,7 +52,12 @@ def test_margins_are_the_crossing_method_s_numbers_typed():
     assert m.stable_without_delay is True and m.reason is None
     from workbench.lti.margins import DEFAULT_BAND, loop_margins
     classical = loop_margins(linearize(loop, loop.settings.tau), DEFAULT_BAND, stable=True)
-    assert m.loop_margins == classical
+    from workbench.core.json_output import standard
+    assert m.to_dict()["loop_margins"] == standard(classical)
+    with pytest.raises(TypeError):
+        m.loop_margins["gain_margin"] = 0.0  # read-only, all the way down
+    assert isinstance(m.loop_margins["band"], tuple)
+    hash(m)  # a frozen result is hashable
     record = m.to_dict()
     assert record["crossings"] == exact["crossings"]
     json.dumps(record)  # JSON-ready
@@ -102,6 +107,8 @@ def test_certify_is_certify_loop_typed():
     assert c.bound == pytest.approx(raw["bound"], rel=1e-4)  # bisection to rtol
     assert c.verified and c.bound <= c.exact_margin
     assert c.ratio == pytest.approx(c.bound / c.exact_margin)
+    record = json.loads(json.dumps(c.to_dict()))  # JSON-ready: matrices as lists
+    assert record["bound"] == c.bound and set(record["orders"]) == {"0"}
 
 
 def test_the_keyword_sweep_is_the_spec_s_sweep():
@@ -137,3 +144,48 @@ def test_the_readme_s_first_example_runs_and_prints_what_it_says():
     swept = scope["data"]["rms_sprung_acc"].values.ravel()
     expected = [float(v) for v in lines[4].split("rms_sprung_acc", 1)[1].split()]
     np.testing.assert_allclose(swept, expected, rtol=0, atol=5e-4)
+
+
+def test_certify_s_record_is_json_and_bad_orders_are_value_errors():
+    with pytest.raises(ValueError, match=r"orders must be integers"):
+        wb.certify("lqr", orders=5)
+    with pytest.raises(ValueError, match=r"orders must be at least one integer"):
+        wb.certify("lqr", orders=[])
+    with pytest.raises(ValueError, match=r"orders must be at least one integer"):
+        wb.certify("lqr", orders=[True])
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: wb.roots("lqr", tau="0.01"), "tau must be a number"),
+    (lambda: wb.roots("lqr", tau=True), "tau must be a number"),
+    (lambda: wb.margins("lqr", all_margins=True, band="ab"), "band must be two"),
+    (lambda: wb.margins("lqr", all_margins=True, band=(10.0, 1.0)), "band must be two"),
+    (lambda: wb.sweep("lqr", grid={"m_s": "345"}), r"grid\[m_s\] must be a sequence"),
+    (lambda: wb.sweep("lqr", grid={"m_s": 250}), r"grid\[m_s\] must be a sequence"),
+    (lambda: wb.sweep("lqr", grid={"m_s": ["a"]}), r"grid\[m_s\] must be a sequence"),
+    (lambda: wb.sweep("lqr", grid={"m_s": []}), r"grid\[m_s\]: at least one value"),
+    (lambda: wb.sweep("lqr", grid={"m_s": [250, 250]}), r"grid\[m_s\]: .*distinct"),
+    (lambda: wb.sweep("lqr", grid=["m_s"]), "grid must be a mapping"),
+    (lambda: wb.sweep("lqr", grid={"m_s": [250]}, seeds="12"), "seeds must be"),
+    (lambda: wb.sweep("lqr", grid={"m_s": [250]}, seeds=5), "seeds must be"),
+])
+def test_bad_input_to_a_verb_is_a_value_error_naming_it(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+def test_names_resolved_by_many_threads_at_once_are_whole():
+    # First uses from many threads at once imported the same modules concurrently; the
+    # import system then handed some thread a half-initialised module (an AttributeError
+    # in 4 of 6 runs of 48 threads, before the names were resolved one at a time).
+    probe = ("import threading\nimport workbench as wb\n"
+             "names = list(wb.__all__) * 3\nerrors = []\n"
+             "barrier = threading.Barrier(len(names))\n"
+             "def get(name):\n    barrier.wait()\n    try:\n        getattr(wb, name)\n"
+             "    except Exception as exc:\n        errors.append(repr(exc))\n"
+             "threads = [threading.Thread(target=get, args=(n,)) for n in names]\n"
+             "[t.start() for t in threads]\n[t.join() for t in threads]\nprint(errors)\n")
+    for _ in range(3):
+        done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                              timeout=300, check=True)
+        assert done.stdout.strip() == "[]", done.stdout

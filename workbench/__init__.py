@@ -22,6 +22,7 @@ Examples
 0.0999
 """
 
+import _thread
 import time as _time
 
 import lazy_loader as _lazy
@@ -33,7 +34,7 @@ __version__ = "0.1.0"
 #: (:func:`workbench.core.source_digest.sources_changed`).
 _IMPORTED_AT = _time.time_ns()
 
-__getattr__, __dir__, __all__ = _lazy.attach(
+_lazy_getattr, __dir__, __all__ = _lazy.attach(
     __name__,
     submodules=["codegen"],
     submod_attrs={
@@ -47,3 +48,14 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "study.sweep": ["Axis", "SweepSpec", "sweep"],
     },
 )
+
+#: One first use at a time: threads resolving names at once would import the same
+#: modules concurrently, and CPython's import-deadlock avoidance can then hand one of them
+#: a half-initialised module (``typing`` without ``ClassVar``, seen under 48 threads).
+_RESOLVING = _thread.RLock()
+
+
+def __getattr__(name: str):
+    with _RESOLVING:
+        return _lazy_getattr(name)
+

@@ -978,6 +978,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_calibrate(args) -> int:
+    from workbench.core.extras import require
     from workbench.study.gain_fit import (
         DEFAULT_BUDGET,
         MAX_BUDGET,
@@ -985,6 +986,7 @@ def _cmd_calibrate(args) -> int:
         fit_gains,
         write_fit,
     )
+    require("sweep", "calibrate")  # its global stage is a sweep: before any work
     budget = DEFAULT_BUDGET
     if args.budget is not None:  # one message for every bad budget: fit_gains's
         try:
@@ -1048,6 +1050,8 @@ def _cmd_bench(args) -> int:
             print()
         return 0
     if args.sweep:
+        from workbench.core.extras import require
+        require("sweep", "bench --sweep")
         from workbench.study.benchmark import format_sweep_benchmark, sweep_benchmark
         doc = sweep_benchmark(progress=not args.json and sys.stderr.isatty())
         print(dumps(doc, indent=2) if args.json else format_sweep_benchmark(doc), end="")
@@ -1083,6 +1087,23 @@ def _version() -> str:
 ALIASES_REMOVED_IN = "0.3.0"
 
 
+def _given_once(parser, namespace, dest: str, option: str) -> None:
+    """Refuse a value given twice under an option's two names (which would win?)."""
+    given = namespace.__dict__.setdefault("_given_names", {})
+    if dest in given and given[dest] != option:
+        parser.error(f"{given[dest]} and {option} are one option ({dest}): give it once")
+    given[dest] = option
+
+
+class _RenamedOption(argparse._StoreAction):
+    """An option that has a former name (:class:`_DeprecatedAlias`): it stores as usual
+    and refuses to be given together with that name."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        _given_once(parser, namespace, self.dest, option_string)
+        setattr(namespace, self.dest, values)
+
+
 class _DeprecatedAlias(argparse.Action):
     """An option's former name, kept for a release: it stores what the new name stores and
     says so in one line on stderr."""
@@ -1092,6 +1113,7 @@ class _DeprecatedAlias(argparse.Action):
         super().__init__(option_strings, dest, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
+        _given_once(parser, namespace, self.dest, option_string)
         print(f"warning: {option_string} is deprecated, use {self.new} (the old name goes "
               f"in {ALIASES_REMOVED_IN})", file=sys.stderr)
         setattr(namespace, self.dest, values)
@@ -1331,6 +1353,7 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
                    help="points of the global stage, 4-131072 (6 runs each; default 8192: "
                    "2-4 min on a 2-core machine, 21 min when it is shared)")
     p.add_argument("--sample-seed", type=_integer("sample_seed", 0, MAX_SEED), default=0,
+                   action=_RenamedOption,
                    help="seed of the sampler (default 0; as sweep's --sample-seed)")
     _deprecated_alias(p, "--seed", "--sample-seed", "sample_seed",
                       _integer("sample_seed", 0, MAX_SEED))
@@ -1343,13 +1366,15 @@ def build_parser(plugins=()) -> argparse.ArgumentParser:
                    help="objective evaluations per local refinement (default "
                    "min(200, max(20, budget/16)))")
     p.add_argument("--threads", type=_integer("threads", 1, _max_workers),
+                   action=_RenamedOption,
                    help="threads of the simulations (default: cores)")
     _deprecated_alias(p, "--workers", "--threads", "threads",
                       _integer("threads", 1, _max_workers))
     p.add_argument("--out", help="also write the result with its provenance (command, "
                    "version, git commit, source hash, date) as JSON; an existing file is "
                    "replaced only if it is a previous calibrate output")
-    p.add_argument("--samples-out", help="also write the global samples (.npz; as --out, "
+    p.add_argument("--samples-out", action=_RenamedOption,
+                   help="also write the global samples (.npz; as --out, "
                    "and not the same file); both files are written or neither")
     _deprecated_alias(p, "--samples", "--samples-out", "samples_out")
     p.add_argument("--json", action="store_true", help="JSON on stdout")

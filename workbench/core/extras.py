@@ -4,7 +4,7 @@
 (every backend), the frequency analysis, the margins and the embedded C. The rest comes
 with an extra (``pip install 'suspension-workbench[all]'`` for everything):
 
-* ``sweep`` — dask and xarray: ``sweep``, ``calibrate``, ``robustness``, NetCDF output;
+* ``sweep`` — dask and xarray: ``sweep``, ``calibrate``, ``bench --sweep``, NetCDF output;
 * ``certify`` — cvxpy and Clarabel: ``certify`` and the certified rows of ``derive``;
 * ``report`` — nbclient, nbconvert, nbformat, ipykernel: ``reproduce``.
 

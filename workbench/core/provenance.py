@@ -1,6 +1,7 @@
 """What produced a result: the workbench's version and the git state of its sources, read
-in one place for every output that records them (the report, calibrate's result, a sweep's
-file).
+in one place for every output that records them (the version: the report, calibrate's
+result, a sweep's file and key, ``--version``; the git state: the report and calibrate's
+result).
 
 The version is :data:`workbench.__version__` (the one definition; the package's metadata
 is built from it). The git state is read only when the package's own directory is the

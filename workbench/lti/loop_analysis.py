@@ -31,9 +31,11 @@ True
 
 from __future__ import annotations
 
-import copy
-from collections.abc import Iterable
+import math
+import numbers
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 __all__ = ["Certificate", "Margins", "Roots", "certify", "margins", "roots"]
 
@@ -48,11 +50,41 @@ def _loop(loop):
     raise ValueError(f"loop: a ClosedLoop or a controller name (got {type(loop).__name__})")
 
 
+def _plain(record) -> dict:
+    """A JSON-ready copy of an engine's record (numpy to Python numbers and lists, keys to
+    strings, non-finite numbers to None): what ``--json`` prints."""
+    import json
+
+    from workbench.core.json_output import dumps
+    return json.loads(dumps(dict(record)))
+
+
+def _freeze(value):
+    if isinstance(value, dict):
+        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def _frozen(mapping) -> Mapping | None:
+    """A read-only copy, all the way down (the results are frozen: a caller cannot change
+    one in place)."""
+    return None if mapping is None else _freeze(_plain(mapping))
+
+
+def _number(value, name: str) -> float:
+    """``value`` as a float if it is a real number (not a string, not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a number (got {value!r})")
+    return float(value)
+
+
 def _tau(loop, tau) -> float:
     """The delay of the analysis: ``tau`` if given, else the loop's (its control period
     when the loop has none: the linearisation needs τ > 0)."""
     if tau is not None:
-        return tau
+        return _number(tau, "tau")
     settings = loop.settings
     return settings.tau if settings.tau > 0 else settings.control_period
 
@@ -73,22 +105,24 @@ class Margins:
     reason : str or None
         None when a finite margin exists; ``"passive"``, ``"unstable without delay"``,
         ``"no crossing"`` (stable for every delay) or ``"marginally stable …"``.
-    loop_margins : dict or None
+    loop_margins : Mapping or None
         The classical margins of the loop broken at the actuator at the loop's τ (gain,
-        phase, the delay and disk margins), when asked for.
+        phase, the delay and disk margins), when asked for (read-only).
+    record : Mapping
+        The engine's complete record, read-only (:meth:`to_dict` gives a copy).
     """
 
     delay_margin: float | None
     crossing_frequency: float | None
     stable_without_delay: bool
     reason: str | None
-    loop_margins: dict | None = None
-    record: dict = field(default_factory=dict, repr=False, compare=False)
+    loop_margins: Mapping | None = field(default=None, compare=False, hash=False)
+    record: Mapping = field(default_factory=dict, repr=False, compare=False, hash=False)
 
     def to_dict(self) -> dict:
-        """The complete JSON-ready record: every crossing (``omega``, ``tau``,
+        """The complete JSON-ready record (a copy): every crossing (``omega``, ``tau``,
         ``direction``, ``abs_z``) besides the fields."""
-        return copy.deepcopy(self.record)
+        return _plain(self.record)
 
 
 @dataclass(frozen=True)
@@ -110,6 +144,8 @@ class Roots:
         half plane as were found (none is missing).
     reason : str or None
         Why the result is not verified.
+    record : Mapping
+        The engine's complete record, read-only (:meth:`to_dict` gives a copy).
     """
 
     tau: float
@@ -118,12 +154,12 @@ class Roots:
     stable: bool | None
     verified: bool
     reason: str | None
-    record: dict = field(default_factory=dict, repr=False, compare=False)
+    record: Mapping = field(default_factory=dict, repr=False, compare=False, hash=False)
 
     def to_dict(self) -> dict:
-        """The complete JSON-ready record (roots as ``[Re, Im]``, the degree, the
+        """The complete JSON-ready record, a copy (roots as ``[Re, Im]``, the degree, the
         residuals, the argument principle's count, the spurious roots)."""
-        return copy.deepcopy(self.record)
+        return _plain(self.record)
 
 
 @dataclass(frozen=True)
@@ -143,6 +179,8 @@ class Certificate:
         The exact delay margin (crossing method), for comparison.
     ratio : float or None
         ``bound / exact_margin`` (≤ 1 for a valid bound).
+    record : Mapping
+        The engine's complete record, read-only (:meth:`to_dict` gives a copy).
     """
 
     bound: float | None
@@ -151,12 +189,13 @@ class Certificate:
     reason: str | None
     exact_margin: float | None
     ratio: float | None
-    record: dict = field(default_factory=dict, repr=False, compare=False)
+    record: Mapping = field(default_factory=dict, repr=False, compare=False, hash=False)
 
     def to_dict(self) -> dict:
-        """The complete record: every order's bound, solver, status and time, the form of
-        the equation certified, and the verified certificate's matrices."""
-        return copy.deepcopy(self.record)
+        """The complete JSON-ready record, a copy: every order's bound, solver, status
+        and time (orders as string keys), the form of the equation certified, and the
+        verified certificate's matrices (as lists)."""
+        return _plain(self.record)
 
 
 def margins(loop, *, all_margins: bool = False, band: tuple[float, float] | None = None
@@ -184,10 +223,23 @@ def margins(loop, *, all_margins: bool = False, band: tuple[float, float] | None
         For a law the linearisation does not support (one line naming why).
     """
     from workbench.lti.margins import DEFAULT_BAND, margin_record
-    record = margin_record(_loop(loop), all_margins, DEFAULT_BAND if band is None else band)
-    classical = record.get("loop_margins")
+    if band is None:
+        band = DEFAULT_BAND
+    elif isinstance(band, str | bytes) or not isinstance(band, Iterable):
+        raise ValueError(f"band must be two frequencies [rad/s], low < high (got {band!r})")
+    else:
+        given = tuple(band)
+        if len(given) != 2:
+            raise ValueError(f"band must be two frequencies [rad/s] (got {len(given)})")
+        low, high = (_number(v, "band") for v in given)
+        if not (0 < low < high and math.isfinite(high)):
+            raise ValueError(f"band must be two frequencies [rad/s] with 0 < low < high "
+                             f"(got {given!r})")
+        band = (low, high)
+    record = margin_record(_loop(loop), all_margins, band)
     return Margins(record["delay_margin"], record["crossing_frequency"],
-                   bool(record["stable_without_delay"]), record["reason"], classical, record)
+                   bool(record["stable_without_delay"]), record["reason"],
+                   _frozen(record.get("loop_margins")), MappingProxyType(record))
 
 
 def roots(loop, tau: float | None = None, count: int = 8) -> Roots:
@@ -212,7 +264,7 @@ def roots(loop, tau: float | None = None, count: int = 8) -> Roots:
     record = dict(characteristic_roots(linearize(loop, tau), tau, count=count))
     return Roots(float(record["tau"]), tuple(complex(re, im) for re, im in record["roots"]),
                  float(record["spectral_abscissa"]), record["stable"],
-                 bool(record["verified"]), record["reason"], record)
+                 bool(record["verified"]), record["reason"], MappingProxyType(record))
 
 
 def certify(loop, orders: Iterable[int] = range(0, 3), rtol: float = 1e-4) -> Certificate:
@@ -230,9 +282,18 @@ def certify(loop, orders: Iterable[int] = range(0, 3), rtol: float = 1e-4) -> Ce
     -------
     Certificate
     """
-    from workbench.lti.delay_certificate import certify_loop
+    from workbench.lti.delay_certificate import MAX_ORDER, certify_loop
     from workbench.lti.linear_loop import linearize
+    if isinstance(orders, str | bytes) or not isinstance(orders, Iterable):
+        raise ValueError(f"orders must be integers in [0, {MAX_ORDER}] (got {orders!r})")
+    orders = tuple(orders)
+    if not orders or not all(isinstance(k, int) and not isinstance(k, bool)
+                             and 0 <= k <= MAX_ORDER for k in orders):
+        raise ValueError(f"orders must be at least one integer in [0, {MAX_ORDER}] "
+                         f"(got {orders!r})")
     loop = _loop(loop)
-    record = dict(certify_loop(linearize(loop, _tau(loop, None)), orders, rtol))
+    record = dict(certify_loop(linearize(loop, _tau(loop, None)), orders,
+                               _number(rtol, "rtol")))
     return Certificate(record["bound"], record["order"], bool(record["verified"]),
-                       record["reason"], record["exact_margin"], record["ratio"], record)
+                       record["reason"], record["exact_margin"], record["ratio"],
+                       MappingProxyType(record))

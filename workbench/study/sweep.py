@@ -1089,6 +1089,24 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
     return dataset
 
 
+def _grid_values(name: str, values) -> tuple[float, ...]:
+    """The values of one axis of :func:`sweep`'s grid: real numbers, at least one, all
+    distinct (they label the axis), as ``--values`` requires them."""
+    import numbers
+    from collections.abc import Iterable
+    if isinstance(values, str | bytes) or not isinstance(values, Iterable):
+        raise ValueError(f"grid[{name}] must be a sequence of numbers (got {values!r})")
+    values = tuple(values)
+    if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in values):
+        raise ValueError(f"grid[{name}] must be a sequence of numbers (got {values!r})")
+    if not values:
+        raise ValueError(f"grid[{name}]: at least one value")
+    out = tuple(float(v) for v in values)
+    if len(set(out)) != len(out):
+        raise ValueError(f"grid[{name}]: values must be distinct (they label the axis)")
+    return out
+
+
 def sweep(controllers, road: str = "bump", *, grid=None, plant: str = "quarter-car",
           backend: str = "c", seeds=(), fixed=None, out: Path | None = None,
           workers: int | None = None, progress: bool = False):
@@ -1125,11 +1143,20 @@ def sweep(controllers, road: str = "bump", *, grid=None, plant: str = "quarter-c
     >>> data.sizes["m_s"]
     2
     """
+    from collections.abc import Iterable, Mapping
     names = (controllers,) if isinstance(controllers, str) else tuple(controllers)
-    axes = tuple(Axis(str(name), tuple(float(v) for v in values))
-                 for name, values in dict(grid or {}).items())
+    if grid is None:
+        grid = {}
+    if not isinstance(grid, Mapping):
+        raise ValueError(f"grid must be a mapping of parameter names to values (got "
+                         f"{type(grid).__name__})")
+    axes = tuple(Axis(str(name), _grid_values(str(name), values))
+                 for name, values in grid.items())
+    if isinstance(seeds, str | bytes) or not isinstance(seeds, Iterable) or not all(
+            isinstance(s, int) and not isinstance(s, bool) for s in seeds):
+        raise ValueError(f"seeds must be a sequence of integers (got {seeds!r})")
     spec = SweepSpec(controllers=names, plant=plant, road=road, backend=backend, axes=axes,
-                     seeds=tuple(int(s) for s in seeds), fixed=dict(fixed or {}))
+                     seeds=tuple(seeds), fixed=dict(fixed or {}))
     return run_sweep(spec, out, workers=workers, progress=progress)
 
 
