@@ -172,11 +172,13 @@ def compile_calls(monkeypatch) -> list:
 
 
 @pytest.mark.parametrize(("controller", "sets"), [
-    ("adaptive", [{}, {"vehicle": Vehicle(m_s=380.0)}, {"gains": ControllerGains(k1=11.0)},
+    ("adaptive", [{}, {"plant_params": Vehicle(m_s=380.0)},
+                  {"controller_params": ControllerGains(k1=11.0)},
                   {"settings": SimulationSettings(tau=0.02, duration=0.5)}]),
-    ("skyhook", [{}, {"gains": SkyhookParameters(c_sky=3000.0)}]),
-    ("lqr", [{}, {"gains": LqrParameters(w_travel=1000.0)}, {"vehicle": Vehicle(m_s=300.0)}]),
-    ("lqr-predictor", [{}, {"vehicle": Vehicle(m_s=300.0)}]),
+    ("skyhook", [{}, {"controller_params": SkyhookParameters(c_sky=3000.0)}]),
+    ("lqr", [{}, {"controller_params": LqrParameters(w_travel=1000.0)},
+             {"plant_params": Vehicle(m_s=300.0)}]),
+    ("lqr-predictor", [{}, {"plant_params": Vehicle(m_s=300.0)}]),
 ])
 def test_one_compilation_for_many_parameter_sets(controller, sets, cache, monkeypatch):
     calls = compile_calls(monkeypatch)
