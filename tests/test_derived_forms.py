@@ -334,6 +334,8 @@ def test_sources_changed_during_the_process_bypass_the_derived_caches(store, mon
     from workbench.core.source_digest import sources_changed
     path = store.save("a", b"before")
     assert not sources_changed() and store.load("a") == b"before"
+    from workbench.core import source_digest
+    monkeypatch.setattr(source_digest, "_changed", False)  # restored after: no leak
     monkeypatch.setattr(workbench, "_IMPORTED_AT", 0)  # every file is newer than that
     assert sources_changed()
     assert store.load("a") is None and path.exists()  # not read, not removed either

@@ -1104,7 +1104,7 @@ class _RenamedOption(argparse._StoreAction):
         setattr(namespace, self.dest, values)
 
 
-class _DeprecatedAlias(argparse.Action):
+class _DeprecatedAlias(_RenamedOption):
     """An option's former name, kept for a release: it stores what the new name stores and
     says so in one line on stderr."""
 
@@ -1113,10 +1113,10 @@ class _DeprecatedAlias(argparse.Action):
         super().__init__(option_strings, dest, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        _given_once(parser, namespace, self.dest, option_string)
+        _given_once(parser, namespace, self.dest, option_string)  # before the warning
         print(f"warning: {option_string} is deprecated, use {self.new} (the old name goes "
               f"in {ALIASES_REMOVED_IN})", file=sys.stderr)
-        setattr(namespace, self.dest, values)
+        super().__call__(parser, namespace, values, option_string)
 
 
 def _deprecated_alias(parser, old: str, new: str, dest: str, type=None) -> None:

@@ -57,17 +57,25 @@ def sources_changed() -> bool:
     libraries): the process derives what it needs in memory. One ``stat`` per file
     (about a millisecond), asked only on a disk access. A clock that puts files in the
     future only makes the cache unused (slower, never wrong)."""
+    global _changed
+    if _changed:  # an edit is not undone by time: stat no more
+        return True
     import workbench
     imported = getattr(workbench, "_IMPORTED_AT", None)
     if imported is None:
         return False
     for path in _source_files():
         try:
-            if path.stat().st_mtime_ns > imported:
-                return True
+            changed = path.stat().st_mtime_ns > imported
         except OSError:  # removed meanwhile: changed
+            changed = True
+        if changed:
+            _changed = True
             return True
     return False
+
+
+_changed = False  # sources_changed() found a change
 
 
 @lru_cache(maxsize=1)

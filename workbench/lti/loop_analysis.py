@@ -85,8 +85,8 @@ def _tau(loop, tau) -> float:
     when the loop has none: the linearisation needs τ > 0)."""
     if tau is not None:
         return _number(tau, "tau")
-    settings = loop.settings
-    return settings.tau if settings.tau > 0 else settings.control_period
+    from workbench.lti.margins import rest_delay
+    return rest_delay(loop)
 
 
 @dataclass(frozen=True)

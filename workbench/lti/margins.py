@@ -110,6 +110,7 @@ __all__ = [
     "loop_margins",
     "margin_record",
     "margin_summary",
+    "rest_delay",
 ]
 
 _EPS = np.finfo(float).eps
@@ -777,13 +778,21 @@ def margin_summary(loop: ClosedLoop, all_margins: bool = False,
     return {key: record[key] for key in keys}
 
 
+def rest_delay(loop: ClosedLoop) -> float:
+    """The delay [s] a loop is analysed at when none is given: its own τ, or its control
+    period when it has none (the linearisation needs τ > 0; the margin does not depend on
+    it)."""
+    settings = loop.settings
+    return settings.tau if settings.tau > 0 else settings.control_period
+
+
 def margin_record(loop: ClosedLoop, all_margins: bool = False,
                   band: tuple[float, float] = DEFAULT_BAND) -> dict:
     """:func:`delay_margin` of ``loop`` linearised at rest at its τ (its control period
     when it has none), every key of :class:`DelayMargin`; with ``all_margins`` also
     ``loop_margins`` (:func:`margin_summary` shows a part of it, and
     :func:`workbench.lti.loop_analysis.margins` types it)."""
-    tau = loop.settings.tau if loop.settings.tau > 0 else loop.settings.control_period
+    tau = rest_delay(loop)
     linear = linearize(loop, tau)
     record = dict(delay_margin(linear))
     if all_margins:

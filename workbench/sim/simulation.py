@@ -278,15 +278,10 @@ class SimulationResult:
         """The controller's parameters."""
         return self.loop.params
 
-    @property
-    def vehicle(self):
-        """:attr:`plant_params` under its former name (removed in 0.3.0)."""
-        return self.loop.plant_params
-
-    @property
-    def gains(self):
-        """:attr:`controller_params` under its former name (removed in 0.3.0)."""
-        return self.loop.params
+    #: :attr:`plant_params` and :attr:`controller_params` under their former names
+    #: (removed in 0.3.0).
+    vehicle = plant_params
+    gains = controller_params
 
     @property
     def settings(self) -> SimulationSettings:
