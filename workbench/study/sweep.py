@@ -1301,6 +1301,13 @@ def _compute(spec, table, size, count, todo, finished, results, partial, schedul
             bar.update(len(rows))
             del future, rows
             submit_next()
+    except BaseException:
+        # Interrupted (or failed): closing the cluster now may leave distributed a future
+        # whose timeout nobody retrieves, which asyncio would log as a traceback after the
+        # command's one line (seen under load). The command has said what happened.
+        import logging
+        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
+        raise
     finally:
         bar.close()
         client.close()
