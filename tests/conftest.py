@@ -11,7 +11,7 @@ import matplotlib
 import numpy as np
 import pytest
 
-from workbench.sim.roads import Road
+from workbench.roads.profiles import Road
 
 matplotlib.use("Agg")
 

@@ -218,7 +218,7 @@ def test_the_python_message_stays_one_line_if_numpy_cannot_evaluate_the_law(plug
                                                                              monkeypatch):
     # The IEEE values are for the message only: if numpy cannot give them, the message
     # names the exception Python raised (still a ValueError naming the controller).
-    from workbench.sim import lowering
+    from workbench.codegen import lowering
 
     def broken(*args):
         raise NameError("no numpy form")

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from workbench.core.params import ControllerGains, SimulationSettings
+from workbench.explore.scenarios import scenarios
 from workbench.sim.simulation import simulate
-from workbench.study.table3 import table3_scenarios
 
 SIGNALS = ("z_s", "zdot_s", "z_u", "zdot_u", "u", "u_applied", "theta_hat", "e1", "e2",
            "sprung_acc", "tire_load")
@@ -29,7 +29,7 @@ def assert_agree(a, b, rtol=1e-9):
 @pytest.mark.parametrize("road", ["bump", "iso-c"])
 @pytest.mark.parametrize("controller", ["passive", "adaptive", "adaptive-nocomp"])
 def test_backends_agree_on_table3(road, controller):
-    road_obj, settings = table3_scenarios()[road]  # the durations of Table 3
+    road_obj, settings = scenarios()[road]  # the durations of Table 3
     reference = simulate(controller, road_obj, settings=settings, backend="python")
     for backend in ("casadi", "c"):
         assert_agree(reference, simulate(controller, road_obj, settings=settings,

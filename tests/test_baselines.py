@@ -7,7 +7,7 @@ Riccati equation is solved by Kleinman–Newton iteration (a sequence of Lyapuno
 no Riccati solver), optimality is checked by perturbing the gain, the predictor's memory by
 the sum it stands for and its prediction by the discretised plant run ahead (and by a real
 simulation). The defaults are re-checked against their criterion
-(:mod:`workbench.study.baselines`) at the defaults only, and the exact delay margins
+(:mod:`workbench.explore.baselines`) at the defaults only, and the exact delay margins
 (:mod:`workbench.lti.margins`) by simulations on either side of them.
 """
 
@@ -314,7 +314,7 @@ def test_predictor_predicts_the_simulated_state():
     is flat over the horizon (to the RK4 error); where the bump passes within the horizon
     it is not (the road is not predicted: the finding of the module docstring)."""
     from workbench.closed_loop import ClosedLoop
-    from workbench.sim.roads import Bump
+    from workbench.roads.profiles import Bump
     from workbench.sim.simulation import simulate
 
     bump = Bump()
@@ -390,7 +390,7 @@ def test_delay_margin_is_confirmed_by_simulation(controller):
     (τ a whole number of control periods on both sides)."""
     from workbench.closed_loop import ClosedLoop
     from workbench.lti.margins import margin_summary
-    from workbench.sim.roads import Bump
+    from workbench.roads.profiles import Bump
     from workbench.sim.simulation import simulate
 
     # 30 s: ≈ 24 s between the two windows; at ±2 % the rightmost roots move by
@@ -423,7 +423,7 @@ def test_delay_margin_is_confirmed_by_simulation(controller):
 
 def test_defaults_are_the_studys_numbers():
     """3 significant digits, and the LQR weights held fixed in the study are the defaults."""
-    from workbench.study.baselines import LQR_FIXED_WEIGHTS, significant_neighbours, tire_weight
+    from workbench.explore.baselines import LQR_FIXED_WEIGHTS, significant_neighbours, tire_weight
     defaults = LqrParameters()
     for name, value in LQR_FIXED_WEIGHTS.items():
         assert getattr(defaults, name) == value
@@ -438,7 +438,7 @@ def test_defaults_are_the_studys_numbers():
 def criterion():
     """``run(controller, params) -> Evaluation`` on the criterion's road, and the passive
     car's travel (the limit)."""
-    from workbench.study.baselines import evaluate
+    from workbench.explore.baselines import evaluate
 
     def run(controller, params=None):
         return evaluate(controller, params)
@@ -480,7 +480,7 @@ def test_lqr_default_meets_the_criterion(criterion):
 
 
 def _synthetic(acc, travel, diverges_above=math.inf):
-    from workbench.study.baselines import Evaluation
+    from workbench.explore.baselines import Evaluation
 
     def run(x):
         if x > diverges_above:
@@ -492,7 +492,7 @@ def _synthetic(acc, travel, diverges_above=math.inf):
 def test_search_stops_at_the_travel_limit():
     """Comfort improving with x, travel growing: the optimum is where the travel reaches
     the limit (x = 1000 here), to the search's resolution."""
-    from workbench.study.baselines import best_admissible
+    from workbench.explore.baselines import best_admissible
     run = _synthetic(lambda x: 1.0 / (1.0 + x / 100.0), lambda x: 1e-5 * x,
                      diverges_above=3e4)
     grid = 10.0 * np.sqrt(2.0) ** np.arange(14)
@@ -504,14 +504,14 @@ def test_search_stops_at_the_travel_limit():
 def test_search_finds_an_interior_minimum_and_extends_the_grid():
     """A minimum of the comfort at x = 5000 with the travel limit far away, beyond the
     grid's upper end: the grid is extended and the minimum refined."""
-    from workbench.study.baselines import best_admissible
+    from workbench.explore.baselines import best_admissible
     run = _synthetic(lambda x: 1.0 + math.log(x / 5000.0) ** 2, lambda x: 0.0)
     best, _ = best_admissible(run, [10.0, 100.0, 1000.0], 1.0, rtol=1e-4)
     assert best == pytest.approx(5000.0, rel=1e-3)
 
 
 def test_search_refuses_when_nothing_is_admissible():
-    from workbench.study.baselines import best_admissible
+    from workbench.explore.baselines import best_admissible
     run = _synthetic(lambda x: 1.0, lambda x: 1.0)
     with pytest.raises(ValueError, match="no admissible design"):
         best_admissible(run, [1.0, 10.0], 0.5)

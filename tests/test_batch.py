@@ -28,9 +28,9 @@ from workbench.controllers.registry import CONTROLLERS
 from workbench.core.memory import BUDGET_ENV
 from workbench.core.params import SimulationSettings
 from workbench.models.registry import PLANTS, get_plant
+from workbench.roads.profiles import Bump, make_road
 from workbench.sim import batch
 from workbench.sim.batch import simulate_batch
-from workbench.sim.roads import Bump, make_road
 from workbench.sim.simulation import Reference, simulate
 
 pytestmark = needs_compiler

@@ -24,6 +24,8 @@ from workbench import cli
 from workbench.cli import main
 from workbench.core import output_directory, output_file
 from workbench.core.output_directory import MANIFEST
+from workbench.report import build
+from workbench.roads import profiles
 
 
 def run(capsys, *argv):
@@ -136,7 +138,8 @@ SINGLE_FILE_OPTIONS = [
 @pytest.mark.parametrize("failing", ["write", "fsync", "replace"])
 def test_every_single_file_on_a_full_disk_names_its_option(tmp_path, monkeypatch, capsys,
                                                            argv, option, failing):
-    from workbench.study import compare, table3
+    from workbench.explore import compare
+    from workbench.paper import table3
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(table3, "compute_table3", lambda *a, **k: _Stub())
     monkeypatch.setattr(compare, "compare", lambda *a, **k: _Stub())
@@ -162,13 +165,12 @@ def test_every_single_file_on_a_full_disk_names_its_option(tmp_path, monkeypatch
 
 
 def test_reproduce_on_a_full_disk_names_out(tmp_path, monkeypatch, capsys):
-    from workbench.study import report
 
     def write_report(out, **kwargs):
         with open(Path(out).parent / f".{Path(out).name}.x1", "w") as handle:
             handle.write = no_space
             handle.write("Table 3")  # write() on an open file: no file name
-    monkeypatch.setattr(report, "write_report", write_report)
+    monkeypatch.setattr(build, "write_report", write_report)
     code, _, err = run(capsys, "reproduce", "--out", str(tmp_path / "report"))
     assert one_error_line(code, err, "out: cannot write", "No space left on device"), err
 
@@ -239,8 +241,7 @@ def test_memory_error_under_the_users_budget_is_one_line(tmp_path, monkeypatch, 
             raise MemoryError("Unable to allocate 7.28 TiB for an array with shape "
                               "(1000000000001,) and data type int64")
     monkeypatch.setenv("WORKBENCH_MEMORY_BUDGET", "1e30")
-    from workbench.sim import roads
-    monkeypatch.setattr(roads, "make_road", lambda *a, **k: Road())
+    monkeypatch.setattr(profiles, "make_road", lambda *a, **k: Road())
     code, _, err = run(capsys, "road", "--out", str(tmp_path / "r.csv"), "--step", "1e-9",
                        "--duration", "1000")
     assert one_error_line(code, err, "out of memory", "Unable to allocate 7.28 TiB",
@@ -306,8 +307,9 @@ def test_every_number_option_refuses_what_float_and_int_would_take(text):
     (["calibrate", "--budget", "1_0"], "budget must be an integer in [4, 131072]"),
 ])
 def test_lenient_numbers_are_one_error_line(tmp_path, monkeypatch, capsys, argv, words):
+    from workbench.explore import sweep
     from workbench.lti import delay_certificate
-    from workbench.study import gain_fit, sweep
+    from workbench.paper import gain_fit
     monkeypatch.chdir(tmp_path)
     for module, name in ((gain_fit, "fit_gains"), (sweep, "_compute"),
                          (delay_certificate, "certify_loop")):  # (order 10: hours)
@@ -327,11 +329,11 @@ def test_lenient_numbers_are_one_error_line(tmp_path, monkeypatch, capsys, argv,
 ])
 def test_every_single_file_checks_its_suffix_before_any_work(tmp_path, monkeypatch, capsys,
                                                             argv, words):
-    from workbench.sim import roads
-    from workbench.study import compare, gain_fit, sweep
+    from workbench.explore import compare, sweep
+    from workbench.paper import gain_fit
     monkeypatch.chdir(tmp_path)
     for module, name in ((compare, "compare"), (gain_fit, "fit_gains"), (sweep, "_compute"),
-                         (roads, "make_road")):
+                         (profiles, "make_road")):
         monkeypatch.setattr(module, name, lambda *a, **k: pytest.fail("worked"))
     code, _, err = run(capsys, *argv)
     assert one_error_line(code, err, words), err
@@ -484,7 +486,7 @@ def test_codegen_interrupted_keeps_the_old_package_and_leaves_nothing(
 
 
 def test_freq_interrupted_while_writing_leaves_the_old_file(tmp_path, monkeypatch, capsys):
-    from workbench.study import exports
+    from workbench.explore import exports
     target = tmp_path / "f.csv"
     target.write_text("the previous table")
     monkeypatch.setattr(*_interrupting(exports, "frequency_rows"))
@@ -553,7 +555,7 @@ def test_a_renamed_calibrate_option_still_works_and_says_it_is_deprecated(
     # One vocabulary: calibrate's sampler seed is --sample-seed (as in sweep) and its
     # threads --threads (sweep's --workers are processes); the old names stay for a
     # release, each use one warning line, the same value reaching the fit.
-    from workbench.study import gain_fit
+    from workbench.paper import gain_fit
     seen = {}
 
     def fit(budget, seed, **kwargs):

@@ -19,6 +19,7 @@ from workbench.codegen.compiler import (
     compiler_command,
     find_compiler,
 )
+from workbench.codegen.lowering import control_function
 from workbench.codegen.package import (
     MAX_PACKAGE_DELAY_STEPS,
     PACKAGE_FILES,
@@ -28,11 +29,10 @@ from workbench.codegen.package import (
     run_demo,
     write_package,
 )
-from workbench.codegen.verification import verify_generated_c
 from workbench.controllers.controller import Controller, Law
 from workbench.core.params import ControllerGains, SimulationSettings
 from workbench.sim.delay_line import DelayLine
-from workbench.sim.lowering import control_function
+from workbench.sim.package_verification import verify_generated_c
 from workbench.sim.simulation import simulate
 
 pytestmark = needs_compiler
@@ -68,7 +68,7 @@ def test_verify_generated_c_can_fail(monkeypatch):
     worst = verify_generated_c(loop, points=50)
     assert max(worst.values()) < 1e-12, worst
     # A wrong reference shows: the law's command off by one part in a million.
-    from workbench.sim import lowering
+    from workbench.codegen import lowering
     real = lowering.law_expressions
     monkeypatch.setattr(lowering, "law_expressions",
                         lambda loop: [real(loop)[0] * (1 + sp.Float(1e-6)), *real(loop)[1:]])

@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from workbench.study.paper import TABLE3, TABLE3_REDUCTIONS_PERCENT
-from workbench.study.table3 import Table3, Table3Cell, compute_table3
+from workbench.paper.published import TABLE3, TABLE3_REDUCTIONS_PERCENT
+from workbench.paper.table3 import Table3, Table3Cell, compute_table3
 
 
 def _table(values):

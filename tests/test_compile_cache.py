@@ -21,6 +21,7 @@ from conftest import needs_compiler
 
 from workbench.closed_loop import ClosedLoop
 from workbench.codegen import compiler as codegen
+from workbench.codegen.casadi_loop import parameter_vector
 from workbench.codegen.compiler import (
     CompilerError,
     CompilerNotFoundError,
@@ -32,8 +33,7 @@ from workbench.codegen.compiler import (
     load_shared,
 )
 from workbench.core.params import ControllerGains, SimulationSettings, delay_steps
-from workbench.sim.casadi_loop import parameter_vector
-from workbench.sim.roads import Bump
+from workbench.roads.profiles import Bump
 from workbench.sim.simulation import RoadSamples, simulate
 
 pytestmark = needs_compiler

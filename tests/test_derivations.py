@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import sympy as sp
 
-import derivations
-from derivations import control_adaptation as ca
-from derivations import error_dynamics as ed
-from derivations import lyapunov as ly
-from derivations import model as dm
-from derivations.checks import Check, semidefinite_verdict
-from derivations.trajectory import DELTA_U, E1, E2, FU, TAU, THETA_TILDE, J, t, u_t
+from workbench import derivations
 from workbench.cli import main
 from workbench.controllers import backstepping as bs
+from workbench.derivations import control_adaptation as ca
+from workbench.derivations import error_dynamics as ed
+from workbench.derivations import lyapunov as ly
+from workbench.derivations import model as dm
+from workbench.derivations.checks import Check, semidefinite_verdict
+from workbench.derivations.trajectory import DELTA_U, E1, E2, FU, TAU, THETA_TILDE, J, t, u_t
 from workbench.models import quarter_car as wb
 
 EXPECTED = {
@@ -60,7 +60,7 @@ def test_conditions_are_exact_and_parsable(document):
 def test_eq16_bound_condition_is_sharp():
     # The quadratic form rhs − lhs of Eq. 16: PSD just below θ = 7/4, indefinite above.
     form = ly.paper()["16-bound"] - ly.paper()["16-identity"]
-    from derivations.checks import quadratic_form_matrix
+    from workbench.derivations.checks import quadratic_form_matrix
     m = quadratic_form_matrix(form, [E1, E2, J, DELTA_U])
     for value, sign in ((1.74, 1), (1.76, -1)):
         smallest = np.linalg.eigvalsh(np.array(m.subs(wb.theta, value), dtype=float))[0]
@@ -70,7 +70,7 @@ def test_eq16_bound_condition_is_sharp():
 def test_eq18_condition_is_sharp_numerically():
     # −2λv + α − v̇ with the paper's λ = −2θ_max: PSD for all θ <= θ_max iff
     # k1 + 2θ_max >= 1/4. Check the smallest eigenvalue either side, at θ = θ_max.
-    from derivations.checks import quadratic_form_matrix
+    from workbench.derivations.checks import quadratic_form_matrix
     p = ly.paper()
     form = (-2 * (-2 * bs.theta_max) * p["V"] + p["alpha"] - p["16-identity"])
     m = quadratic_form_matrix(form, [E1, E2, J, THETA_TILDE, DELTA_U])
@@ -168,7 +168,7 @@ def test_eq19_wrong_solution_and_positive_rate():
 def test_implementable_terms_vanish_for_the_oracle():
     # With θ̂ ≡ θ (θ̃ = 0, no adaptation) the extra terms of ė2 and V̇ vanish.
     extra = ed.implementable_extra_terms()
-    from derivations.trajectory import theta_hat_t
+    from workbench.derivations.trajectory import theta_hat_t
     assert sp.simplify(extra.subs(theta_hat_t(t), wb.theta).doit()) == 0
     vdot_extra = ly.v_dot(estimate=True) - ly.paper()["16-identity"]
     no_adaptation = {THETA_TILDE: 0, **{s: 0 for s in vdot_extra.free_symbols if s.name == "r"}}
@@ -210,7 +210,7 @@ def test_lk_linearised_bounds_are_certified_and_below_the_exact_margins(document
 
 
 def test_lk_nonlinear_changes_its_answer_without_the_delay_term():
-    from derivations import delay_stability as ds
+    from workbench.derivations import delay_stability as ds
     assert ds.check_lk_nonlinear(ly.paper()["16-identity"], DELTA_U).verdict == "fails"
     # Without θΔuJ (a loop whose V̇ had no u in it) the (J, u) minor is no longer negative.
     undelayed = -bs.k1 * E1**2 - bs.k2 * E2**2 - wb.theta * E1 * J
@@ -240,8 +240,8 @@ def test_varying_theta_terms_by_direct_differentiation():
 
 
 def test_zero_dynamics_linear_part_by_hand():
-    from derivations import delay_stability as ds
     from workbench.core.params import Vehicle
+    from workbench.derivations import delay_stability as ds
     car = Vehicle()
     zd = ds.zero_dynamics()
     np.testing.assert_allclose(zd["a"], [[0, 1], [-(car.k_s + car.k_u) / car.m_u,
@@ -285,7 +285,7 @@ def test_eq18_theta_tilde_uses_alpha_as_the_constant_it_is():
 
 
 def test_lk_nonlinear_states_the_tightness_step_and_its_scope():
-    from derivations import delay_stability as ds
+    from workbench.derivations import delay_stability as ds
     detail = ds.check_lk_nonlinear(ly.paper()["16-identity"], DELTA_U).detail
     assert "∫u² → J²/τ" in detail and "sup V̇_LK" in detail
     assert "Only this family" in detail

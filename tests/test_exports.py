@@ -12,8 +12,8 @@ import pytest
 
 from workbench.cli import main
 from workbench.core.params import SimulationSettings, Vehicle
+from workbench.explore.exports import FREQUENCY_COLUMNS, SIGNAL_UNITS
 from workbench.sim.simulation import simulate
-from workbench.study.exports import FREQUENCY_COLUMNS, SIGNAL_UNITS
 
 
 def run(capsys, *argv):
@@ -133,7 +133,7 @@ def _augmented_solution(linear, omega):
 
 
 def test_freq_csv_exact_rows_against_an_independent_solution(tmp_path, capsys):
-    from workbench.study.frequency_study import paper_loops
+    from workbench.paper.frequency_study import paper_loops
     path = tmp_path / "f.csv"
     code, out, _ = run(capsys, "freq", "--json", "--points", "120", "--pade-order", "8",
                        "--out", str(path))
@@ -174,7 +174,7 @@ def test_freq_csv_exact_rows_against_an_independent_solution(tmp_path, capsys):
 
 
 def test_freq_plot_png_and_svg_one_controller(tmp_path, capsys):
-    from workbench.study.exports import bode_figure, write_figure
+    from workbench.explore.exports import bode_figure, write_figure
     png, svg, table = tmp_path / "b.png", tmp_path / "b.svg", tmp_path / "b.csv"
     code, _, _ = run(capsys, "freq", "--controller", "skyhook", "--points", "50",
                        "--pade-order", "6", "--plot", str(png), "--out", str(table))
@@ -191,9 +191,10 @@ def test_freq_plot_png_and_svg_one_controller(tmp_path, capsys):
 
 
 def test_table3_and_compare_tables_carry_the_comfort_metrics():
-    from workbench.study.compare import Comparison
-    from workbench.study.paper import TABLE3
-    from workbench.study.table3 import COMFORT_KEYS, Table3, Table3Cell
+    from workbench.explore.compare import Comparison
+    from workbench.paper.published import TABLE3
+    from workbench.paper.table3 import Table3, Table3Cell
+    from workbench.sim.metrics import COMFORT_KEYS
     comfort = {"wk_rms_sprung_acc": 0.55, "vdv_sprung_acc": 1.5, "mtvv_sprung_acc": 0.9,
                "crest_factor_sprung_acc": 4.0,
                "comfort": "a little uncomfortable / fairly uncomfortable"}
@@ -232,12 +233,12 @@ def test_table3_and_compare_tables_carry_the_comfort_metrics():
 @pytest.mark.parametrize("argv, target", [
     (["simulate", "--out", "{missing}/run.csv"], "workbench.sim.simulation.simulate"),
     (["freq", "--points", "10", "--out", "{missing}/f.csv"],
-     "workbench.study.frequency_study.fig3_data"),
+     "workbench.paper.frequency_study.fig3_data"),
     (["freq", "--points", "10", "--plot", "{missing}/f.png"],
-     "workbench.study.frequency_study.fig3_data"),
-    (["table3", "--csv", "{missing}/t.csv"], "workbench.study.table3.compute_table3"),
-    (["compare", "--csv", "{missing}/c.csv"], "workbench.study.compare.compare"),
-    (["compare", "--out", "{missing}/c.png"], "workbench.study.compare.compare"),
+     "workbench.paper.frequency_study.fig3_data"),
+    (["table3", "--csv", "{missing}/t.csv"], "workbench.paper.table3.compute_table3"),
+    (["compare", "--csv", "{missing}/c.csv"], "workbench.explore.compare.compare"),
+    (["compare", "--out", "{missing}/c.png"], "workbench.explore.compare.compare"),
 ])
 def test_a_missing_directory_is_refused_before_the_work(tmp_path, monkeypatch, capsys,
                                                         argv, target):
@@ -252,7 +253,7 @@ def test_a_missing_directory_is_refused_before_the_work(tmp_path, monkeypatch, c
 
 
 def test_an_existing_regular_file_is_replaced_as_the_docs_say(tmp_path, capsys):
-    from workbench.study import exports
+    from workbench.explore import exports
     path = tmp_path / "run.csv"
     path.write_text("old")
     assert exports.check_output_file(path, "out", (".csv",)) == path  # allowed: replaced
@@ -267,8 +268,8 @@ def test_bode_uses_the_colours_of_fig3():
     """Review: freq --plot drew passive in matplotlib's blue, Fig. 3 in grey."""
     from matplotlib.colors import to_rgba
 
-    from workbench.study.exports import bode_figure
-    from workbench.study.figures import controller_colour
+    from workbench.explore.exports import bode_figure
+    from workbench.paper.figures import controller_colour
     omega = np.geomspace(1, 100, 10)
     h = 1 / (1j * omega + 1)
     responses = {c: {"exact": {"sprung_acc": h}} for c in ("passive", "adaptive",

@@ -37,7 +37,7 @@ from workbench.codegen.package import (
     write_package,
 )
 from workbench.core.params import SimulationSettings
-from workbench.sim.roads import make_road
+from workbench.roads.profiles import make_road
 
 
 def needs_tools(missing: bool, reason: str, required: bool | None = None):

@@ -12,8 +12,7 @@ from workbench.closed_loop import ClosedLoop
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
 from workbench.lti.linear_loop import linearize, pade_window_integral
 from workbench.lti.margins import abscissa_over_delays, delay_margin
-from workbench.sim.simulation import simulate
-from workbench.study.frequency_study import (
+from workbench.paper.frequency_study import (
     DEFAULT_OMEGA,
     FIG3_OUTPUTS,
     PADE_TOLERANCE,
@@ -24,7 +23,8 @@ from workbench.study.frequency_study import (
     paper_loops,
     section31_findings,
 )
-from workbench.study.paper import PAPER_CONTROLLERS
+from workbench.paper.published import PAPER_CONTROLLERS
+from workbench.sim.simulation import simulate
 
 
 def paper(controller, **kw):
@@ -261,7 +261,7 @@ def test_figures_label_the_paper_cases_and_take_other_controllers():
     import matplotlib.pyplot as plt
 
     from workbench.controllers.registry import CONTROLLERS
-    from workbench.study.figures import fig3, fig4_panel, fig5, pade_study_plot, roots_plot
+    from workbench.paper.figures import fig3, fig4_panel, fig5, pade_study_plot, roots_plot
     omega = np.geomspace(1, 1000, 30)
     data = fig3_data(omega, pade_order=6)
     labels = [CONTROLLERS[name].label for name in PAPER_CONTROLLERS]

@@ -1,4 +1,4 @@
-"""The Table 2 inverse problem (workbench.study.gain_fit, ``workbench calibrate``): the
+"""The Table 2 inverse problem (workbench.paper.gain_fit, ``workbench calibrate``): the
 objective against a direct computation, the global stage against simulate, determinism for
 a seed, the box's validation, the sensitivity estimator on a closed form, and a tiny run
 end to end whose best point re-simulates to its reported cells."""
@@ -12,10 +12,10 @@ from conftest import needs_compiler
 
 from workbench.cli import main
 from workbench.core.params import ControllerGains, SimulationSettings
-from workbench.sim.roads import Bump, IsoRoad
+from workbench.paper import gain_fit
+from workbench.paper.gain_fit import CELLS, FitBox, fit_gains, objective, table3_cells
+from workbench.roads.profiles import Bump, IsoRoad
 from workbench.sim.simulation import simulate
-from workbench.study import gain_fit
-from workbench.study.gain_fit import CELLS, FitBox, fit_gains, objective, table3_cells
 
 pytestmark = needs_compiler
 
@@ -28,7 +28,7 @@ TINY = dict(local_evaluations=8, oat_points=2, starts=1, **SHORT)
 
 
 def direct_cells(gains, bump_duration, iso_duration):
-    """The four cells by simulate, with the roads built here (not by table3_scenarios)."""
+    """The four cells by simulate, with the roads built here (not by explore.scenarios)."""
     roads = {"bump": (Bump(), SimulationSettings(duration=bump_duration)),
              "iso-c": (IsoRoad("C", speed=19.0, seed=1), SimulationSettings(
                  duration=iso_duration))}
@@ -190,7 +190,7 @@ def test_the_shipped_result_is_not_stale():
     provenance = document["provenance"]
     assert {"git_commit", "git_dirty", "source_hash"} <= set(provenance)
     assert provenance["source_hash"] == gain_fit.source_hash(), (
-        "workbench/study/data/gain_fit.json is stale: the sources of "
+        "workbench/paper/data/gain_fit.json is stale: the sources of "
         f"{gain_fit.CALIBRATE_SOURCES} changed since it was made; regenerate it")
     assert samples["provenance"] == provenance
 
@@ -215,7 +215,8 @@ _NOT_NUMBERS = {"__init__.py", "cli.py", "launcher.py", "core/__init__.py",
                 "core/output_directory.py", "core/source_digest.py", "core/provenance.py",
                 "core/extras.py", "codegen/__init__.py",
                 "controllers/registry.py", "models/registry.py", "lti/__init__.py",
-                "study/__init__.py", "study/exports.py"}
+                "paper/__init__.py", "explore/__init__.py", "roads/__init__.py",
+                "explore/exports.py"}
 
 
 @needs_compiler
@@ -243,7 +244,7 @@ def test_calibrate_sources_cover_what_a_calibrate_run_imports(tmp_path):
                           env=env, timeout=600, cwd=tmp_path)
     package = Path(gain_fit.__file__).resolve().parents[1]
     imported = {line for line in done.stderr.splitlines() if line.endswith(".py")}
-    assert "study/gain_fit.py" in imported and "codegen/lane_code.py" in imported, \
+    assert "paper/gain_fit.py" in imported and "codegen/lane_code.py" in imported, \
         done.stderr[-2000:]
     hashed = {p.relative_to(package).as_posix() for pattern in gain_fit.CALIBRATE_SOURCES
               for p in package.glob(pattern)}

@@ -9,15 +9,18 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Layers, lowest first: a module may import its own layer and the ones below.
-LAYERS = [("workbench.core",), ("workbench.models", "workbench.controllers"),
+LAYERS = [("workbench.core",),
+          ("workbench.models", "workbench.controllers", "workbench.roads"),
           ("workbench.closed_loop", "workbench.loop_structure"),
-          ("workbench.sim", "workbench.lti", "workbench.codegen", "derivations"),
-          ("workbench.study",), ("workbench.cli", "workbench.launcher")]
+          ("workbench.lti", "workbench.codegen", "workbench.derivations"),
+          ("workbench.sim",),
+          ("workbench.explore",), ("workbench.paper",), ("workbench.benchmark",),
+          ("workbench.report",), ("workbench.cli", "workbench.launcher")]
 
 
 def _modules() -> dict[str, Path]:
     found = {}
-    for top in ("workbench", "derivations"):
+    for top in ("workbench",):
         for path in (ROOT / top).rglob("*.py"):
             parts = list(path.relative_to(ROOT).with_suffix("").parts)
             if parts[-1] == "__init__":

@@ -24,7 +24,7 @@ from workbench.core.params import ControllerGains, SimulationSettings
 from workbench.lti.linear_loop import LinearLoop, linearize
 from workbench.lti.margins import abscissa_over_delays, delay_margin, margin_summary
 from workbench.models.actuator_lag import ActuatorVehicle
-from workbench.study.paper import PAPER_CONTROLLERS
+from workbench.paper.published import PAPER_CONTROLLERS
 
 BEFORE = json.loads((Path(__file__).parent / "data" / "before_plugins.json").read_text())
 PLANTS = ("quarter-car", "quarter-car-actuator")

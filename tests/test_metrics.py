@@ -78,8 +78,8 @@ def test_comfort_metrics_come_from_reductions_alone():
     reductions, and a producer without them (None) leaves the other metrics unchanged."""
     from dataclasses import replace
 
+    from workbench.explore.sweep import METRICS
     from workbench.sim.metrics import METRIC_KEYS, Reductions, metrics_from_reductions
-    from workbench.study.sweep import METRICS
     result = simulate("passive", "bump", settings=SimulationSettings(duration=1.5))
     reduced = Reductions.of(result)
     full = metrics_from_reductions(reduced, result.loop, result.road)

@@ -7,11 +7,11 @@ import pytest
 import sympy as sp
 
 from workbench.closed_loop import ClosedLoop
+from workbench.codegen.lowering import control_function, output_function, plant_function
 from workbench.controllers import backstepping as bs
 from workbench.controllers import controller as law_inputs
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
 from workbench.models import quarter_car as model
-from workbench.sim.lowering import control_function, output_function, plant_function
 
 
 def loop(controller="passive", vehicle=None, gains=None, settings=None):

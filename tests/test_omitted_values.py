@@ -3,14 +3,14 @@
 import pytest
 
 from workbench.core.params import SimulationSettings, Vehicle
-from workbench.sim.roads import DEFAULT_ISO_DURATION, DEFAULT_ISO_SPEED, IsoRoad
-from workbench.sim.simulation import simulate
-from workbench.study.omitted_values import (
+from workbench.paper.omitted_values import (
     damping_digit_study,
     expected_passive_rms_acc,
     iso_speed_for_passive_rms,
 )
-from workbench.study.paper import TABLE3
+from workbench.paper.published import TABLE3
+from workbench.roads.profiles import DEFAULT_ISO_DURATION, DEFAULT_ISO_SPEED, IsoRoad
+from workbench.sim.simulation import simulate
 
 
 def test_c_s_digit_is_the_only_one_within_one_percent():

@@ -23,13 +23,13 @@ import sympy as sp
 
 from workbench.cli import main
 from workbench.closed_loop import ClosedLoop
+from workbench.codegen import lowering
+from workbench.codegen.casadi_loop import casadi_functions
 from workbench.controllers.registry import CONTROLLERS, get_controller
 from workbench.core.params import SimulationSettings
+from workbench.explore.scenarios import scenarios
 from workbench.models.registry import PLANTS
-from workbench.sim import lowering
-from workbench.sim.casadi_loop import casadi_functions
 from workbench.sim.simulation import simulate
-from workbench.study.table3 import table3_scenarios
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "groundhook.py"
 PAIRS = [(p, c) for p in PLANTS for c in (*CONTROLLERS, f"{EXAMPLE}:groundhook")]
@@ -229,7 +229,7 @@ RECORDED = json.loads((Path(__file__).parent / "data" / "before_plugins.json").r
 @pytest.mark.slow
 @pytest.mark.parametrize("road", ["bump", "iso-c"])
 def test_table3_unchanged_since_controllers_became_plugins(road):
-    road_obj, settings = table3_scenarios()[road]
+    road_obj, settings = scenarios()[road]
     for controller in ("passive", "adaptive", "adaptive-nocomp"):
         metrics = simulate(controller, road_obj, settings=settings).metrics()
         for key, value in RECORDED["table3"][f"{road}/{controller}"].items():
@@ -452,7 +452,7 @@ def test_a_filtered_law_is_not_linearised_as_if_its_memory_were_frozen(tmp_path,
         ''')
     assert main(["margin", "--controller", f"{path}:c"]) == 2
     assert "is a dynamic state of the loop" in capsys.readouterr().err
-    from workbench.study.compare import compare
+    from workbench.explore.compare import compare
     comparison = compare([f"{path}:c"], short=True)
     assert comparison.margins[f"{path}:c"]["method"].startswith("simulated")
 
@@ -460,7 +460,7 @@ def test_a_filtered_law_is_not_linearised_as_if_its_memory_were_frozen(tmp_path,
 def test_plot_of_any_controller(tmp_path):
     import matplotlib.pyplot as plt
 
-    from workbench.study.figures import plot_result
+    from workbench.paper.figures import plot_result
     for controller in ("skyhook", "lqr-predictor"):
         fig = plot_result(simulate(controller, "bump", settings=SimulationSettings(
             duration=1.2)))

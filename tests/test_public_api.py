@@ -112,7 +112,7 @@ def test_certify_is_certify_loop_typed():
 
 
 def test_the_keyword_sweep_is_the_spec_s_sweep():
-    from workbench.study.sweep import Axis, SweepSpec, run_sweep
+    from workbench.explore.sweep import Axis, SweepSpec, run_sweep
     fixed = {"duration": 0.05}
     data = wb.sweep("adaptive", grid={"m_s": [250.0, 450.0]}, backend="python", fixed=fixed)
     spec = SweepSpec(controllers=("adaptive",), backend="python", fixed=fixed,

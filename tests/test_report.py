@@ -14,12 +14,13 @@ import pytest
 
 from workbench.cli import main
 from workbench.controllers.registry import CONTROLLERS
-from workbench.sim.roads import IsoRoad
-from workbench.study import report
-from workbench.study.figures import fig3, fig4_panel, fig5, response_phases
-from workbench.study.frequency_study import fig3_data, paper_loops
-from workbench.study.paper import PAPER_CONTROLLERS
-from workbench.study.table3 import compute_table3 as _compute_table3
+from workbench.core import provenance
+from workbench.paper.figures import fig3, fig4_panel, fig5, response_phases
+from workbench.paper.frequency_study import fig3_data, paper_loops
+from workbench.paper.published import PAPER_CONTROLLERS
+from workbench.paper.table3 import compute_table3 as _compute_table3
+from workbench.report import build, math_text, notebook_run, pages
+from workbench.roads.profiles import IsoRoad
 
 #: A user's files in the report directory before the run: reproduce must keep them.
 _USER_FILES = {"my_settings.json": "{}", "figure_final_thesis.png": "png"}
@@ -55,7 +56,8 @@ def short_report(tmp_path_factory):
 
 
 def _notebook_pages() -> dict[str, str]:
-    return {name.replace(".ipynb", ".html"): title for name, title in report.NOTEBOOKS.items()}
+    return {name.replace(".ipynb", ".html"): title
+            for name, title in notebook_run.NOTEBOOKS.items()}
 
 
 @pytest.mark.slow
@@ -86,10 +88,10 @@ def test_reproduce_short_writes_complete_report(short_report):
 def test_index_shows_provenance_verdicts_tables_and_figures(short_report):
     index = (short_report / "index.html").read_text()
     # Provenance: the version, the commit of this source tree, the interpreter.
-    assert f"<td>{report._version()}</td>" in index
+    assert f"<td>{provenance.version()}</td>" in index
     import platform
     assert platform.python_version() in index
-    root = Path(report.__file__).resolve().parents[2]
+    root = Path(build.__file__).resolve().parents[2]
     if (root / ".git").exists():
         head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], text=True,
                               capture_output=True, env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"},
@@ -160,22 +162,22 @@ def test_the_kernel_runs_without_the_tcp_warning(tmp_path, monkeypatch):
     def tiny():
         return nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("print(6 * 7)")])
 
-    executed, log = report.run_notebook(tiny(), tmp_path)
+    executed, log = notebook_run.run_notebook(tiny(), tmp_path)
     assert executed.cells[0].outputs[0]["text"] == "42\n"
     assert "without encryption" not in log and "WARNING" not in log
-    monkeypatch.setattr(report, "_kernel_config", lambda specs: Config())
-    _, log = report.run_notebook(tiny(), tmp_path)
+    monkeypatch.setattr(notebook_run, "_kernel_config", lambda specs: Config())
+    _, log = notebook_run.run_notebook(tiny(), tmp_path)
     assert "running over TCP without encryption" in log
 
 
 def test_conditions_in_sympy_syntax_become_plain_math():
-    assert report.plain_math("k1 >= 1/4 - 2*theta_max") == (
+    assert math_text.plain_math("k1 >= 1/4 - 2*theta_max") == (
         "<i>k</i><sub>1</sub>&nbsp;≥&nbsp;1/4&nbsp;−&nbsp;2·<i>θ</i><sub>max</sub>")
-    assert report.plain_math("Ne(lam, 0)") == "<i>λ</i>&nbsp;≠&nbsp;0"
-    assert report.plain_math("theta <= 7/4") == "<i>θ</i>&nbsp;≤&nbsp;7/4"
-    assert report.plain_math("x<y & <script>") == (
+    assert math_text.plain_math("Ne(lam, 0)") == "<i>λ</i>&nbsp;≠&nbsp;0"
+    assert math_text.plain_math("theta <= 7/4") == "<i>θ</i>&nbsp;≤&nbsp;7/4"
+    assert math_text.plain_math("x<y & <script>") == (
         "<i>x</i>&lt;<i>y</i>&nbsp;&amp;&nbsp;&lt;<i>script</i>&gt;")  # escaped, not markup
-    assert report.plain_math(None) == ""
+    assert math_text.plain_math(None) == ""
 
 
 # Reasons as derivations/ writes them (from derive.json): prose with sympy's syntax inside.
@@ -195,7 +197,7 @@ _REASONS = {
 
 
 def test_reasons_in_sympy_syntax_become_plain_math():
-    out = {k: report.plain_reason(v) for k, v in _REASONS.items()}
+    out = {k: math_text.plain_reason(v) for k, v in _REASONS.items()}
     text = {k: re.sub(r"<[^>]+>", "", v) for k, v in out.items()}
     for k, v in text.items():
         for raw in ("**", "*", "Integral(", "Min(", "sqrt(", "thetadot", "Deltau",
@@ -214,9 +216,9 @@ def test_reasons_in_sympy_syntax_become_plain_math():
     # θ̇, and no gloss of a name by its own symbol (θ̇ = θ̇).
     assert "<i>θ̇</i>·(" in out["eq16-varying-theta"] and "θ̇ = θ̇" not in text[
         "eq16-varying-theta"] and "(J = ∫u; sympy)" in text["eq16-varying-theta"]
-    assert report.plain_math("Eq(thetadot, 0)") == "<i>θ̇</i>&nbsp;=&nbsp;0"
-    assert report.plain_reason("see & <script>") == "see &amp; &lt;script&gt;"  # escaped
-    assert report.plain_reason("a < b") == "<i>a</i> &lt; <i>b</i>"
+    assert math_text.plain_math("Eq(thetadot, 0)") == "<i>θ̇</i>&nbsp;=&nbsp;0"
+    assert math_text.plain_reason("see & <script>") == "see &amp; &lt;script&gt;"  # escaped
+    assert math_text.plain_reason("a < b") == "<i>a</i> &lt; <i>b</i>"
 
 
 def test_the_commit_names_untracked_sources(tmp_path):
@@ -226,9 +228,9 @@ def test_the_commit_names_untracked_sources(tmp_path):
     if shutil.which("git") is None:
         pytest.skip("no git")
     root = tmp_path / "repo"
-    (root / "workbench" / "study").mkdir(parents=True)
+    (root / "workbench" / "report").mkdir(parents=True)
     (root / "workbench" / "core").mkdir(parents=True)
-    (root / "workbench" / "study" / "report.py").write_text("# stand-in\n")
+    (root / "workbench" / "report" / "build.py").write_text("# stand-in\n")
     (root / "workbench" / "core" / "provenance.py").write_text("# a workbench checkout\n")
     (root / ".gitignore").write_text("__pycache__/\n")
     env = {**os.environ, "GIT_CONFIG_NOSYSTEM": "1", "HOME": str(tmp_path)}
@@ -241,20 +243,20 @@ def test_the_commit_names_untracked_sources(tmp_path):
     git("add", "-A")
     git("commit", "-q", "-m", "x")
     head = git("rev-parse", "HEAD")
-    assert report._git_commit(root) == head
+    assert provenance.commit_description(root) == head
     (root / "notes.txt").write_text("outside the sources: not counted")
     (root / "workbench" / "__pycache__").mkdir()
     (root / "workbench" / "__pycache__" / "x.pyc").write_bytes(b"ignored")
-    assert report._git_commit(root) == head
+    assert provenance.commit_description(root) == head
     (root / "workbench" / "new_law.py").write_text("K = 2\n")
-    first = report._git_commit(root)
+    first = provenance.commit_description(root)
     assert first.startswith(head) and "1 untracked file in workbench/" in first
     assert "does not reproduce" in first and "SHA-256" in first
     (root / "workbench" / "new_law.py").write_text("K = 3\n")
-    second = report._git_commit(root)
+    second = provenance.commit_description(root)
     assert second != first  # the digest follows the untracked file's content
-    (root / "workbench" / "study" / "report.py").write_text("# edited\n")
-    assert "1 tracked file changed" in report._git_commit(root)
+    (root / "workbench" / "report" / "build.py").write_text("# edited\n")
+    assert "1 tracked file changed" in provenance.commit_description(root)
 
 
 def test_tables_show_metrics_they_do_not_know():
@@ -267,7 +269,7 @@ def test_tables_show_metrics_they_do_not_know():
                                         "comfort_band": "a little uncomfortable"},
                             "constraints": {"tire_load": True, "suspension_travel": False},
                             "diverged": False, "parameters": {"m_s": 324.0}}}}]}
-    text = report.compare_html(doc)
+    text = pages.compare_html(doc)
     assert "<code>new_metric</code>" in text and '<td class="num">0.125</td>' in text
     # The comfort metrics with their headers and units, as the CLI prints them (review).
     assert "<code>wk_rms_sprung_acc</code>" not in text and '<td class="num">0.25</td>' in text
@@ -276,7 +278,7 @@ def test_tables_show_metrics_they_do_not_know():
     assert ">VIOLATED</span>" in text and "m_s" not in text
     cells = {"cells": [{"road": "bump", "controller": "passive", "paper": 0.7868,
                         "workbench": 0.7888, "gap_percent": 0.254, "vdv_sprung_acc": 1.5}]}
-    text = report.table3_html(cells)
+    text = pages.table3_html(cells)
     assert "<code>vdv_sprung_acc</code>" not in text and "<th>VDV [m/s^1.75]</th>" in text
     assert '<td class="num">1.5</td>' in text
     assert "Bump road" in text and '<td class="num">+0.3</td>' in text
@@ -332,20 +334,20 @@ def test_failed_reproduce_leaves_previous_report(tmp_path, monkeypatch, capsys):
     def boom(*args, **kwargs):
         raise RuntimeError("notebook failed")
 
-    monkeypatch.setattr(report, "execute_notebook", boom)
-    monkeypatch.setattr("workbench.study.table3.compute_table3", lambda **kw: _tiny_table())
+    monkeypatch.setattr(notebook_run, "execute_notebook", boom)
+    monkeypatch.setattr("workbench.paper.table3.compute_table3", lambda **kw: _tiny_table())
     with pytest.raises(RuntimeError, match="notebook failed"):
-        report.write_report(out, short=True, progress=False)
+        build.write_report(out, short=True, progress=False)
     assert (out / "index.html").read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["report"]
 
 
 def test_failed_reproduce_creates_nothing(tmp_path, monkeypatch):
-    monkeypatch.setattr(report, "execute_notebook",
+    monkeypatch.setattr(notebook_run, "execute_notebook",
                         lambda *a, **k: (_ for _ in ()).throw(RuntimeError("x")))
-    monkeypatch.setattr("workbench.study.table3.compute_table3", lambda **kw: _tiny_table())
+    monkeypatch.setattr("workbench.paper.table3.compute_table3", lambda **kw: _tiny_table())
     with pytest.raises(RuntimeError):
-        report.write_report(tmp_path / "new", short=True, progress=False)
+        build.write_report(tmp_path / "new", short=True, progress=False)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -355,9 +357,9 @@ def test_a_full_disk_is_one_line_and_leaves_previous_report(tmp_path, monkeypatc
     previous = new_sibling(out)
     (previous / "index.html").write_text("old")
     replace_directory(previous, out)
-    monkeypatch.setattr(report, "execute_notebook",
+    monkeypatch.setattr(notebook_run, "execute_notebook",
                         lambda *a, **k: (_ for _ in ()).throw(AssertionError("not reached")))
-    monkeypatch.setattr("workbench.study.table3.compute_table3", lambda **kw: _tiny_table())
+    monkeypatch.setattr("workbench.paper.table3.compute_table3", lambda **kw: _tiny_table())
     # The disk fills as Table 3 is written.
     monkeypatch.setattr(Path, "write_text", _failing_write_text(Path.write_text, "table3.md"))
     assert main(["reproduce", "--out", str(out), "--short"]) == 2
@@ -407,7 +409,7 @@ def _inside(inner, outer) -> bool:
 
 def test_roots_plot_legend_clears_the_title():
     """Review: the legend ("outside right upper") covered the end of the title."""
-    from workbench.study.figures import roots_plot
+    from workbench.paper.figures import roots_plot
     taus = np.linspace(0.001, 0.2, 5)
     fig = roots_plot(taus, {"adaptive-nocomp": np.linspace(-1, 4, 5),
                             "adaptive": np.linspace(-2, 1, 5)},
@@ -424,7 +426,7 @@ def test_roots_plot_legend_clears_the_title():
 
 def test_compare_figure_notes_stay_inside_the_delay_margin_panel():
     """Review: the rotated "passive" note sat on the y axis, "> 1 s" was cut by the top."""
-    from workbench.study.compare import Comparison
+    from workbench.explore.compare import Comparison
     names = ["passive", "adaptive", "lqr-predictor"]
     rows = {(c, r): {"metrics": {"rms_sprung_acc": 0.5, "rms_suspension_travel": 0.01,
                                  "max_dynamic_tire_load_ratio": 0.4},
@@ -452,7 +454,7 @@ def test_compare_figure_notes_stay_inside_the_delay_margin_panel():
 
 def test_fig5_does_not_draw_unresolved_bins():
     """Review: 3 bins below 1 Hz at Δf = 0.305 Hz, the first 80 times the prediction."""
-    from workbench.study.frequency_study import welch_segment
+    from workbench.paper.frequency_study import welch_segment
     assert welch_segment(1_000_000) == 2**17 and welch_segment(200_000) == 2**15
     df = 1e4 / 2**15
     f = np.arange(1, 400) * df
@@ -469,12 +471,12 @@ def test_fig5_does_not_draw_unresolved_bins():
     assert _inside(fig.legends[0].get_window_extent(fig.canvas.get_renderer()), fig.bbox)
 
 
-@pytest.mark.parametrize("name", sorted(report.NOTEBOOKS))
+@pytest.mark.parametrize("name", sorted(notebook_run.NOTEBOOKS))
 def test_every_shipped_notebook_is_valid_nbformat(name):
     # nbformat warns (an error under this suite) on a cell without an id; reproduce reads
     # the notebooks the same way, so a missing id would fail every report.
     import nbformat
-    nb = nbformat.read(report.notebook_path(name), as_version=4)
+    nb = nbformat.read(notebook_run.notebook_path(name), as_version=4)
     nbformat.validate(nb)
     assert all(cell.get("id") for cell in nb.cells)
 
@@ -501,17 +503,17 @@ def test_an_interrupted_notebook_does_not_wait_for_a_clean_up_that_hangs():
 
     def notebook():
         try:
-            report._execute_interruptibly(Client(), subprocess.DEVNULL)
+            notebook_run._execute_interruptibly(Client(), subprocess.DEVNULL)
         except RuntimeError as exc:
             outcome.append(str(exc))
     runner = threading.Thread(target=notebook, daemon=True)
-    report._STOP.set()
+    notebook_run._STOP.set()
     try:
         runner.start()
-        runner.join(60 + report.STOP_GRACE)
+        runner.join(60 + notebook_run.STOP_GRACE)
         alive = runner.is_alive()
     finally:
-        report._STOP.clear()
+        notebook_run._STOP.clear()
         hang.set()
         kernel.kill()
         kernel.wait()
@@ -525,9 +527,9 @@ def test_the_notebook_threads_find_ipython_imported_whole():
     # matplotlib's first figure in the main thread (seen under load). The runner imports
     # it in the main thread before its threads start.
     import sys
-    probe = ("import sys\nfrom pathlib import Path\nfrom workbench.study import report\n"
+    probe = ("import sys\nfrom pathlib import Path\nfrom workbench.report import notebook_run\n"
              "assert 'IPython' not in sys.modules\n"
-             "run = report._NotebookRun(Path('.'), True)\n"
+             "run = notebook_run.NotebookRun(Path('.'), True)\n"
              "print('IPython.paths' in sys.modules)\nrun.close()\n")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=120)

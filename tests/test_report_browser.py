@@ -203,7 +203,7 @@ def _local_images(page: dict) -> list[dict]:
 
 
 def test_index_in_headless_chromium(short_report, tmp_path_factory, capsys):
-    from workbench.study.report import NOTEBOOKS
+    from workbench.report.notebook_run import NOTEBOOKS
     index = short_report / "index.html"
     screenshot = _artifacts(tmp_path_factory) / "report-index.png"
     notebook_pages = [short_report / n.replace(".ipynb", ".html") for n in NOTEBOOKS]

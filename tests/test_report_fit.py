@@ -5,7 +5,8 @@ as the paper's parameters, with the result's provenance (and a warning when stal
 import copy
 import re
 
-from workbench.study import gain_fit, report
+from workbench.paper import gain_fit
+from workbench.report import pages
 
 #: Table3.as_dict()'s cells, as the report gets them (values: made up).
 DOC = {"cells": [
@@ -27,9 +28,9 @@ def _rows(text):
 
 
 def test_table3_shows_the_shipped_fit_beside_the_stand_ins():
-    fit = report.shipped_fit()
+    fit = pages.shipped_fit()
     assert fit is not None and fit["best"]["table3"]
-    text = report.table3_html(DOC)
+    text = pages.table3_html(DOC)
     head = re.findall(r"<th>(.*?)</th>", text)
     stand_ins = next(i for i, h in enumerate(head) if "stand-ins" in h)
     fitted = next(i for i, h in enumerate(head) if "fit (not the paper&#x27;s parameters)" in h)
@@ -50,13 +51,13 @@ def test_table3_shows_the_shipped_fit_beside_the_stand_ins():
 
 
 def test_the_fit_note_warns_when_the_result_is_stale():
-    fit = copy.deepcopy(report.shipped_fit())
+    fit = copy.deepcopy(pages.shipped_fit())
     fit["provenance"]["source_hash"] = gain_fit.source_hash()
-    assert "STALE" not in report.table3_html(DOC, fit)
+    assert "STALE" not in pages.table3_html(DOC, fit)
     fit["provenance"]["source_hash"] = "0" * 64
-    assert ">STALE</span>" in report.table3_html(DOC, fit)
+    assert ">STALE</span>" in pages.table3_html(DOC, fit)
 
 
 def test_no_fit_no_column():
-    text = report.table3_html(DOC, fit=False)
+    text = pages.table3_html(DOC, fit=False)
     assert "fit (not" not in text and "calibrate" not in text

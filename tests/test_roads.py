@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from workbench.sim.roads import ISO_CLASSES, Bump, IsoRoad, make_road
+from workbench.roads.profiles import ISO_CLASSES, Bump, IsoRoad, make_road
 
 
 def test_bump_is_eq20():
@@ -131,7 +131,7 @@ def test_make_road():
 
 
 def test_iso_period_covers_the_run_and_keeps_short_runs_unchanged():
-    from workbench.sim.roads import DEFAULT_ISO_PERIOD, iso_period
+    from workbench.roads.profiles import DEFAULT_ISO_PERIOD, iso_period
     assert iso_period(None) == iso_period(20.0) == DEFAULT_ISO_PERIOD == 100.0
     assert iso_period(100.0) == 100.0 and iso_period(150.5) == 151.0
     assert make_road("iso-c", duration=20.0) == make_road("iso-c")  # Table 3 unchanged

@@ -21,15 +21,8 @@ import sympy as sp
 from conftest import needs_compiler
 
 from workbench.closed_loop import ClosedLoop
-from workbench.codegen.compiler import build_library, compile_shared, generate_c, library_source
-from workbench.controllers.controller import Controller, Law
-from workbench.controllers.lqr import LqrParameters
-from workbench.controllers.registry import CONTROLLERS
-from workbench.controllers.skyhook import SkyhookParameters
-from workbench.core.params import ControllerGains, Interval, Parameters, SimulationSettings, Vehicle
-from workbench.models.registry import PLANTS
-from workbench.sim import backends, casadi_loop
-from workbench.sim.casadi_loop import (
+from workbench.codegen import casadi_loop
+from workbench.codegen.casadi_loop import (
     casadi_functions,
     casadi_simulator,
     lifted_law,
@@ -37,7 +30,15 @@ from workbench.sim.casadi_loop import (
     parameter_vector,
     structure,
 )
-from workbench.sim.roads import Bump
+from workbench.codegen.compiler import build_library, compile_shared, generate_c, library_source
+from workbench.controllers.controller import Controller, Law
+from workbench.controllers.lqr import LqrParameters
+from workbench.controllers.registry import CONTROLLERS
+from workbench.controllers.skyhook import SkyhookParameters
+from workbench.core.params import ControllerGains, Interval, Parameters, SimulationSettings, Vehicle
+from workbench.models.registry import PLANTS
+from workbench.roads.profiles import Bump
+from workbench.sim import backends
 from workbench.sim.simulation import simulate
 
 pytestmark = needs_compiler

@@ -6,7 +6,7 @@ from conftest import SineRoad, ZeroRoad, relative_error
 from scipy.linalg import expm
 
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
-from workbench.sim.roads import Bump
+from workbench.roads.profiles import Bump
 from workbench.sim.simulation import Reference, simulate
 
 
@@ -170,7 +170,7 @@ def test_bad_arguments():
 
 def test_result_plot():
     result = simulate("adaptive", "bump", settings=SimulationSettings(duration=1.5))
-    from workbench.study.figures import plot_result
+    from workbench.paper.figures import plot_result
     fig = plot_result(result)
     assert len(fig.axes) == 4
 
@@ -205,7 +205,7 @@ def test_warnings_name_what_makes_a_run_doubtful():
 
 
 def test_road_shorter_than_the_run_is_reported():
-    from workbench.sim.roads import IsoRoad
+    from workbench.roads.profiles import IsoRoad
     result = simulate("passive", IsoRoad("C", period=1.0),
                       settings=SimulationSettings(duration=2.0, dt=1e-3))
     assert any("repeats itself every 1 s" in w for w in result.warnings())
@@ -242,7 +242,7 @@ def test_an_interrupt_during_a_long_python_run_is_one_line(signum, status, monke
     import signal
 
     from workbench.cli import main
-    from workbench.sim import lowering
+    from workbench.codegen import lowering
     real = lowering.step_function
     calls = []
 

@@ -1,4 +1,4 @@
-"""Sweeps (workbench.study.sweep): every point equals simulate, the engine does not change
+"""Sweeps (workbench.explore.sweep): every point equals simulate, the engine does not change
 the numbers, an interrupted sweep resumes to the same file, bad grids are one error line."""
 
 import json
@@ -9,9 +9,9 @@ import xarray as xr
 
 from workbench.cli import main
 from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.explore import sweep as sweep_module
+from workbench.explore.sweep import SweepSpec, parse_axis, parse_random, run_sweep
 from workbench.sim.simulation import simulate
-from workbench.study import sweep as sweep_module
-from workbench.study.sweep import SweepSpec, parse_axis, parse_random, run_sweep
 
 SHORT = {"duration": 1.5}  # the bump (from 1 s) is in
 
@@ -198,7 +198,7 @@ def test_outputs_in_missing_directories_are_refused_before_any_run(tmp_path, cap
 
 
 def test_road_seed_is_simulates(tmp_path):
-    from workbench.sim.roads import IsoRoad
+    from workbench.roads.profiles import IsoRoad
     s = SweepSpec(controllers=("passive",), road="iso-c", backend="c", seeds=(2,),
                   fixed={"duration": 1.0})
     ds = run_sweep(s)
@@ -214,8 +214,8 @@ def test_one_chunk_of_mixed_points_equals_simulate():
     # The c backend batches a chunk's points by structure, road and horizon: a chunk that
     # mixes controllers (the predictor's structure depends on the delay), delays, road
     # seeds and a reference must still give each point its own simulate numbers.
-    from workbench.sim.roads import make_road
-    from workbench.study.sweep import _run_chunk, sweep_points
+    from workbench.explore.sweep import _run_chunk, sweep_points
+    from workbench.roads.profiles import make_road
     s = SweepSpec(controllers=("adaptive", "lqr-predictor", "skyhook"), road="iso-c",
                   backend="c", axes=(parse_axis("values", "tau=0,0.005,0.01"),),
                   seeds=(1, 2), fixed={"duration": 0.3}, reference="0.005*sin(3*t)")

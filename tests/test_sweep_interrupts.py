@@ -40,7 +40,7 @@ def stop_here(ready, go):
 
 def hook(stage, ready, go):
     from workbench.core import output_file
-    from workbench.study import sweep
+    from workbench.explore import sweep
     if stage == "before the first chunk":
         real_compute = sweep._compute
 

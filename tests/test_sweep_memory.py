@@ -11,8 +11,8 @@ import pytest
 
 from workbench.cli import main
 from workbench.core.memory import BUDGET_ENV
-from workbench.study import sweep as sweep_module
-from workbench.study.sweep import (
+from workbench.explore import sweep as sweep_module
+from workbench.explore.sweep import (
     Axis,
     RandomAxis,
     SweepSpec,
@@ -20,6 +20,7 @@ from workbench.study.sweep import (
     parse_seeds,
     run_sweep,
 )
+from workbench.roads import profiles
 
 #: Most bytes a refusal may allocate: the parser and the messages, nothing of the sweep's
 #: size (the payloads below would take 30 MB to 800 TB).
@@ -189,9 +190,8 @@ def test_the_estimate_of_the_sweeps_own_share_holds(spec, tmp_path):
 def test_a_chunk_builds_each_road_once(monkeypatch):
     # The points of a chunk that drive the same road share it (each built its own: an ISO
     # realisation holds up to 160 MB of harmonics).
-    from workbench.sim import roads
-    built, real = [], roads.make_road
-    monkeypatch.setattr(roads, "make_road", lambda *a, **k: built.append(a) or real(*a, **k))
+    built, real = [], profiles.make_road
+    monkeypatch.setattr(profiles, "make_road", lambda *a, **k: built.append(a) or real(*a, **k))
     spec = SweepSpec(controllers=("passive",), road="iso-c", backend="c", seeds=(2,),
                      axes=(parse_axis("values", "m_s=250,300,350,400"),),
                      fixed={"duration": 0.2})

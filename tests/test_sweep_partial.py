@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 
 from workbench.cli import main
 from workbench.core import output_file
-from workbench.study import sweep as sweep_module
-from workbench.study.sweep import SweepSpec, parse_axis, run_sweep
+from workbench.explore import sweep as sweep_module
+from workbench.explore.sweep import SweepSpec, parse_axis, run_sweep
 
 pytestmark = needs_compiler
 

@@ -45,7 +45,7 @@ _lazy_getattr, __dir__, __all__ = _lazy.attach(
                               "roots"],
         "models.plant": ["Plant"],
         "sim.simulation": ["SimulationResult", "simulate"],
-        "study.sweep": ["Axis", "SweepSpec", "sweep"],
+        "explore.sweep": ["Axis", "SweepSpec", "sweep"],
     },
 )
 

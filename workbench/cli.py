@@ -32,7 +32,7 @@ from workbench.core.json_output import dumps
 from workbench.core.numerals import MAX_DIGITS, parse_integer, parse_real
 from workbench.core.params import SETTINGS_RANGES, SimulationSettings
 from workbench.models.registry import PLANTS, get_plant
-from workbench.sim.road_catalog import DEFAULT_ISO_DURATION, ROAD_NAMES, default_duration
+from workbench.roads.catalog import DEFAULT_ISO_DURATION, ROAD_NAMES, default_duration
 
 __all__ = ["main"]
 
@@ -184,7 +184,7 @@ def _max_order() -> int:
 
 def _max_workers() -> int:
     """The bound of sweep's ``--workers`` and calibrate's ``--threads``: one place."""
-    from workbench.study.sweep import MAX_WORKERS
+    from workbench.explore.sweep import MAX_WORKERS
     return MAX_WORKERS
 
 
@@ -215,7 +215,7 @@ def _add_run_options(parser, with_road: bool = True, with_backend: bool = True) 
                             help="road profile (default bump, Eq. 20)")
         parser.add_argument("--speed", type=_real("speed"), help="vehicle speed on iso-* "
                             "roads [m/s] (default 19, see "
-                            "workbench.sim.roads.DEFAULT_ISO_SPEED)")
+                            "workbench.roads.profiles.DEFAULT_ISO_SPEED)")
         parser.add_argument("--seed", type=_integer("seed", 0, MAX_SEED),
                             help="seed of an iso-* road (default 1)")
     parser.add_argument("--tau", type=_real("tau"), default=0.01, help="actuator delay [s] "
@@ -240,10 +240,10 @@ def _cmd_simulate(args) -> int:
     from workbench.sim.simulation import simulate
     loop = _loop(args, road_name=args.road)
     settings = loop.settings
-    from workbench.sim.roads import make_road
+    from workbench.roads.profiles import make_road
     road = make_road(args.road, args.speed, args.seed, duration=settings.duration)
     if args.out is not None:  # a bad suffix, target or directory: refused before the work
-        from workbench.study.exports import check_output_file
+        from workbench.explore.exports import check_output_file
         check_output_file(args.out, "out", (".csv", ".nc"), "the time-series file")
     walls = []
     result = None
@@ -273,7 +273,7 @@ def _cmd_simulate(args) -> int:
     }
     out["comfort"] = comfort(out["metrics"], settings.duration)
     if args.out is not None:
-        from workbench.study.exports import write_time_series
+        from workbench.explore.exports import write_time_series
         write_time_series(args.out, result, {
             "controller": args.controller, "plant": loop.plant.name, "road": args.road,
             "backend": args.backend, "parameters": out["parameters"],
@@ -305,7 +305,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_table3(args) -> int:
-    from workbench.study.table3 import compute_table3
+    from workbench.paper.table3 import compute_table3
     loop = _loop(args, "adaptive")
     vehicle, gains = loop.plant_params, loop.params
     if args.csv is not None:
@@ -324,14 +324,14 @@ def _cmd_table3(args) -> int:
 def _check_csv_target(path: str) -> None:
     """``--csv FILE``: a ``.csv`` name, a target that may be replaced (an existing regular
     file is) and an existing directory, before the work."""
-    from workbench.study.exports import check_output_file
+    from workbench.explore.exports import check_output_file
     check_output_file(path, "csv", (".csv",))
 
 
 def _cmd_road(args) -> int:
     from workbench.core.memory import BYTES_PER_ROAD_SAMPLE, require_fits
     from workbench.core.output_file import write_file
-    from workbench.study.exports import check_output_file
+    from workbench.explore.exports import check_output_file
     # The suffix, the target and its directory before any work (as every single file).
     check_output_file(args.out, "out", (".csv",), "the road profile")
     if not 1e-9 <= args.step <= 1:
@@ -342,7 +342,7 @@ def _cmd_road(args) -> int:
     count = round(duration / args.step) + 1
     require_fits(BYTES_PER_ROAD_SAMPLE * count, "duration/step",
                  f"a profile of {count} samples")
-    from workbench.sim.roads import make_road
+    from workbench.roads.profiles import make_road
     road = make_road(args.road, args.speed, args.seed, duration=duration)
     q, qdot = road.sample(args.step, count)
 
@@ -359,8 +359,8 @@ def _cmd_road(args) -> int:
 def _cmd_derive(args) -> int:
     from workbench.core.extras import require
     require("certify", "derive (its certified delay bounds)")  # before the checks run
-    import derivations
-    from derivations.checks import Check, format_table
+    from workbench import derivations
+    from workbench.derivations.checks import Check, format_table
     document = derivations.run()
     if args.json:
         print(dumps(document, indent=2))
@@ -475,7 +475,7 @@ def _check_frequency_options(args) -> None:
 def _check_freq_files(args) -> None:
     """``--out FILE.csv`` and ``--plot FILE.png|.svg``: a bad suffix, target or directory
     refused before the work."""
-    from workbench.study.exports import check_output_file
+    from workbench.explore.exports import check_output_file
     for option, path, allowed in (("out", args.out, (".csv",)),
                                   ("plot", args.plot, (".png", ".svg"))):
         if path is not None:
@@ -483,7 +483,7 @@ def _check_freq_files(args) -> None:
 
 
 def _write_freq_files(args, responses: dict, omega, labels: dict, title: str) -> None:
-    from workbench.study.exports import bode_figure, write_figure, write_frequency_csv
+    from workbench.explore.exports import bode_figure, write_figure, write_frequency_csv
     if args.out is not None:
         write_frequency_csv(args.out, responses, omega, name="out")
         print(f"wrote {args.out}", file=sys.stderr)
@@ -501,7 +501,7 @@ def _cmd_freq(args) -> int:
     import numpy as np
 
     from workbench.lti.linear_loop import linearize
-    from workbench.study.frequency_study import default_pade_order, fig3_data, section31_findings
+    from workbench.paper.frequency_study import default_pade_order, fig3_data, section31_findings
     _check_frequency_options(args)
     _check_freq_files(args)
     omega = np.geomspace(args.omega_min, args.omega_max, args.points)
@@ -530,7 +530,7 @@ def _cmd_freq(args) -> int:
             k = int(np.argmax(np.abs(values)))
             print(f"  {name:18s} peak {abs(values[k]):.4g} at {omega[k]:.4g} rad/s")
         return 0
-    from workbench.study.frequency_study import FIG3_OUTPUTS, paper_loops
+    from workbench.paper.frequency_study import FIG3_OUTPUTS, paper_loops
     loop = _loop(args, "adaptive")
     vehicle, gains = loop.plant_params, loop.params
     data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)
@@ -574,7 +574,7 @@ _LISTED_GAIN_DB = 20.0
 
 def _cmd_margin(args) -> int:
     from workbench.lti.margins import margin_summary
-    from workbench.study.paper import PAPER_CONTROLLERS
+    from workbench.paper.published import PAPER_CONTROLLERS
     names = args.controller.split(",") if args.controller else \
         [n for n in PAPER_CONTROLLERS if n != "passive"]
     band = (args.omega_min, args.omega_max)
@@ -876,13 +876,13 @@ def _cmd_certify(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from workbench.study.compare import compare
+    from workbench.explore.compare import compare
     names = args.controller.split(",") if args.controller else None
     if names:
         for name in names:
             get_controller(name)  # a bad name: one error line before any work
     if args.out is not None:
-        from workbench.study.exports import check_output_file
+        from workbench.explore.exports import check_output_file
         check_output_file(args.out, "out", (".png",), "the figure")
     if args.csv is not None:
         _check_csv_target(args.csv)
@@ -913,8 +913,8 @@ def _cmd_compare(args) -> int:
 
 def _cmd_sweep(args) -> int:
     from workbench.core.params import SimulationSettings
-    from workbench.study.exports import check_suffix
-    from workbench.study.sweep import SweepSpec, parse_axis, parse_random, parse_seeds, run_sweep
+    from workbench.explore.exports import check_suffix
+    from workbench.explore.sweep import SweepSpec, parse_axis, parse_random, parse_seeds, run_sweep
     check_suffix(args.out, "out", (".nc",), "the sweep's file")  # its target: run_sweep's
     if args.csv is not None:
         check_suffix(args.csv, "csv", (".csv",), "the table")
@@ -979,7 +979,7 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_calibrate(args) -> int:
     from workbench.core.extras import require
-    from workbench.study.gain_fit import (
+    from workbench.paper.gain_fit import (
         DEFAULT_BUDGET,
         MAX_BUDGET,
         check_targets,
@@ -997,7 +997,7 @@ def _cmd_calibrate(args) -> int:
     # Before minutes of work, not after: one path for both, a file calibrate did not
     # write, an unwritable directory.
     check_targets(args.out, args.samples_out)
-    from workbench.study.exports import check_suffix
+    from workbench.explore.exports import check_suffix
     for path, option, suffix, what in ((args.out, "out", ".json", "the result"),
                                        (args.samples_out, "samples_out", ".npz",
                                         "the samples")):
@@ -1019,8 +1019,8 @@ def _cmd_calibrate(args) -> int:
 
 
 def _cmd_baselines(args) -> int:
-    from workbench.study.baselines import CRITERION, baseline_study
-    from workbench.study.compare import default_backend
+    from workbench.explore.baselines import CRITERION, baseline_study
+    from workbench.explore.compare import default_backend
     backend = args.backend or default_backend()
     print(f"searching the baselines' defaults ({CRITERION}); about 80 simulations with the "
           f"{backend} backend", file=sys.stderr)
@@ -1040,9 +1040,9 @@ def _cmd_baselines(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from workbench.study.benchmark import format_benchmark, run_benchmark
+    from workbench.benchmark.kernels import format_benchmark, run_benchmark
     if args.startup:
-        from workbench.study.startup import format_startup, startup_benchmark
+        from workbench.benchmark.startup import format_startup, startup_benchmark
         doc = startup_benchmark(repeat=args.repeat or 7,
                                 progress=not args.json and sys.stderr.isatty())
         print(dumps(doc, indent=2) if args.json else format_startup(doc), end="")
@@ -1052,7 +1052,7 @@ def _cmd_bench(args) -> int:
     if args.sweep:
         from workbench.core.extras import require
         require("sweep", "bench --sweep")
-        from workbench.study.benchmark import format_sweep_benchmark, sweep_benchmark
+        from workbench.benchmark.kernels import format_sweep_benchmark, sweep_benchmark
         doc = sweep_benchmark(progress=not args.json and sys.stderr.isatty())
         print(dumps(doc, indent=2) if args.json else format_sweep_benchmark(doc), end="")
         if args.json:
@@ -1069,7 +1069,7 @@ def _cmd_bench(args) -> int:
 
 def _cmd_reproduce(args) -> int:
     from workbench.core.output_directory import write_errors
-    from workbench.study.report import write_report
+    from workbench.report.build import write_report
     # The report builds its directory with new_sibling/replace_directory but writes its
     # files between the studies: a full disk there is one line naming --out.
     with write_errors(Path(args.out), "out"):

@@ -2,7 +2,7 @@
 
 :class:`ClosedLoop` is the one object the consumers take: the simulation backends
 (:func:`workbench.sim.simulation.simulate`), the casadi Functions
-(:func:`workbench.sim.casadi_loop.casadi_functions`), the embedded C package
+(:func:`workbench.codegen.casadi_loop.casadi_functions`), the embedded C package
 (:func:`workbench.codegen.package.write_package`), the linearisation
 (:func:`workbench.lti.linear_loop.linearize`, with its exact-delay responses) and the
 delay margin (:func:`workbench.lti.margins.delay_margin`). It sits below all of them:

@@ -1,7 +1,7 @@
 """C code generation from the casadi Functions, compilation with a cache, and loading.
 
 * :func:`generate_c` — casadi's ``CodeGenerator`` writes C for chosen Functions of
-  :func:`workbench.sim.casadi_loop.casadi_functions` (math.h only, no allocation).
+  :func:`workbench.codegen.casadi_loop.casadi_functions` (math.h only, no allocation).
 * :func:`compiler_command` — the C compiler as a command: ``$CC`` split into shell words
   (:func:`shlex.split`, as make and the shell split it: ``CC="ccache gcc"`` or
   ``CC="gcc -m64"`` use every word), else ``cc``, ``gcc``, ``clang``; a clear error if none.
@@ -12,7 +12,7 @@
   depend on the numbers, so loops that differ only in them share it.
 * :func:`build_library` — that source compiled with :data:`SPEED_FLAGS` and loaded
   (:func:`load_shared`), cached in memory per structure
-  (:func:`workbench.sim.casadi_loop.structure`) and in :func:`cache_dir` under a hash of
+  (:func:`workbench.codegen.casadi_loop.structure`) and in :func:`cache_dir` under a hash of
   the source, the flags and the compiler, so that repeated runs, and runs of other
   parameter sets, do not recompile.
 
@@ -49,7 +49,7 @@ and its first error line.
 
 The embedded package of ``workbench codegen --out DIR`` is written by
 :mod:`workbench.codegen.package`; the generated C is checked against the sympy expressions
-by :mod:`workbench.codegen.verification`.
+by :mod:`workbench.sim.package_verification`.
 """
 
 from __future__ import annotations
@@ -855,11 +855,11 @@ def library_source(loop) -> str:
     and ``wb_step`` of the runtime-parameter form (header first: it carries the work-size
     macros), the delay line of ``workbench/codegen/c/wb_delay_line.h`` and
     the loop of ``workbench/codegen/c/simulate.c``, which defines ``wb_simulate`` (its
-    ``p`` in the order of :func:`workbench.sim.casadi_loop.parameter_symbols`): what
+    ``p`` in the order of :func:`workbench.codegen.casadi_loop.parameter_symbols`): what
     :func:`build_library` compiles (plus the build key that :func:`compile_shared`
     appends). No number of the loop's parameters is in it.
     """
-    from workbench.sim.casadi_loop import casadi_functions, sizes  # casadi: when needed
+    from workbench.codegen.casadi_loop import casadi_functions, sizes  # casadi: when needed
     functions = casadi_functions(loop, runtime_parameters=True)
     n = sizes(loop)
     with _scratch_directory() as tmp:

@@ -12,7 +12,7 @@ otherwise corrupt memory. Contents of ``DIR`` (complete or not created), for a
 force:
 
 * ``wb_model.c/.h`` — generated, double: ``wb_plant``, ``wb_outputs``, ``wb_rk4`` and the
-  bump of Eq. 20 (``wb_bump``, from :meth:`workbench.sim.roads.Bump.symbolic`), for the
+  bump of Eq. 20 (``wb_bump``, from :meth:`workbench.roads.profiles.Bump.symbolic`), for the
   demo;
 * ``wb_control_gen.c/.h`` — generated in the package's precision (in float: single
   precision only, :mod:`workbench.codegen.firmware_source`): the law as one function,
@@ -257,15 +257,15 @@ def package_control_function(loop, name: str = "wb_control"):
     m_increment, signals)``.
 
     The command and the signals are those of
-    :func:`workbench.sim.casadi_loop.casadi_functions`'s ``wb_control`` (called on symbols:
+    :func:`workbench.codegen.casadi_loop.casadi_functions`'s ``wb_control`` (called on symbols:
     the same graph); the memory's increment is :func:`memory_increment` of the law's
     update, lowered as ``wb_control`` lowers the update (the loop's numbers as casadi
     constants). Common subexpressions merged (``ca.cse``).
     """
     import casadi as ca
 
-    from workbench.sim.casadi_loop import casadi_functions, sizes
-    from workbench.sim.lowering import law_arguments, to_casadi
+    from workbench.codegen.casadi_loop import casadi_functions, sizes
+    from workbench.codegen.lowering import law_arguments, to_casadi
     n = sizes(loop)
     control = casadi_functions(loop)["wb_control"]
     x, ref, integral = ca.SX.sym("x", n["nx"]), ca.SX.sym("ref", 3), ca.SX.sym("I")
@@ -305,8 +305,8 @@ def _bump_function():
     import casadi as ca
     import sympy as sp
 
-    from workbench.sim.lowering import to_casadi
-    from workbench.sim.roads import Bump
+    from workbench.codegen.lowering import to_casadi
+    from workbench.roads.profiles import Bump
     t = sp.Symbol("t", real=True)
     t_sx = ca.SX.sym("t")
     values = [to_casadi(e, {t: t_sx}) for e in Bump().symbolic()]
@@ -362,7 +362,7 @@ def _bound_text(value: float, precision: str, sign: str) -> str:
 
 def _fields(loop, precision: str) -> dict[str, str]:
     """The ``${…}`` fields of the templates, all from the loop and the precision."""
-    from workbench.sim.casadi_loop import sizes
+    from workbench.codegen.casadi_loop import sizes
     real, suffix, real_bytes = PRECISIONS[precision]
     settings, law, plant = loop.settings, loop.law, loop.plant
     n = sizes(loop)
@@ -468,7 +468,7 @@ def write_package(out: Path, loop, precision: str = "double", name: str = "out")
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)} "
                          f"(got {precision!r})")
     from workbench.closed_loop import ClosedLoop
-    from workbench.sim.casadi_loop import casadi_functions
+    from workbench.codegen.casadi_loop import casadi_functions
     if not isinstance(loop, ClosedLoop):
         raise TypeError(f"write_package: loop must be a ClosedLoop (got {type(loop).__name__})")
     if loop.law.is_passive:

@@ -87,10 +87,10 @@ class Law:
         that vary with the law's parameters or the plant's belong here, as symbols in the
         expressions: the expressions (the law's *structure*) are then the same for every
         parameter set, and the compiled backends build one library for the structure and
-        pass the numbers at run time (:func:`workbench.sim.casadi_loop.structure`); the
+        pass the numbers at run time (:func:`workbench.codegen.casadi_loop.structure`); the
         sympy part can be built once and cached. A law with literal numbers
         (``sp.Float(c)·x``) still works: the compiled backends lift its Floats into the
-        runtime parameters too (:func:`workbench.sim.casadi_loop.lifted_law`), but a
+        runtime parameters too (:func:`workbench.codegen.casadi_loop.lifted_law`), but a
         number that changes the shape of an expression (a zero, which sympy drops; one in
         an exponent) compiles once per parameter set.
     reported : Mapping[str, object]

@@ -37,7 +37,7 @@ generated Jacobians (scipy, imported then), no sympy.
   towards 0 (by ≈ ``(k_u/m_u)·τ²/2 ≈ 20 %`` of ``z_u`` in τ = 10 ms on the paper's car),
   and the large gains on ``z_u`` turn that error into force. On the paper's car and
   τ = 10 ms the predictor is therefore *worse* for comfort than ``lqr`` ignoring the
-  delay, on both roads of Table 3 (:mod:`workbench.study.baselines`): a finding about
+  delay, on both roads of Table 3 (:mod:`workbench.explore.baselines`): a finding about
   the textbook predictor on a road-driven plant, not a bug.
 
 Examples
@@ -80,8 +80,8 @@ class LqrParameters(Parameters):
     w_u : float
         Weight on u² [1/N²], > 0.
 
-    Defaults, by the criterion of :mod:`workbench.study.baselines`
-    (:func:`~workbench.study.baselines.lqr_default`): the best comfort (smallest RMS sprung
+    Defaults, by the criterion of :mod:`workbench.explore.baselines`
+    (:func:`~workbench.explore.baselines.lqr_default`): the best comfort (smallest RMS sprung
     acceleration on Table 3's ISO 8608 class C road, τ = 0.01 s in the loop, the ``lqr``
     law on the paper's car) among the weights whose RMS suspension travel does not exceed
     the passive car's. ``w_acc = 1`` sets the scale; ``w_tire = 2470`` is Bryson's

@@ -5,7 +5,7 @@ fixed point in the sky, realised by the actuator. It reads one sampled state, th
 velocity ``zdot_s``; it keeps no memory and does nothing about the delay.
 
 Default ``c_sky``: see :class:`SkyhookParameters` (chosen by a stated criterion,
-:mod:`workbench.study.baselines`). The law reads only ``zdot_s``, so it runs on any plant
+:mod:`workbench.explore.baselines`). The law reads only ``zdot_s``, so it runs on any plant
 with that state (the actuator plant too).
 
 Examples
@@ -35,8 +35,8 @@ class SkyhookParameters(Parameters):
     ----------
     c_sky : float
         Skyhook damping [N·s/m], in [0, 1e7] (0 is the passive car). Default
-        15 400 N·s/m, by the criterion of :mod:`workbench.study.baselines`
-        (:func:`~workbench.study.baselines.skyhook_default`): the best comfort (smallest
+        15 400 N·s/m, by the criterion of :mod:`workbench.explore.baselines`
+        (:func:`~workbench.explore.baselines.skyhook_default`): the best comfort (smallest
         RMS sprung acceleration on Table 3's ISO 8608 class C road, τ = 0.01 s in the
         loop) among the values whose RMS suspension travel does not exceed the passive
         car's. On that road the comfort improves monotonically with ``c_sky`` (checked

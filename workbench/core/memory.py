@@ -19,7 +19,7 @@ under GNU ``time -v``, 5 s and 100 s runs; README, "Memory"):
   :data:`BYTES_PER_BATCH_STEP`; the reference at the control instants (peak 74 bytes per
   period, 24 kept) — :data:`BYTES_PER_CONTROL_PERIOD`; each lane's arrays besides its
   rings — :data:`BYTES_PER_LANE` (its delay and comfort-window rings are counted exactly);
-* a sweep's own share (:mod:`workbench.study.sweep`): per point the results, the Dataset,
+* a sweep's own share (:mod:`workbench.explore.sweep`): per point the results, the Dataset,
   the NetCDF payload and the CSV table — :data:`BYTES_PER_SWEEP_POINT` (and
   :data:`SWEEP_FIXED_BYTES` whatever the count), and each random
   parameter's sample values — :data:`BYTES_PER_SAMPLE_VALUE`; a run's delay line on the

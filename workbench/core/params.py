@@ -176,7 +176,7 @@ class Vehicle(Parameters):
     ``c_u``. The first digit is the one whose passive bump response reproduces Table 3's
     passive RMS sprung acceleration, 0.7868 m/s² over the 5 s bump run: among
     ``c_s = 1000, 2000, …, 9000`` N·s/m only 1000 comes within 1 % (see
-    :func:`workbench.study.omitted_values.damping_digit_study`, which recomputes this, and
+    :func:`workbench.paper.omitted_values.damping_digit_study`, which recomputes this, and
     ``tests/test_omitted_values.py``).
 
     Attributes

@@ -23,11 +23,11 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["GitState", "git_state", "version"]
+__all__ = ["GitState", "commit_description", "git_state", "tree_digest", "version"]
 
 #: The folders of the source tree whose files make the workbench's results: an untracked
 #: file there (a new module, a notebook) changes what the commit alone would reproduce.
-SOURCE_DIRS = ("workbench", "derivations", "notebooks")
+SOURCE_DIRS = ("workbench", "notebooks")
 
 
 def version() -> str:
@@ -97,3 +97,43 @@ def git_state(root: Path | None = None) -> GitState | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return GitState(root, commit, changed, untracked, files)
+
+
+def commit_description(root: Path | None = None) -> str:
+    """The commit of the source tree this workbench runs from, or why there is none
+    (:func:`git_state`).
+
+    The commit alone names the sources only if nothing differs from it: a tracked file
+    changed anywhere, or an untracked, not ignored file under
+    :data:`SOURCE_DIRS`, is named in the text with the SHA-256
+    of the source tree as it is (:func:`tree_digest`).
+    """
+    state = git_state(root)
+    if state is None:
+        return "not a git checkout"
+    notes = []
+    if state.changed:
+        n = len(state.changed)
+        notes.append(f"{n} tracked file{'s' * (n != 1)} changed")
+    if state.untracked:
+        n = len(state.untracked)
+        notes.append(f"{n} untracked file{'s' * (n != 1)} in "
+                     + ", ".join(f"{d}/" for d in SOURCE_DIRS))
+    if not notes:
+        return state.commit
+    return (f"{state.commit} plus uncommitted changes ({'; '.join(notes)}): the commit alone "
+            "does not reproduce this report; source tree SHA-256 "
+            f"{tree_digest(state.root, list(state.files))}")
+
+
+def tree_digest(root: Path, files: list[str]) -> str:
+    """SHA-256 over ``files`` (paths relative to ``root``, sorted) as they are on disk:
+    each path, a NUL, the SHA-256 of its bytes (a deleted file: ``deleted``)."""
+    import hashlib
+    digest = hashlib.sha256()
+    for name in sorted(set(files)):
+        path = root / name
+        content = (hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file()
+                   else "deleted")
+        digest.update(f"{name}\0{content}\n".encode())
+    return digest.hexdigest()

@@ -4,7 +4,7 @@ Both keep the discrete-time contract of :mod:`workbench.sim.simulation` and make
 **one call**: casadi's Python call layer costs tens of µs per call, which per step would
 cost seconds per run.
 
-* ``casadi`` — :func:`workbench.sim.casadi_loop.casadi_simulator`: ``mapaccum`` over chunks of
+* ``casadi`` — :func:`workbench.codegen.casadi_loop.casadi_simulator`: ``mapaccum`` over chunks of
   control periods, evaluated by casadi's virtual machine, the delay line kept here between
   chunks. A chunk cannot stop early, so divergence is detected on its samples (the arrays
   then end where the reference backend's would) and the run stops after that chunk. The
@@ -13,11 +13,11 @@ cost seconds per run.
   ~170 ms), its constants save ~5 % of the virtual machine's time, and the results are the
   same (what depends on the parameters alone is computed once per call, as the constant
   form folds it).
-* ``c`` — the Functions of :mod:`workbench.sim.casadi_loop` generated as C by casadi, with the
+* ``c`` — the Functions of :mod:`workbench.codegen.casadi_loop` generated as C by casadi, with the
   loop of ``workbench/codegen/c/simulate.c`` (ring-buffer delay line, early stop on divergence)
   in the same translation unit, compiled once per structure of loop with the parameters
   an argument (:func:`workbench.codegen.compiler.build_library`; the numbers of
-  :func:`workbench.sim.casadi_loop.parameter_vector`) and called through ctypes.
+  :func:`workbench.codegen.casadi_loop.parameter_vector`) and called through ctypes.
 
 :func:`workbench.sim.simulation.simulate` loads this module when one of them is asked for (it
 imports nothing from the simulation module: imports point one way).
@@ -81,7 +81,7 @@ def prepare_casadi(loop):
     ``u_{k−d}``, all computed by earlier chunks (:meth:`DelayLine.arrivals`), and pushes
     its own into the line.
     """
-    from workbench.sim.casadi_loop import structure  # casadi: this backend's own
+    from workbench.codegen.casadi_loop import structure  # casadi: this backend's own
     settings = loop.settings
     per = settings.steps_per_control
     periods = -(-settings.steps // per)
@@ -142,7 +142,7 @@ def _law_failure_in(n: dict, commands: np.ndarray, states: np.ndarray, block: np
     """``(period, output, value)`` of the first control period of a casadi chunk whose law
     outputs (the command, the memory update in the state after the period, the signals at
     the period's first sample) are not all finite, the output's index as in
-    :func:`workbench.sim.lowering.law_output_names`; ``None`` if all are."""
+    :func:`workbench.codegen.lowering.law_output_names`; ``None`` if all are."""
     nx, nm, ns = n["nx"], n["nm"], n["ns"]
     outputs = np.vstack([commands[None, :], states[nx:nx + nm, :],
                          block[nx + 2:nx + 2 + ns, ::per]])
@@ -156,7 +156,7 @@ def _law_failure_in(n: dict, commands: np.ndarray, states: np.ndarray, block: np
 
 @lru_cache(maxsize=16)
 def _simulator(key, periods):
-    from workbench.sim.casadi_loop import casadi_functions, casadi_simulator
+    from workbench.codegen.casadi_loop import casadi_functions, casadi_simulator
     return casadi_simulator(casadi_functions(key.loop, runtime_parameters=True), periods)
 
 

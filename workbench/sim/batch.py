@@ -170,7 +170,7 @@ def simulate_batch(loops, road, reference=None) -> list[LaneRun]:
     """
     from workbench.codegen.compiler import build_library
     from workbench.core.memory import require_fits
-    from workbench.sim.roads import make_road
+    from workbench.roads.profiles import make_road
     from workbench.sim.simulation import Reference, _road_samples
 
     loops = list(loops)

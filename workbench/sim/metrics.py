@@ -32,6 +32,7 @@ from workbench.sim.comfort import (
 )
 
 __all__ = [
+    "COMFORT_KEYS",
     "METRIC_KEYS",
     "SETTLING_FRACTION",
     "Reductions",
@@ -182,6 +183,13 @@ def weighted_reductions(signal, dt: float) -> dict[str, float | None]:
                            float(np.max(window, initial=0.0))), strict=True))
 
 
+#: The ride-comfort metrics of ISO 2631-1 among a run's metrics (keys of ``simulate
+#: --json``'s metrics), with their column headers and units in a table.
+COMFORT_KEYS = {"wk_rms_sprung_acc": ("Wk RMS z̈_s", "m/s²"),
+                "vdv_sprung_acc": ("VDV", "m/s^1.75"),
+                "mtvv_sprung_acc": ("MTVV (1 s)", "m/s²"),
+                "crest_factor_sprung_acc": ("crest factor", "1")}
+
 #: The keys of :func:`compute_metrics`, in order.
 METRIC_KEYS = ("rms_sprung_acc", "peak_sprung_acc", "settling_time", "rms_suspension_travel",
                "max_suspension_travel", "rms_dynamic_tire_load",
@@ -321,8 +329,8 @@ def delay_mismatch_acceleration(result) -> np.ndarray:
         return np.zeros_like(result.t)
     import sympy as sp
 
+    from workbench.codegen.lowering import exact_values
     from workbench.models.quarter_car import STATES, suspension_force_f, vehicle_values
-    from workbench.sim.lowering import exact_values
     values = exact_values(vehicle_values(result.vehicle))
     force = sp.lambdify(STATES, suspension_force_f().xreplace(values), modules="numpy")
     f = force(result.z_s, result.zdot_s, result.z_u, result.zdot_u)

@@ -35,7 +35,7 @@ a non-real constant (``sympy.I``) is refused before any run. Finite outputs are 
 they are: the rule changes no run that has them.
 
 Backends share this contract; ``"python"`` (reference) loops over lambdified functions
-of the loop (:mod:`workbench.sim.lowering`), with the delay line of
+of the loop (:mod:`workbench.codegen.lowering`), with the delay line of
 :mod:`workbench.sim.delay_line`. Other backends plug into :data:`BACKENDS`.
 
 Examples
@@ -61,8 +61,8 @@ from workbench.controllers.controller import Controller
 from workbench.core.memory import BYTES_PER_DELAY_PERIOD, BYTES_PER_STEP, require_fits
 from workbench.core.params import DIVERGENCE_BOUND, Parameters, SimulationSettings
 from workbench.models.plant import Plant
+from workbench.roads.profiles import Road, make_road
 from workbench.sim.delay_line import DelayLine
-from workbench.sim.roads import Road, make_road
 
 __all__ = [
     "BACKENDS",
@@ -372,7 +372,7 @@ class SimulationResult:
 
 def _prepare_python(loop: ClosedLoop) -> Callable[..., dict]:
     """Reference backend: a plain Python loop over the lambdified loop."""
-    from workbench.sim import lowering
+    from workbench.codegen import lowering
     step = lowering.step_function(loop)
     control = lowering.control_function(loop)
 
@@ -464,7 +464,7 @@ def _law_failure(loop: ClosedLoop, sample: int, arguments: tuple,
     """The error of a law whose outputs at ``arguments`` (the control instant of sample
     ``sample``) are not all finite reals, or whose evaluation raised ``exc``: the first
     such output with its IEEE value (:func:`workbench.sim.law_check.law_failure`)."""
-    from workbench.sim import lowering
+    from workbench.codegen import lowering
     from workbench.sim.law_check import law_failure
     try:
         values = lowering.ieee_law_values(loop, arguments)

@@ -5,7 +5,7 @@
  * and wb_step of one closed loop (included before it, with the sizes WB_NX states, WB_NM
  * memory values, WB_NS logged signals, WB_NY plant outputs, WB_NP_ALL parameters defined
  * before them), so that the compiler can inline them. The loop's parameters come at run
- * time (p, in the order of workbench.sim.casadi_loop.parameter_symbols), so one library
+ * time (p, in the order of workbench.codegen.casadi_loop.parameter_symbols), so one library
  * serves every parameter set of a structure: wb_parameters extends p, once per run, with
  * the numbers derived from it alone (1/m_u, ...; WB_NP_ALL in all), which wb_control and
  * wb_step read. It allocates nothing and keeps no static state; the caller owns every
