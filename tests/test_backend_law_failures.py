@@ -142,7 +142,7 @@ def test_a_control_period_of_several_steps(plugin):
 def test_a_divergence_before_the_failure_ends_the_run_first(tau, plugin):
     settings = SimulationSettings(tau=tau, duration=0.5)
     params = get_controller(f"{plugin}:runaway").parameters(when=2000.0)
-    loop = ClosedLoop.build(f"{plugin}:runaway", params=params, settings=settings)
+    loop = ClosedLoop.build(f"{plugin}:runaway", controller_params=params, settings=settings)
     runs = [simulate(loop, "bump", backend=b) for b in BACKENDS]
     assert all(r.diverged for r in runs)
     assert len({r.diverged_at for r in runs}) == 1 and runs[0].diverged_at < 0.2
@@ -166,7 +166,7 @@ def test_the_failing_lane_stops_and_the_batch_says_which(plugin, monkeypatch):
     # lanes, batched without it, are their single runs.
     settings = SimulationSettings(duration=0.05)
     spec = f"{plugin}:command_later"
-    loops = [ClosedLoop.build(spec, params=get_controller(spec).parameters(when=w),
+    loops = [ClosedLoop.build(spec, controller_params=get_controller(spec).parameters(when=w),
                               settings=settings) for w in (1e9, 7.0, 1e9)]
     library = build_library(loops[0])
     returned = []

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from workbench.core.params import ControllerGains, SimulationSettings
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings
 from workbench.explore.scenarios import scenarios
 from workbench.sim.simulation import simulate
 
@@ -39,7 +40,7 @@ def test_backends_agree_on_table3(road, controller):
 @pytest.mark.parametrize("backend", ["casadi", "c"])
 def test_backends_agree_with_held_commands_reference_and_oracle(backend):
     settings = SimulationSettings(control_period=5e-4, duration=2.0)
-    kwargs = dict(controller_params=ControllerGains(e2_theta="true"), settings=settings,
+    kwargs = dict(controller_params=AdaptiveParameters(e2_theta="true"), settings=settings,
                   reference="0.01*sin(2*pi*t)")
     assert_agree(simulate("adaptive", "bump", **kwargs, backend="python"),
                  simulate("adaptive", "bump", **kwargs, backend=backend))
@@ -55,7 +56,7 @@ def test_backends_agree_with_a_partial_last_period(backend):
 
 @pytest.mark.parametrize("backend", ["casadi", "c"])
 def test_backends_agree_on_divergence(backend):
-    gains = ControllerGains(k1=60.0, k2=60.0)
+    gains = AdaptiveParameters(k1=60.0, k2=60.0)
     settings = SimulationSettings(tau=0.05, duration=5.0)
     a = simulate("adaptive-nocomp", "bump", controller_params=gains, settings=settings)
     b = simulate("adaptive-nocomp", "bump", controller_params=gains, settings=settings,
@@ -80,7 +81,7 @@ def test_casadi_runs_in_chunks_that_join_exactly(monkeypatch):
     settings = SimulationSettings(dt=1e-4, control_period=3e-4, tau=0.0099, duration=1.5001)
     assert_agree(simulate("adaptive", "bump", settings=settings, backend="python"),
                  simulate("adaptive", "bump", settings=settings, backend="casadi"))
-    gains = ControllerGains(k1=60.0, k2=60.0)
+    gains = AdaptiveParameters(k1=60.0, k2=60.0)
     diverging = SimulationSettings(tau=0.05, duration=2.0)
     a = simulate("adaptive", "bump", controller_params=gains, settings=diverging, backend="python")
     b = simulate("adaptive", "bump", controller_params=gains, settings=diverging, backend="casadi")

@@ -23,8 +23,9 @@ from scipy import integrate, linalg, signal
 from workbench.controllers.controller import u as command_symbol
 from workbench.controllers.lqr import LQR, LQR_PREDICTOR, LqrParameters, lqr_gain, zoh
 from workbench.controllers.skyhook import SKYHOOK, SkyhookParameters
-from workbench.core.params import SimulationSettings, Vehicle
-from workbench.models.actuator_lag import ActuatorVehicle
+from workbench.core.params import SimulationSettings
+from workbench.models.actuator_lag import QuarterCarActuatorParameters
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.models.registry import get_plant
 
 
@@ -38,7 +39,7 @@ def quarter_car_actuator():
 # --- the quarter car typed in (not from the plant's sympy) -------------------------------
 
 
-def typed_quarter_car(v: Vehicle):
+def typed_quarter_car(v: QuarterCarParameters):
     """``(A, B, C, D)`` of the quarter car at rest, road zero, the cubic term gone.
 
     m_s z̈_s = −c_s(ż_s − ż_u) − k_s(z_s − z_u) + u,
@@ -58,7 +59,7 @@ def typed_quarter_car(v: Vehicle):
     return a, b, c, d
 
 
-def typed_actuator_car(v: ActuatorVehicle):
+def typed_actuator_car(v: QuarterCarActuatorParameters):
     """The same car with the force a fifth state, ḟ_a = ω_a(u − f_a)."""
     a4, b4, c4, d4 = typed_quarter_car(v)
     a = np.zeros((5, 5))
@@ -67,8 +68,9 @@ def typed_actuator_car(v: ActuatorVehicle):
     return a, b, np.hstack([c4, d4[:, None]]), np.zeros(3)
 
 
-PLANTS = {"quarter-car": (quarter_car, Vehicle, typed_quarter_car),
-          "quarter-car-actuator": (quarter_car_actuator, ActuatorVehicle, typed_actuator_car)}
+PLANTS = {"quarter-car": (quarter_car, QuarterCarParameters, typed_quarter_car),
+          "quarter-car-actuator": (quarter_car_actuator, QuarterCarActuatorParameters,
+                                   typed_actuator_car)}
 
 WEIGHTS = [LqrParameters(),
            LqrParameters(w_acc=1.0, w_travel=1e6, w_tire=1e5, w_u=1e-6),
@@ -206,7 +208,7 @@ def test_lqr_law_is_minus_k_x(plant_name, rng):
 def test_lqr_without_state_weights_commands_nothing():
     """The passive car is stable, so with no weight on the outputs the optimum is P = 0,
     K = 0: no force."""
-    k = lqr_gain(quarter_car(), Vehicle(), LqrParameters(w_acc=0.0, w_travel=0.0,
+    k = lqr_gain(quarter_car(), QuarterCarParameters(), LqrParameters(w_acc=0.0, w_travel=0.0,
                                                           w_tire=0.0, w_u=1.0))
     np.testing.assert_allclose(k, 0.0, atol=1e-12)
 
@@ -217,7 +219,7 @@ def test_lqr_gain_refuses_a_riccati_solution_that_does_not_stabilise(monkeypatch
     monkeypatch.setattr(linalg, "solve_continuous_are",
                         lambda *args, **kwargs: -solve(*args, **kwargs))
     with pytest.raises(ValueError, match="does not stabilise"):
-        lqr_gain(quarter_car(), Vehicle(), LqrParameters())
+        lqr_gain(quarter_car(), QuarterCarParameters(), LqrParameters())
 
 
 # --- zero-order hold ---------------------------------------------------------------------
@@ -318,7 +320,7 @@ def test_predictor_predicts_the_simulated_state():
     from workbench.sim.simulation import simulate
 
     bump = Bump()
-    loop = ClosedLoop.build("lqr-predictor", plant_params=Vehicle(delta_s=0.0),
+    loop = ClosedLoop.build("lqr-predictor", plant_params=QuarterCarParameters(delta_s=0.0),
                             settings=SimulationSettings(duration=3.0))
     result = simulate(loop, bump, backend="python")
     assert not result.diverged
@@ -367,7 +369,7 @@ def test_skyhook_zero_is_passive():
     from workbench.lti.margins import delay_margin
     law = SKYHOOK.law(quarter_car(), params=SkyhookParameters(c_sky=0.0))
     assert law.command.xreplace(law.values) == 0
-    linear = linearize(ClosedLoop.build("skyhook", params=SkyhookParameters(c_sky=0.0)))
+    linear = linearize(ClosedLoop.build("skyhook", controller_params=SkyhookParameters(c_sky=0.0)))
     assert linear.is_passive and delay_margin(linear)["reason"] == "passive"
 
 
@@ -431,7 +433,7 @@ def test_defaults_are_the_studys_numbers():
         assert significant_neighbours(value) == (value, value)
     assert defaults.w_tire == pytest.approx(tire_weight(), rel=5e-3)
     # The force weight is small against the one it carries through z̈_s = (… + u)/m_s.
-    assert defaults.w_u < 1e-2 * defaults.w_acc / Vehicle().m_s**2
+    assert defaults.w_u < 1e-2 * defaults.w_acc / QuarterCarParameters().m_s**2
 
 
 @pytest.fixture(scope="module")

@@ -29,8 +29,9 @@ from workbench.codegen.package import (
     run_demo,
     write_package,
 )
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.controllers.controller import Controller, Law
-from workbench.core.params import ControllerGains, SimulationSettings
+from workbench.core.params import SimulationSettings
 from workbench.sim.delay_line import DelayLine
 from workbench.sim.package_verification import verify_generated_c
 from workbench.sim.simulation import simulate
@@ -56,15 +57,15 @@ STRICT = list(STRICT_FLAGS)
 def test_generated_c_matches_sympy_at_random_points(controller, plant):
     # Compiled generated C against the loop's sympy expressions evaluated by mpmath (30
     # digits); the adaptive law with a visible adaptive rate.
-    params = ControllerGains(r=1e-3) if controller.startswith("adaptive") else None
-    loop = ClosedLoop.build(controller, plant, params=params)
+    params = AdaptiveParameters(r=1e-3) if controller.startswith("adaptive") else None
+    loop = ClosedLoop.build(controller, plant, controller_params=params)
     worst = verify_generated_c(points=300, loop=loop)
     assert set(worst) == {"wb_plant", "wb_outputs", "wb_control"}
     assert max(worst.values()) < 1e-12, worst
 
 
 def test_verify_generated_c_can_fail(monkeypatch):
-    loop = ClosedLoop.build("adaptive", params=ControllerGains(r=1e-3))
+    loop = ClosedLoop.build("adaptive", controller_params=AdaptiveParameters(r=1e-3))
     worst = verify_generated_c(loop, points=50)
     assert max(worst.values()) < 1e-12, worst
     # A wrong reference shows: the law's command off by one part in a million.

@@ -32,7 +32,8 @@ from workbench.codegen.compiler import (
     library_source,
     load_shared,
 )
-from workbench.core.params import ControllerGains, SimulationSettings, delay_steps
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings, delay_steps
 from workbench.roads.profiles import Bump
 from workbench.sim.simulation import RoadSamples, simulate
 
@@ -40,9 +41,9 @@ pytestmark = needs_compiler
 
 SETTINGS = SimulationSettings(duration=0.1)
 ROAD = Bump(start=0.01)  # a bump within the short horizon: runs that are not all zeros
-OTHER_GAINS = ControllerGains(k1=11.0)  # another parameter set: the same library
+OTHER_GAINS = AdaptiveParameters(k1=11.0)  # another parameter set: the same library
 #: Another structure (the true θ in e2: other expressions, one more parameter): another library.
-OTHER_STRUCTURE = ControllerGains(e2_theta="true")
+OTHER_STRUCTURE = AdaptiveParameters(e2_theta="true")
 
 
 @pytest.fixture(autouse=True)
@@ -109,7 +110,8 @@ def sound_entry(library: Path, key: str) -> bool:
 
 
 def loop_for(name="adaptive", gains=None, settings=SETTINGS):
-    return ClosedLoop.build(name, params=gains or ControllerGains(), settings=settings)
+    return ClosedLoop.build(name, controller_params=gains or AdaptiveParameters(),
+                            settings=settings)
 
 
 def source_for(gains=None, settings=SETTINGS) -> str:
@@ -680,11 +682,11 @@ def sanitized_run(cc, tmp_path, name, gains, settings, *defines):
 @pytest.mark.parametrize("case", ["delay", "no delay", "diverging"])
 def test_backend_library_under_sanitizers(case, sanitizer_compiler, tmp_path):
     # 1.5 s: the bump at 1 s is in; about a second per case (python backend included).
-    name, gains, settings = "adaptive", ControllerGains(), SimulationSettings(duration=1.5)
+    name, gains, settings = "adaptive", AdaptiveParameters(), SimulationSettings(duration=1.5)
     if case == "no delay":
         settings = SimulationSettings(tau=0.0, duration=1.5)
     elif case == "diverging":  # diverges at ~1.27 s: wb_simulate's early return
-        name, gains = "adaptive-nocomp", ControllerGains(k1=60.0, k2=60.0)
+        name, gains = "adaptive-nocomp", AdaptiveParameters(k1=60.0, k2=60.0)
         settings = SimulationSettings(tau=0.05, duration=1.5)
     assert (delay_steps(settings) > 0) == (case != "no delay")
     reference = simulate(name, "bump", controller_params=gains, settings=settings)  # python backend
@@ -708,7 +710,7 @@ def test_backend_library_under_sanitizers(case, sanitizer_compiler, tmp_path):
 def test_sanitizers_catch_an_overrun(sanitizer_compiler, tmp_path):
     # The control: one sample too few for wb_simulate is reported (the checks above bite).
     settings = SimulationSettings(duration=0.01)
-    run, *_ = sanitized_run(sanitizer_compiler, tmp_path, "adaptive", ControllerGains(),
+    run, *_ = sanitized_run(sanitizer_compiler, tmp_path, "adaptive", AdaptiveParameters(),
                             settings, "-DWB_DRIVER_SHORT=1")
     assert run.returncode != 0 and "heap-buffer-overflow" in run.stderr, run.stderr[-2000:]
 

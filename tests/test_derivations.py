@@ -240,9 +240,9 @@ def test_varying_theta_terms_by_direct_differentiation():
 
 
 def test_zero_dynamics_linear_part_by_hand():
-    from workbench.core.params import Vehicle
     from workbench.derivations import delay_stability as ds
-    car = Vehicle()
+    from workbench.models.quarter_car_declaration import QuarterCarParameters
+    car = QuarterCarParameters()
     zd = ds.zero_dynamics()
     np.testing.assert_allclose(zd["a"], [[0, 1], [-(car.k_s + car.k_u) / car.m_u,
                                                  -(car.c_s + car.c_u) / car.m_u]])

@@ -12,13 +12,14 @@ import pytest
 import sympy as sp
 
 from workbench.closed_loop import ClosedLoop
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.controllers.law import REFERENCE, I, u
 from workbench.core import brent
 from workbench.core.cache import Store
 from workbench.core.numeric_code import Function, load_source, python_source
-from workbench.core.params import ControllerGains, Vehicle
 from workbench.core.source_digest import derivation_key
 from workbench.loop_structure import loop_structure
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.models.registry import PLANTS
 
 
@@ -132,7 +133,7 @@ def _sympy_at_rest(loop):
 @pytest.mark.parametrize("plant", list(PLANTS))
 def test_the_generated_law_at_rest_is_the_sympy_one(controller, plant):
     loop = ClosedLoop.build(controller, plant, plant_params=PLANTS[plant].parameters(m_s=333.0),
-                            params=ControllerGains(k1=7.0) if "adaptive" in controller
+                            controller_params=AdaptiveParameters(k1=7.0) if "adaptive" in controller
                             or controller == "passive" else None)
     structure = loop.structure
     values = dict(zip(structure.parameters, loop.parameter_vector.tolist(), strict=True))
@@ -149,8 +150,8 @@ def test_a_memory_on_its_clip_is_treated_as_sympy_treats_it():
     """θ̂(0) on θ_max: the clip's derivative is sympy's Heaviside(0) = 1/2, so the memory
     is not constant to first order and the linearisation refuses it, as before."""
     from workbench.lti.linear_loop import linearize
-    gains = ControllerGains(theta_hat0=ControllerGains().theta_max)
-    loop = ClosedLoop.build("adaptive", params=gains)
+    gains = AdaptiveParameters(theta_hat0=AdaptiveParameters().theta_max)
+    loop = ClosedLoop.build("adaptive", controller_params=gains)
     _, kept, _ = _sympy_at_rest(loop)
     assert kept[0, 0] == 0.5
     with pytest.raises(ValueError, match="is a dynamic state of the loop"):
@@ -158,12 +159,12 @@ def test_a_memory_on_its_clip_is_treated_as_sympy_treats_it():
 
 
 def test_the_structure_is_read_back_without_deriving(monkeypatch):
-    loop = ClosedLoop.build("lqr", plant_params=Vehicle(m_s=301.0))
+    loop = ClosedLoop.build("lqr", plant_params=QuarterCarParameters(m_s=301.0))
     first = loop.structure
     from workbench import loop_structure as module
     monkeypatch.setattr(module, "_MEMO", {})  # a new process: only the disk cache
     monkeypatch.setattr(module, "_symbolic_parts", lambda loop: pytest.fail("derived again"))
-    again = loop_structure(ClosedLoop.build("lqr", plant_params=Vehicle(m_s=302.0)))
+    again = loop_structure(ClosedLoop.build("lqr", plant_params=QuarterCarParameters(m_s=302.0)))
     assert again.key == first.key and again.parameters == first.parameters
     assert again.rows == first.rows
 
@@ -174,7 +175,7 @@ def test_a_plant_of_its_own_is_keyed_by_its_expressions():
     builtin = ClosedLoop.build("skyhook")
     own = ClosedLoop.build("skyhook", linear)
     assert own.structure.key != builtin.structure.key
-    np.testing.assert_array_equal(own.plant.linearization(Vehicle())["a"][1, :2],
+    np.testing.assert_array_equal(own.plant.linearization(QuarterCarParameters())["a"][1, :2],
                                   [-5000.0 / 324.0, -1000.0 / 324.0])
 
 

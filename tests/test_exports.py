@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.core.params import SimulationSettings, Vehicle
+from workbench.core.params import SimulationSettings
 from workbench.explore.exports import FREQUENCY_COLUMNS, SIGNAL_UNITS
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.sim.simulation import simulate
 
 
@@ -94,7 +95,7 @@ def test_out_refuses_a_directory_before_the_run(tmp_path, capsys):
     assert code == 2 and "is a directory" in err
 
 
-def _passive_closed_form(vehicle: Vehicle, omega):
+def _passive_closed_form(vehicle: QuarterCarParameters, omega):
     """The passive quarter car's responses to q, typed from Newton's law (Eq. 2, the
     cubic term has no linear part): 2 × 2 complex solve per frequency."""
     v = vehicle
@@ -150,7 +151,7 @@ def test_freq_csv_exact_rows_against_an_independent_solution(tmp_path, capsys):
     for controller in controllers:
         independent = _augmented_solution(loops[controller], omega)
         if controller == "passive":
-            typed = _passive_closed_form(Vehicle(), omega)
+            typed = _passive_closed_form(QuarterCarParameters(), omega)
             for k, v in typed.items():
                 np.testing.assert_allclose(independent[k], v, rtol=1e-9)
         for output in ("sprung_acc", "suspension_travel", "tire_load"):

@@ -9,9 +9,11 @@ import pytest
 
 from workbench.cli import main
 from workbench.closed_loop import ClosedLoop
-from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings
 from workbench.lti.linear_loop import linearize, pade_window_integral
 from workbench.lti.margins import abscissa_over_delays, delay_margin
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.paper.frequency_study import (
     DEFAULT_OMEGA,
     FIG3_OUTPUTS,
@@ -34,7 +36,7 @@ def paper(controller, **kw):
 
 def independent_response(controller, omega, tau=0.01):
     """The equations of motion in the Laplace domain, typed here, solved for (Z_s, Z_u, U)."""
-    v, g = Vehicle(), ControllerGains()
+    v, g = QuarterCarParameters(), AdaptiveParameters()
     s = 1j * omega
     z = np.exp(-s * tau)
     window = (1 - z) / s
@@ -145,12 +147,12 @@ def test_delay_margin_is_a_root_on_the_axis_and_padé_agrees(controller):
 @pytest.mark.parametrize("controller", ["adaptive", "adaptive-nocomp"])
 def test_simulation_either_side_of_the_margin(controller):
     # Adaptation off (θ̂ frozen at θ̂0, as linearised); τ a whole number of steps.
-    gains = ControllerGains(r=0.0)
-    margin = delay_margin(paper(controller, params=gains))["delay_margin"]
+    gains = AdaptiveParameters(r=0.0)
+    margin = delay_margin(paper(controller, controller_params=gains))["delay_margin"]
     runs = {}
     for factor in (0.8, 1.25):
         tau = round(factor * margin / 1e-4) * 1e-4
-        loop = ClosedLoop.build(controller, params=gains,
+        loop = ClosedLoop.build(controller, controller_params=gains,
                                 settings=SimulationSettings(tau=tau, duration=12.0))
         runs[factor] = simulate(loop, "bump", backend="c")
     stable, unstable = runs[0.8], runs[1.25]
@@ -233,8 +235,8 @@ def test_paper_loops_and_replace():
     assert replace(loops["adaptive"], tau=0.03).tau == 0.03
     assert DEFAULT_OMEGA.size == 1000
     # Vehicle and gains reach the loops.
-    heavy = paper_loops(Vehicle(m_s=400.0), ControllerGains(k1=5.0))["adaptive"]
-    assert heavy.loop.plant_params.m_s == 400.0 and heavy.loop.params.k1 == 5.0
+    heavy = paper_loops(QuarterCarParameters(m_s=400.0), AdaptiveParameters(k1=5.0))["adaptive"]
+    assert heavy.loop.plant_params.m_s == 400.0 and heavy.loop.controller_params.k1 == 5.0
     assert heavy.b[1] == pytest.approx(1 / 400.0)
 
 
@@ -290,8 +292,9 @@ def test_figures_label_the_paper_cases_and_take_other_controllers():
 
 
 def test_the_papers_cases_on_the_actuator_plant():
-    from workbench.models.actuator_lag import ActuatorVehicle
-    loops = paper_loops(ActuatorVehicle(omega_a=80.0), tau=0.01, plant="quarter-car-actuator")
+    from workbench.models.actuator_lag import QuarterCarActuatorParameters
+    loops = paper_loops(QuarterCarActuatorParameters(omega_a=80.0), tau=0.01,
+                        plant="quarter-car-actuator")
     assert tuple(loops) == PAPER_CONTROLLERS
     assert all(lp.n == 5 and lp.loop.plant_params.omega_a == 80.0 for lp in loops.values())
     data = fig3_data(np.geomspace(1, 100, 10), pade_order=8, plant="quarter-car-actuator")

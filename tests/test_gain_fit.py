@@ -11,7 +11,8 @@ import pytest
 from conftest import needs_compiler
 
 from workbench.cli import main
-from workbench.core.params import ControllerGains, SimulationSettings
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings
 from workbench.paper import gain_fit
 from workbench.paper.gain_fit import CELLS, FitBox, fit_gains, objective, table3_cells
 from workbench.roads.profiles import Bump, IsoRoad
@@ -42,7 +43,7 @@ def direct_cells(gains, bump_duration, iso_duration):
 
 @pytest.mark.slow
 def test_objective_against_a_direct_computation():
-    gains = ControllerGains(k1=20.0, k2=5.0)
+    gains = AdaptiveParameters(k1=20.0, k2=5.0)
     cells = table3_cells(gains, **SHORT)  # c backend, table3's scenarios
     direct = direct_cells(gains, **SHORT)  # python backend, roads built here
     for c in CELLS:
@@ -64,8 +65,8 @@ def test_box_maps_the_unit_cube_as_documented():
     x = np.array([0.1, 0.9, 0.3, 0.7, 0.2, 0.6])
     np.testing.assert_allclose(box.unit(box.parameters(x, "estimate")), x, atol=1e-12)
     # The stand-ins lie inside the default box; a gain beyond it does not.
-    assert box.unit(ControllerGains()) is not None
-    assert box.unit(ControllerGains(k1=500.0)) is None
+    assert box.unit(AdaptiveParameters()) is not None
+    assert box.unit(AdaptiveParameters(k1=500.0)) is None
     # Every point holds the true θ = 1/324 inside [θ_min, θ_max] (Eq. 3).
     for u in gain_fit.unit_points(64, "sobol", 3):
         g = box.parameters(u, "estimate")
@@ -109,9 +110,10 @@ def test_no_compensation_ignores_the_reading_of_eq6():
     # The global stage runs adaptive-nocomp once for both readings: e2 without the
     # compensation integral holds no θ.
     settings = SimulationSettings(duration=1.5)
-    a = simulate("adaptive-nocomp", "bump", controller_params=ControllerGains(e2_theta="estimate"),
+    a = simulate("adaptive-nocomp", "bump",
+                 controller_params=AdaptiveParameters(e2_theta="estimate"),
                  settings=settings, backend="c").series["sprung_acc"]
-    b = simulate("adaptive-nocomp", "bump", controller_params=ControllerGains(e2_theta="true"),
+    b = simulate("adaptive-nocomp", "bump", controller_params=AdaptiveParameters(e2_theta="true"),
                  settings=settings, backend="c").series["sprung_acc"]
     np.testing.assert_array_equal(a, b)
 
@@ -168,7 +170,7 @@ def test_calibrate_end_to_end_best_is_what_simulate_gives(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert set(doc) >= {"best", "floor", "reachable", "bounds", "evaluations", "seconds"}
     assert set(doc["best"]["table3"]) == set(CELLS) == set(doc["best"]["gaps"])
-    gains = ControllerGains(**doc["best"]["parameters"])
+    gains = AdaptiveParameters(**doc["best"]["parameters"])
     for cell, value in doc["best"]["table3"].items():
         controller, road = cell.split("/")
         again = simulate(controller, "bump" if road == "bump" else "iso-c", controller_params=gains,
@@ -213,7 +215,7 @@ _NOT_NUMBERS = {"__init__.py", "cli.py", "launcher.py", "core/__init__.py",
                 "core/cache.py", "core/interruption.py", "core/json_output.py",
                 "core/memory.py", "core/numerals.py", "core/output_file.py",
                 "core/output_directory.py", "core/source_digest.py", "core/provenance.py",
-                "core/extras.py", "codegen/__init__.py",
+                "core/extras.py", "core/deprecation.py", "codegen/__init__.py",
                 "controllers/registry.py", "models/registry.py", "lti/__init__.py",
                 "paper/__init__.py", "explore/__init__.py", "roads/__init__.py",
                 "explore/exports.py"}
@@ -257,7 +259,7 @@ def test_the_shipped_result_reproduces_and_names_its_provenance():
     assert provenance["command"].startswith("workbench calibrate")
     assert {"workbench_version", "date", "seconds"} <= set(provenance)
     assert samples["provenance"] == provenance
-    gains = ControllerGains(**document["best"]["parameters"])
+    gains = AdaptiveParameters(**document["best"]["parameters"])
     again = table3_cells(gains)  # Table 3's durations, c backend: four runs, ~0.1 s
     for cell, value in document["best"]["table3"].items():
         assert again[cell] == pytest.approx(value, rel=1e-6)
@@ -554,8 +556,8 @@ def test_readme_numbers_are_the_shipped_results():
 def test_a_margin_that_cannot_be_computed_is_null_with_its_reason():
     # θ̂(0) on a bound of Eq. 3: the projection moves θ̂ to first order at rest, so the
     # linearisation refuses the law; the margin is None with the reason, not an error.
-    g = ControllerGains()
-    margins = gain_fit.delay_margins(ControllerGains(theta_hat0=g.theta_min))
+    g = AdaptiveParameters()
+    margins = gain_fit.delay_margins(AdaptiveParameters(theta_hat0=g.theta_min))
     for c in ("adaptive", "adaptive-nocomp"):
         assert margins[c]["delay_margin"] is None and margins[c]["exceeds_tau"] is None
         assert margins[c]["computed"] is False

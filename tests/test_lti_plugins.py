@@ -18,12 +18,13 @@ import sympy as sp
 from test_margins import assert_json_safe, axis_roots_by_direct_search, rhp_root_count
 
 from workbench.closed_loop import ClosedLoop
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.controllers.controller import Controller, Law
 from workbench.controllers.skyhook import SkyhookParameters
-from workbench.core.params import ControllerGains, SimulationSettings
+from workbench.core.params import SimulationSettings
 from workbench.lti.linear_loop import LinearLoop, linearize
 from workbench.lti.margins import abscissa_over_delays, delay_margin, margin_summary
-from workbench.models.actuator_lag import ActuatorVehicle
+from workbench.models.actuator_lag import QuarterCarActuatorParameters
 from workbench.paper.published import PAPER_CONTROLLERS
 
 BEFORE = json.loads((Path(__file__).parent / "data" / "before_plugins.json").read_text())
@@ -179,7 +180,7 @@ def law_gain(loop) -> np.ndarray:
     """K of ``u = K·(z_s, ż_s, z_u, ż_u, f_a)`` from the controller's own numbers."""
     k = np.zeros(5)
     if loop.controller.name == "skyhook":
-        k[1] = -loop.params.c_sky
+        k[1] = -loop.controller_params.c_sky
     else:  # lqr: u = −K x with the gain it reports
         gain = np.array(loop.law.reported["gain"])
         k[:gain.size] = -gain
@@ -190,7 +191,7 @@ def typed_response(loop, omega, tau=0.01):
     """Newton (Eq. 1) with road Q = 1, the force through the delay (and, on the actuator
     plant, the lag ω_a/(s + ω_a)), the law U = K X; solved for (Z_s, Z_u, F, U)."""
     v = loop.plant_params
-    lag = isinstance(v, ActuatorVehicle)
+    lag = isinstance(v, QuarterCarActuatorParameters)
     k = law_gain(loop)
     out = {"sprung_acc": [], "suspension_travel": [], "tire_load": [], "tire_deflection": []}
     for s in 1j * np.asarray(omega):
@@ -227,7 +228,7 @@ def test_the_lag_state_is_read_by_lqr_and_changes_the_response():
     assert linear.n == 5 and linear.k[4] != 0  # u = −K x reads f_a
     ideal = linearize(ClosedLoop.build("skyhook", "quarter-car-actuator"))
     fast = linearize(ClosedLoop.build("skyhook", "quarter-car-actuator",
-                                      plant_params=ActuatorVehicle(omega_a=1e5)))
+                                      plant_params=QuarterCarActuatorParameters(omega_a=1e5)))
     direct = linearize(ClosedLoop.build("skyhook"))
     omega = np.geomspace(1, 100, 30)
     # A fast actuator is no actuator: the 5-state loop tends to the 4-state one.
@@ -369,7 +370,7 @@ def test_statespace_with_the_single_input_q(controller, plant):
 
 
 def test_statespace_keeps_the_tyre_load_without_tyre_damping():
-    plant_params = ActuatorVehicle(c_u=0.0)
+    plant_params = QuarterCarActuatorParameters(c_u=0.0)
     loop = linearize(ClosedLoop.build("skyhook", "quarter-car-actuator",
                                       plant_params=plant_params))
     ss = loop.statespace(12)
@@ -431,7 +432,7 @@ def test_frozen_memory_is_its_initial_value(plant):
                    update=(c_sky,))
     ours = linearize(custom_loop(remembered, plant))
     skyhook = linearize(ClosedLoop.build("skyhook", plant,
-                                         params=SkyhookParameters(c_sky=1500.0)))
+                                         controller_params=SkyhookParameters(c_sky=1500.0)))
     omega = np.geomspace(1, 1000, 9)
     for name, values in skyhook.response(omega).items():
         np.testing.assert_allclose(ours.response(omega)[name], values, rtol=1e-14)
@@ -439,8 +440,8 @@ def test_frozen_memory_is_its_initial_value(plant):
 
 def test_true_theta_in_e2_changes_only_the_window_gain():
     # Eq. 6 with θ instead of θ̂: k_I = −k2·θ/θ̂ instead of −k2 (K unchanged).
-    gains = ControllerGains(e2_theta="true")
-    loop = ClosedLoop.build("adaptive", params=gains)
+    gains = AdaptiveParameters(e2_theta="true")
+    loop = ClosedLoop.build("adaptive", controller_params=gains)
     true, estimate = linearize(loop), linearize(ClosedLoop.build("adaptive"))
     np.testing.assert_array_equal(true.k, estimate.k)
     theta = 1 / loop.plant_params.m_s

@@ -16,9 +16,10 @@ import pytest
 from scipy import optimize
 
 from workbench.closed_loop import ClosedLoop
-from workbench.core.params import ControllerGains, Vehicle
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.lti.linear_loop import LinearLoop, linearize
 from workbench.lti.margins import crossing_polynomial, delay_margin
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 
 KEYS = {"delay_margin", "crossing_frequency", "crossings", "stable_without_delay", "reason"}
 
@@ -192,7 +193,7 @@ EXTREME = [(1e4, 1e4), (1e5, 1e5), (1e6, 1e6), (1e6, 10.0), (10.0, 1e6)]
 @pytest.mark.parametrize("controller", ["adaptive", "adaptive-nocomp"])
 @pytest.mark.parametrize("k1, k2", EXTREME)
 def test_extreme_gains_have_a_finite_margin_with_a_root_on_the_axis(controller, k1, k2):
-    loop = paper(controller, params=ControllerGains(k1=k1, k2=k2))
+    loop = paper(controller, controller_params=AdaptiveParameters(k1=k1, k2=k2))
     m = delay_margin(loop)
     assert_json_safe(m)
     assert m["reason"] is None and 0 < m["delay_margin"] < 1
@@ -204,7 +205,7 @@ def test_extreme_gains_have_a_finite_margin_with_a_root_on_the_axis(controller, 
 @pytest.mark.parametrize("controller", ["adaptive", "adaptive-nocomp"])
 def test_the_reported_high_gain_case_is_found_outside_the_old_band(controller):
     # k1 = 1e6: the simulation diverges at τ = 0.01 s; the old 1e-2..1e5 rad/s scan said inf.
-    m = delay_margin(paper(controller, params=ControllerGains(k1=1e6)))
+    m = delay_margin(paper(controller, controller_params=AdaptiveParameters(k1=1e6)))
     assert m["delay_margin"] < 0.01 and m["crossing_frequency"] > 1e5
 
 
@@ -275,7 +276,7 @@ def test_passive_has_no_feedback():
 @pytest.mark.parametrize("make", [
     lambda: paper("passive"),
     lambda: paper("adaptive"),
-    lambda: paper("adaptive-nocomp", params=ControllerGains(k1=1e6)),
+    lambda: paper("adaptive-nocomp", controller_params=AdaptiveParameters(k1=1e6)),
     lambda: first_order(1.0, 2.0),
     lambda: first_order(1.0, -0.5),
     lambda: first_order(1.0, 0.0, k_i=2.0),
@@ -337,13 +338,13 @@ def test_exact_and_near_tangencies():
 # --- the polynomial -----------------------------------------------------------------------
 
 @pytest.mark.parametrize("controller, gains, plant", [
-    ("adaptive", ControllerGains(), "quarter-car"),
-    ("adaptive-nocomp", ControllerGains(), "quarter-car"),
-    ("adaptive", ControllerGains(k1=1e6, k2=1e6), "quarter-car"),
-    ("adaptive", ControllerGains(), "quarter-car-actuator"),
+    ("adaptive", AdaptiveParameters(), "quarter-car"),
+    ("adaptive-nocomp", AdaptiveParameters(), "quarter-car"),
+    ("adaptive", AdaptiveParameters(k1=1e6, k2=1e6), "quarter-car"),
+    ("adaptive", AdaptiveParameters(), "quarter-car-actuator"),
     ("skyhook", None, "quarter-car-actuator"), ("lqr", None, "quarter-car-actuator")])
 def test_crossing_polynomial_is_the_state_space_crossing_function(controller, gains, plant):
-    loop = linearize(ClosedLoop.build(controller, plant, params=gains))
+    loop = linearize(ClosedLoop.build(controller, plant, controller_params=gains))
     q = crossing_polynomial(loop)
     assert q.size == loop.n + 1 and q[-1] == 1.0  # degree n, monic
     omega = np.geomspace(0.1, 1e7, 40)
@@ -386,5 +387,5 @@ def test_random_loops_agree_with_the_argument_principle():
 def test_an_undamped_car_is_marginal_not_unstable():
     # Eigenvalues exactly ±63.2j with c_s = c_u = 0: rounding must not make them unstable.
     for name in ("adaptive", "adaptive-nocomp"):
-        m = delay_margin(paper(name, plant_params=Vehicle(c_s=0.0, c_u=0.0)))
+        m = delay_margin(paper(name, plant_params=QuarterCarParameters(c_s=0.0, c_u=0.0)))
         assert m["delay_margin"] is None and m["reason"].startswith("marginally stable")

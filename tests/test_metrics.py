@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from workbench.core.params import SimulationSettings, Vehicle
+from workbench.core.params import SimulationSettings
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.sim.metrics import rms, settling_time
 from workbench.sim.simulation import simulate
 
@@ -30,7 +31,7 @@ def test_metrics_of_a_run_are_consistent():
     assert m["peak_sprung_acc"] >= m["rms_sprung_acc"]
     assert m["max_suspension_travel"] == pytest.approx(
         np.max(np.abs(result.z_s - result.z_u)))
-    v = result.vehicle
+    v = result.plant_params
     assert m["max_dynamic_tire_load_ratio"] == pytest.approx(
         np.max(np.abs(result.tire_load)) / ((v.m_s + v.m_u) * v.g))
     assert m["rms_tracking_error"] == pytest.approx(rms(result.z_s))  # x1r = 0
@@ -38,14 +39,14 @@ def test_metrics_of_a_run_are_consistent():
 
 
 def test_constraints_report_violations():
-    tight = Vehicle(z_max=0.01)
+    tight = QuarterCarParameters(z_max=0.01)
     result = simulate("passive", "bump", tight, settings=SimulationSettings(duration=2.0))
     assert result.constraints()["suspension_travel"] is False
     ok = simulate("passive", "bump", settings=SimulationSettings(duration=2.0))
     assert ok.constraints() == {"tire_load": True, "suspension_travel": True}
     # Eq. 4a: the dynamic tyre load within the static load (m_s + m_u)·g of the plant,
     # whatever the controller (a light car on the bump loses contact).
-    light = simulate("passive", "bump", Vehicle(m_s=5.0, m_u=5.0),
+    light = simulate("passive", "bump", QuarterCarParameters(m_s=5.0, m_u=5.0),
                      settings=SimulationSettings(duration=2.0))
     peak = float(np.max(np.abs(light.tire_load)))
     assert peak > 10.0 * 9.81 and light.constraints()["tire_load"] is False
@@ -60,13 +61,13 @@ def test_delay_mismatch_decomposition():
     for per in (1, 10):  # control period dt and 10·dt (held commands)
         settings = SimulationSettings(duration=2.0, control_period=per * 1e-4)
         result = simulate("adaptive", "bump", settings=settings)
-        g, d = result.gains, 100 // per
+        g, d = result.controller_params, 100 // per
         mismatch = delay_mismatch_acceleration(result)
         w = -g.k1 * result.zdot_s - g.k2 * result.e2 - result.e1
         source = (np.arange(result.t.size) // per - d) * per
         ok = source >= 0
         np.testing.assert_allclose((result.sprung_acc - mismatch)[ok],
-                                   (result.vehicle.theta * w / result.theta_hat)[source[ok]],
+                                   (result.plant_params.theta * w / result.theta_hat)[source[ok]],
                                    rtol=1e-9, atol=1e-9)
         assert np.abs(mismatch).max() > 0.1
     assert np.all(delay_mismatch_acceleration(

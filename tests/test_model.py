@@ -10,16 +10,19 @@ from workbench.closed_loop import ClosedLoop
 from workbench.codegen.lowering import control_function, output_function, plant_function
 from workbench.controllers import backstepping as bs
 from workbench.controllers import controller as law_inputs
-from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings
 from workbench.models import quarter_car as model
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 
 
 def loop(controller="passive", vehicle=None, gains=None, settings=None):
-    return ClosedLoop.build(controller, plant_params=vehicle, params=gains, settings=settings)
+    return ClosedLoop.build(controller, plant_params=vehicle, controller_params=gains,
+                            settings=settings)
 
 
 def random_vehicle(rng):
-    return Vehicle(m_s=rng.uniform(200, 500), m_u=rng.uniform(20, 80),
+    return QuarterCarParameters(m_s=rng.uniform(200, 500), m_u=rng.uniform(20, 80),
                    k_s=rng.uniform(1e4, 5e4), delta_s=rng.uniform(0, 1e6),
                    k_u=rng.uniform(1e5, 3e5), c_s=rng.uniform(0, 5e3), c_u=rng.uniform(0, 2e3))
 
@@ -69,7 +72,7 @@ def test_control_law_matches_eqs_5_to_12(name, e2_theta, rng):
     for trial in range(500):
         if trial % 50 == 0:
             v = random_vehicle(rng)
-            g = ControllerGains(k1=rng.uniform(1, 50), k2=rng.uniform(1, 50),
+            g = AdaptiveParameters(k1=rng.uniform(1, 50), k2=rng.uniform(1, 50),
                                 r=rng.uniform(0, 1e-3), e2_theta=e2_theta)
             f = control_function(loop(name, v, g, settings))
         th = rng.choice([g.theta_min, g.theta_max, rng.uniform(g.theta_min, g.theta_max)])

@@ -2,7 +2,8 @@
 
 import pytest
 
-from workbench.core.params import SimulationSettings, Vehicle
+from workbench.core.params import SimulationSettings
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.paper.omitted_values import (
     damping_digit_study,
     expected_passive_rms_acc,
@@ -15,7 +16,7 @@ from workbench.sim.simulation import simulate
 
 def test_c_s_digit_is_the_only_one_within_one_percent():
     study = damping_digit_study(digits=(1, 2))
-    assert Vehicle().c_s == 1000.0
+    assert QuarterCarParameters().c_s == 1000.0
     assert study[1000.0] == pytest.approx(TABLE3["bump"]["passive"], rel=0.01)
     assert abs(study[2000.0] / TABLE3["bump"]["passive"] - 1) > 0.05
 

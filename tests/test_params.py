@@ -6,19 +6,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from workbench.core.params import (
-    GAIN_RANGES,
-    SETTINGS_RANGES,
-    VEHICLE_RANGES,
-    ControllerGains,
-    SimulationSettings,
-    Vehicle,
-    delay_steps,
-)
+from workbench.controllers.adaptive import ADAPTIVE_RANGES, AdaptiveParameters
+from workbench.core.params import SETTINGS_RANGES, SimulationSettings, delay_steps
+from workbench.models.quarter_car_declaration import QUARTER_CAR_RANGES, QuarterCarParameters
 
 
 def test_defaults_are_table1():
-    v = Vehicle()
+    v = QuarterCarParameters()
     assert (v.m_s, v.m_u, v.k_s, v.delta_s, v.k_u, v.c_u) == (324, 45, 20000, 2000, 180000, 500)
     assert v.theta == pytest.approx(1 / 324)
 
@@ -27,28 +21,28 @@ def test_defaults_are_table1():
 @pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), 1e308])
 def test_vehicle_rejects_nonpositive_and_huge(field, value):
     with pytest.raises(ValueError, match=rf"^{field} must be in [\[(]"):
-        Vehicle(**{field: value})
+        QuarterCarParameters(**{field: value})
 
 
 @pytest.mark.parametrize("field", ["delta_s", "c_s", "c_u"])
 def test_vehicle_rejects_negative_damping(field):
     with pytest.raises(ValueError, match=rf"^{field} must be in \[0, "):
-        Vehicle(**{field: -1.0})
+        QuarterCarParameters(**{field: -1.0})
 
 
 def test_gains_theta_bounds_order():
     with pytest.raises(ValueError, match="theta_min must be < theta_max"):
-        ControllerGains(theta_min=0.004, theta_max=0.004)
+        AdaptiveParameters(theta_min=0.004, theta_max=0.004)
     with pytest.raises(ValueError, match="theta_hat0 must lie in"):
-        ControllerGains(theta_hat0=0.01)
+        AdaptiveParameters(theta_hat0=0.01)
     with pytest.raises(ValueError, match=r"^k1 must be in \(0, 1e\+06\] 1/s"):
-        ControllerGains(k1=0)
+        AdaptiveParameters(k1=0)
     with pytest.raises(ValueError, match=r"^r must be in \[0, 1000\]"):
-        ControllerGains(r=-1e-6)
+        AdaptiveParameters(r=-1e-6)
 
 
 def test_default_gains_bracket_true_theta():
-    g, v = ControllerGains(), Vehicle()
+    g, v = AdaptiveParameters(), QuarterCarParameters()
     assert g.theta_min < v.theta < g.theta_max
     assert g.theta_hat0 != v.theta  # the estimate has something to learn
 
@@ -80,14 +74,14 @@ def test_settings_reject(kwargs, message):
 
 def test_frozen():
     with pytest.raises(AttributeError):
-        Vehicle().m_s = 1.0  # type: ignore[misc]
+        QuarterCarParameters().m_s = 1.0  # type: ignore[misc]
 
 
 def test_numpy_numbers_accepted_and_strings_rejected():
-    assert Vehicle(m_s=np.int64(324)).m_s == 324.0
-    assert isinstance(Vehicle(m_s=np.float32(300)).m_s, float)
+    assert QuarterCarParameters(m_s=np.int64(324)).m_s == 324.0
+    assert isinstance(QuarterCarParameters(m_s=np.float32(300)).m_s, float)
     with pytest.raises(ValueError, match="theta_hat0 must be a real number"):
-        ControllerGains(theta_hat0="0.003")
+        AdaptiveParameters(theta_hat0="0.003")
 
 
 def test_long_fine_runs_are_whole_multiples():
@@ -119,8 +113,8 @@ def _inside(interval, value):
         and value <= interval.high
 
 
-@pytest.mark.parametrize("cls, ranges", [(Vehicle, VEHICLE_RANGES),
-                                         (ControllerGains, GAIN_RANGES)])
+@pytest.mark.parametrize("cls, ranges", [(QuarterCarParameters, QUARTER_CAR_RANGES),
+                                         (AdaptiveParameters, ADAPTIVE_RANGES)])
 @settings(max_examples=60, deadline=None)
 @given(data=st.data())
 def test_any_value_is_accepted_inside_its_range_or_refused_naming_the_field(cls, ranges,
@@ -162,15 +156,16 @@ def test_valid_parameters_run_or_report_divergence(data):
     """Anywhere in the allowed space a run ends normally: finite samples, or divergence
     with its time — never an exception, never a silent non-finite number."""
     from workbench.sim.simulation import simulate
-    vehicle = Vehicle(**{n: data.draw(_log_uniform(r)) for n, r in VEHICLE_RANGES.items()
+    vehicle = QuarterCarParameters(**{n: data.draw(_log_uniform(r)) for n,
+                                      r in QUARTER_CAR_RANGES.items()
                          if n in ("m_s", "m_u", "k_s", "k_u", "c_s", "delta_s")})
-    low = data.draw(_log_uniform(GAIN_RANGES["theta_min"]))
+    low = data.draw(_log_uniform(ADAPTIVE_RANGES["theta_min"]))
     high = low * data.draw(st.floats(1.01, 100.0))
-    if high > GAIN_RANGES["theta_max"].high:
-        low, high = GAIN_RANGES["theta_max"].high / 10, GAIN_RANGES["theta_max"].high
-    gains = ControllerGains(k1=data.draw(_log_uniform(GAIN_RANGES["k1"])),
-                            k2=data.draw(_log_uniform(GAIN_RANGES["k2"])),
-                            r=data.draw(_log_uniform(GAIN_RANGES["r"])),
+    if high > ADAPTIVE_RANGES["theta_max"].high:
+        low, high = ADAPTIVE_RANGES["theta_max"].high / 10, ADAPTIVE_RANGES["theta_max"].high
+    gains = AdaptiveParameters(k1=data.draw(_log_uniform(ADAPTIVE_RANGES["k1"])),
+                            k2=data.draw(_log_uniform(ADAPTIVE_RANGES["k2"])),
+                            r=data.draw(_log_uniform(ADAPTIVE_RANGES["r"])),
                             theta_min=low, theta_max=high, theta_hat0=low)
     run = SimulationSettings(dt=1e-3, tau=data.draw(st.sampled_from([0.0, 0.002, 0.01])),
                              duration=1.3)

@@ -156,7 +156,7 @@ def plugin(tmp_path):
 
 def test_plugin_through_every_backend_and_the_cli(plugin, capsys):
     spec = f"{plugin}:mine"
-    loop = ClosedLoop.build(spec, settings=SHORT, params=get_controller(spec).parameters(
+    loop = ClosedLoop.build(spec, settings=SHORT, controller_params=get_controller(spec).parameters(
         kp=9000.0))
     results = {b: simulate(loop, "bump", backend=b) for b in ("python", "casadi", "c")}
     assert not results["python"].diverged
@@ -240,10 +240,10 @@ def test_table3_unchanged_since_controllers_became_plugins(road):
 
 
 def test_reference_runs_unchanged_since_controllers_became_plugins():
-    from workbench.core.params import ControllerGains
+    from workbench.controllers.adaptive import AdaptiveParameters
     for key, recorded in RECORDED["runs"].items():
         controller, e2, _ = key.split("/")
-        result = simulate(controller, "bump", controller_params=ControllerGains(e2_theta=e2),
+        result = simulate(controller, "bump", controller_params=AdaptiveParameters(e2_theta=e2),
                           reference="0.01*sin(2*pi*t)")
         metrics = result.metrics()
         for name in ("rms_sprung_acc", "rms_tracking_error", "max_suspension_travel"):

@@ -189,3 +189,30 @@ def test_names_resolved_by_many_threads_at_once_are_whole():
         done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                               timeout=300, check=True)
         assert done.stdout.strip() == "[]", done.stdout
+
+
+def test_the_loops_former_keyword_and_attribute_warn_and_mean_the_same():
+    # ClosedLoop's params is controller_params: the old name works for a release, with a
+    # DeprecationWarning naming the new one; both names at once is an error.
+    gains = wb.AdaptiveParameters(k1=7.0)
+    loop = wb.ClosedLoop.build("adaptive", controller_params=gains)
+    with pytest.warns(DeprecationWarning, match="params= is deprecated, use controller_params="):
+        old = wb.ClosedLoop.build("adaptive", params=gains)
+    assert old == loop and old.controller_params.k1 == 7.0
+    with pytest.warns(DeprecationWarning, match="ClosedLoop: params is deprecated"):
+        assert loop.params is loop.controller_params
+    with pytest.warns(DeprecationWarning, match="ClosedLoop.replace: params="):
+        other = loop.replace(params=wb.AdaptiveParameters(k1=9.0))
+    assert other.controller_params.k1 == 9.0 and other.plant_params == loop.plant_params
+    with pytest.raises(ValueError, match="give controller_params only"):
+        wb.ClosedLoop.build("adaptive", params=gains, controller_params=gains)
+    with pytest.raises(ValueError, match="give controller_params only"):
+        loop.replace(params=gains, controller_params=gains)
+
+
+def test_the_papers_parameters_are_public_and_validated():
+    assert wb.QuarterCarParameters().m_s == 324.0
+    assert wb.AdaptiveParameters().k1 == 10.0
+    with pytest.raises(ValueError, match=r"m_s must be in \[0.001, 1e\+06\] kg"):
+        wb.QuarterCarParameters(m_s=-1.0)
+    assert issubclass(wb.QuarterCarParameters, wb.Parameters)

@@ -31,11 +31,13 @@ from workbench.codegen.casadi_loop import (
     structure,
 )
 from workbench.codegen.compiler import build_library, compile_shared, generate_c, library_source
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.controllers.controller import Controller, Law
 from workbench.controllers.lqr import LqrParameters
 from workbench.controllers.registry import CONTROLLERS
 from workbench.controllers.skyhook import SkyhookParameters
-from workbench.core.params import ControllerGains, Interval, Parameters, SimulationSettings, Vehicle
+from workbench.core.params import Interval, Parameters, SimulationSettings
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.models.registry import PLANTS
 from workbench.roads.profiles import Bump
 from workbench.sim import backends
@@ -124,11 +126,12 @@ def _source(*args, **kwargs) -> str:
 
 
 @pytest.mark.parametrize(("controller", "one", "other"), [
-    ("adaptive", {}, {"plant_params": Vehicle(m_s=400.0), "params": ControllerGains(k1=11.0)}),
-    ("lqr", {}, {"params": LqrParameters(w_travel=100.0, w_u=1e-6)}),
-    ("lqr-predictor", {}, {"plant_params": Vehicle(m_s=280.0),
-                           "params": LqrParameters(w_tire=10.0)}),
-    ("skyhook", {}, {"params": SkyhookParameters(c_sky=2000.0)}),
+    ("adaptive", {}, {"plant_params": QuarterCarParameters(m_s=400.0),
+                      "controller_params": AdaptiveParameters(k1=11.0)}),
+    ("lqr", {}, {"controller_params": LqrParameters(w_travel=100.0, w_u=1e-6)}),
+    ("lqr-predictor", {}, {"plant_params": QuarterCarParameters(m_s=280.0),
+                           "controller_params": LqrParameters(w_tire=10.0)}),
+    ("skyhook", {}, {"controller_params": SkyhookParameters(c_sky=2000.0)}),
 ])
 def test_library_source_does_not_depend_on_the_numbers(controller, one, other):
     a, b = ClosedLoop.build(controller, **one), ClosedLoop.build(controller, **other)
@@ -139,7 +142,8 @@ def test_library_source_does_not_depend_on_the_numbers(controller, one, other):
 
 def test_another_structure_has_another_source():
     plain = _source("adaptive")
-    assert _source("adaptive", params=ControllerGains(e2_theta="true")) != plain  # θ in e2
+    # θ in e2:
+    assert _source("adaptive", controller_params=AdaptiveParameters(e2_theta="true")) != plain
     assert _source("adaptive", settings=SimulationSettings(dt=5e-5)) != plain  # dt in RK4
     # The delay and the control period are wb_simulate's arguments: the same library.
     assert _source("adaptive", settings=SimulationSettings(tau=0.02)) == plain
@@ -173,13 +177,13 @@ def compile_calls(monkeypatch) -> list:
 
 
 @pytest.mark.parametrize(("controller", "sets"), [
-    ("adaptive", [{}, {"plant_params": Vehicle(m_s=380.0)},
-                  {"controller_params": ControllerGains(k1=11.0)},
+    ("adaptive", [{}, {"plant_params": QuarterCarParameters(m_s=380.0)},
+                  {"controller_params": AdaptiveParameters(k1=11.0)},
                   {"settings": SimulationSettings(tau=0.02, duration=0.5)}]),
     ("skyhook", [{}, {"controller_params": SkyhookParameters(c_sky=3000.0)}]),
     ("lqr", [{}, {"controller_params": LqrParameters(w_travel=1000.0)},
-             {"plant_params": Vehicle(m_s=300.0)}]),
-    ("lqr-predictor", [{}, {"plant_params": Vehicle(m_s=300.0)}]),
+             {"plant_params": QuarterCarParameters(m_s=300.0)}]),
+    ("lqr-predictor", [{}, {"plant_params": QuarterCarParameters(m_s=300.0)}]),
 ])
 def test_one_compilation_for_many_parameter_sets(controller, sets, cache, monkeypatch):
     calls = compile_calls(monkeypatch)
@@ -200,7 +204,7 @@ def test_one_compilation_for_many_parameter_sets(controller, sets, cache, monkey
 def test_casadi_backend_builds_its_simulators_once_per_structure():
     backends._simulator.cache_clear()
     for m_s in (300.0, 320.0, 340.0):
-        simulate("adaptive", ROAD, Vehicle(m_s=m_s), settings=SHORT, backend="casadi")
+        simulate("adaptive", ROAD, QuarterCarParameters(m_s=m_s), settings=SHORT, backend="casadi")
     info = backends._simulator.cache_info()
     assert info.misses <= 2 and info.hits >= 2  # the chunks of one run, then shared
 
@@ -228,8 +232,8 @@ LITERAL = Controller("literal", "Literal numbers", _literal_law, LiteralParamete
 
 def test_literals_are_lifted_in_an_order_that_does_not_see_them(rng):
     # The signs swap sympy's stored order of the sum: the lifted expressions do not.
-    one = ClosedLoop.build(LITERAL, params=LiteralParameters(a=2.0, b=-1.0))
-    other = ClosedLoop.build(LITERAL, params=LiteralParameters(a=-3.0, b=7.0))
+    one = ClosedLoop.build(LITERAL, controller_params=LiteralParameters(a=2.0, b=-1.0))
+    other = ClosedLoop.build(LITERAL, controller_params=LiteralParameters(a=-3.0, b=7.0))
     assert one.law.command.args != other.law.command.args  # the test bites: stored order
     lifted, lifted_other = lifted_law(one.law), lifted_law(other.law)
     assert lifted.command == lifted_other.command
@@ -249,7 +253,7 @@ def test_literals_are_lifted_in_an_order_that_does_not_see_them(rng):
 def test_literal_law_compiles_once_and_agrees(cache, monkeypatch):
     calls = compile_calls(monkeypatch)
     for params in (LiteralParameters(), LiteralParameters(a=-3.0, b=7.0)):
-        loop = ClosedLoop.build(LITERAL, params=params, settings=SHORT)
+        loop = ClosedLoop.build(LITERAL, controller_params=params, settings=SHORT)
         c, python = simulate(loop, ROAD, backend="c"), simulate(loop, ROAD)
         assert np.max(np.abs(c.u - python.u)) <= 1e-9 * np.max(np.abs(python.u))
     assert len(calls) == 1
@@ -267,7 +271,7 @@ def _ordered(reverse: bool):
 
 def test_parameter_order_does_not_depend_on_how_values_were_filled():
     one = ClosedLoop.build(_ordered(False))
-    other = ClosedLoop.build(_ordered(True), params=LiteralParameters(a=5.0))
+    other = ClosedLoop.build(_ordered(True), controller_params=LiteralParameters(a=5.0))
     assert list(one.law.values) != list(other.law.values)
     assert parameter_symbols(one) == parameter_symbols(other)
     assert structure(one) == structure(other)
@@ -288,7 +292,7 @@ def test_numbers_of_the_parameters_alone_are_computed_once_per_set(rng):
     """1/m_u (a whole subexpression) and α·β (part of a longer product) are entries of P,
     not operations of every step, with the values the constant form folds."""
     loop = ClosedLoop.build(Controller("product", "Product", _product_law, LiteralParameters),
-                            params=LiteralParameters(a=3.0, b=-0.7))
+                            controller_params=LiteralParameters(a=3.0, b=-0.7))
     runtime, constant = (casadi_functions(loop, runtime_parameters=True),
                          casadi_functions(loop))
     p = parameter_vector(loop)

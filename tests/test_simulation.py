@@ -5,12 +5,14 @@ import pytest
 from conftest import SineRoad, ZeroRoad, relative_error
 from scipy.linalg import expm
 
-from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings, delay_steps
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.roads.profiles import Bump
 from workbench.sim.simulation import Reference, simulate
 
 
-def linear_passive_matrices(v: Vehicle):
+def linear_passive_matrices(v: QuarterCarParameters):
     """Equations of motion of the linear (δ_s = 0) passive car, written out by hand."""
     a = np.array([
         [0, 1, 0, 0],
@@ -25,7 +27,7 @@ def linear_passive_matrices(v: Vehicle):
 
 @pytest.mark.slow
 def test_linear_passive_sinusoidal_steady_state():
-    vehicle = Vehicle(delta_s=0.0)
+    vehicle = QuarterCarParameters(delta_s=0.0)
     road = SineRoad(amplitude=0.01, omega=12.0)
     result = simulate("passive", road, vehicle,
                       settings=SimulationSettings(duration=14.0))
@@ -43,7 +45,8 @@ def test_linear_passive_sinusoidal_steady_state():
 
 def _final_state(controller, dt, control_period=None, road=None):
     settings = SimulationSettings(dt=dt, control_period=control_period or dt, duration=2.0)
-    result = simulate(controller, road or Bump(), Vehicle(delta_s=2e7), settings=settings)
+    result = simulate(controller, road or Bump(), QuarterCarParameters(delta_s=2e7),
+                      settings=settings)
     return result.final_state
 
 
@@ -93,14 +96,14 @@ def test_zero_road_zero_response(controller):
     result = simulate(controller, ZeroRoad(), settings=SimulationSettings(duration=0.5))
     for name in ("z_s", "zdot_s", "z_u", "zdot_u", "u", "sprung_acc", "tire_load", "e2"):
         assert np.all(getattr(result, name) == 0.0), name
-    assert np.all(result.theta_hat == ControllerGains().theta_hat0)
+    assert np.all(result.theta_hat == AdaptiveParameters().theta_hat0)
 
 
 def test_error_dynamics_closed_form_without_delay():
     # τ = 0, θ̂ = θ, r = 0: Eqs. 7-12 give ė1 = −k1 e1 + e2, ė2 = −e1 − k2 e2 exactly,
     # whatever the road (u cancels the suspension forces). Reference x1r = A sin(ωt).
-    vehicle = Vehicle()
-    gains = ControllerGains(k1=8.0, k2=5.0, r=0.0, theta_hat0=vehicle.theta)
+    vehicle = QuarterCarParameters()
+    gains = AdaptiveParameters(k1=8.0, k2=5.0, r=0.0, theta_hat0=vehicle.theta)
     settings = SimulationSettings(tau=0.0, dt=1e-4, duration=2.0)
     result = simulate("adaptive", "bump", vehicle, gains, settings,
                       reference=Reference("0.01*sin(2*pi*t)"))
@@ -113,19 +116,19 @@ def test_error_dynamics_closed_form_without_delay():
 
 
 def test_oracle_equals_estimate_when_estimate_is_exact():
-    vehicle = Vehicle()
-    gains = ControllerGains(r=0.0, theta_hat0=vehicle.theta)
+    vehicle = QuarterCarParameters()
+    gains = AdaptiveParameters(r=0.0, theta_hat0=vehicle.theta)
     settings = SimulationSettings(duration=2.0)
     a = simulate("adaptive", "bump", vehicle, gains, settings)
     b = simulate("adaptive", "bump", vehicle, gains.replace(e2_theta="true"), settings)
     np.testing.assert_allclose(a.sprung_acc, b.sprung_acc, rtol=1e-12, atol=1e-12)
-    c = simulate("adaptive", "bump", vehicle, ControllerGains(r=0.0, e2_theta="true"),
+    c = simulate("adaptive", "bump", vehicle, AdaptiveParameters(r=0.0, e2_theta="true"),
                  settings)
     assert not np.allclose(a.sprung_acc, c.sprung_acc)
 
 
 def test_projection_keeps_estimate_in_bounds():
-    gains = ControllerGains(r=1.0)  # absurdly fast adaptation: it must hit the bounds
+    gains = AdaptiveParameters(r=1.0)  # absurdly fast adaptation: it must hit the bounds
     result = simulate("adaptive-nocomp", "bump", controller_params=gains,
                       settings=SimulationSettings(duration=2.0))
     assert result.theta_hat.min() >= gains.theta_min
@@ -137,7 +140,7 @@ def test_projection_keeps_estimate_in_bounds():
 
 def test_divergence_is_a_result():
     # Without compensation, high gains and a long delay the loop is unstable.
-    gains = ControllerGains(k1=60.0, k2=60.0)
+    gains = AdaptiveParameters(k1=60.0, k2=60.0)
     settings = SimulationSettings(tau=0.05, duration=5.0)
     result = simulate("adaptive-nocomp", "bump", controller_params=gains, settings=settings)
     assert result.diverged and 1.0 < result.diverged_at < 5.0
@@ -156,7 +159,7 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="backend must be one of"):
         simulate("passive", "bump", backend="fortran")
     with pytest.raises(ValueError, match="e2_theta must be one of 'estimate', 'true'"):
-        simulate("adaptive", "bump", controller_params=ControllerGains(e2_theta="maybe"))
+        simulate("adaptive", "bump", controller_params=AdaptiveParameters(e2_theta="maybe"))
     with pytest.raises(ValueError, match="reference: unknown name 'x'"):
         Reference("x + t")
     import sympy as sp
@@ -178,8 +181,8 @@ def test_result_plot():
 def test_python_overflow_is_divergence_like_the_compiled_backends():
     # Python's float ** raises OverflowError where C gives inf: the same divergence.
 
-    vehicle = Vehicle(k_u=1e10, m_u=1e-3, m_s=1e-3)
-    gains = ControllerGains(k1=1e6, k2=1e6, theta_min=1, theta_max=1e3, theta_hat0=1)
+    vehicle = QuarterCarParameters(k_u=1e10, m_u=1e-3, m_s=1e-3)
+    gains = AdaptiveParameters(k1=1e6, k2=1e6, theta_min=1, theta_max=1e3, theta_hat0=1)
     settings = SimulationSettings(duration=1.5, dt=1e-2, tau=0.0)
     results = [simulate("adaptive", "bump", vehicle, gains, settings, backend=b)
                for b in ("python", "casadi", "c")]
@@ -191,15 +194,16 @@ def test_warnings_name_what_makes_a_run_doubtful():
 
     short = SimulationSettings(duration=0.01)
     assert simulate("adaptive", "bump", settings=short).warnings() == []
-    warned = simulate("adaptive", "bump", Vehicle(m_s=600), settings=short).warnings()
+    warned = simulate("adaptive", "bump", QuarterCarParameters(m_s=600), settings=short).warnings()
     assert len(warned) == 1 and "outside [theta_min, theta_max]" in warned[0]
-    assert simulate("passive", "bump", Vehicle(m_s=600), settings=short).warnings() == []
+    assert simulate("passive", "bump", QuarterCarParameters(m_s=600),
+                    settings=short).warnings() == []
     late = simulate("adaptive-nocomp", "bump", settings=SimulationSettings(tau=0.06,
                                                                            duration=0.1))
     assert any("beyond the delay margin 0.0522" in w for w in late.warnings())
     # A hard bump on a soft tyre lifts the wheel off the road.
 
-    lifted = simulate("passive", Bump(height=0.3), Vehicle(k_u=3e5),
+    lifted = simulate("passive", Bump(height=0.3), QuarterCarParameters(k_u=3e5),
                       settings=SimulationSettings(duration=1.5))
     assert any(w.startswith("tyre lift-off from t = 1.") for w in lifted.warnings())
 
@@ -266,9 +270,11 @@ def test_an_interrupt_during_a_long_python_run_is_one_line(signum, status, monke
 def test_the_former_keywords_still_work_and_warn():
     # One vocabulary: plant_params / controller_params (as ClosedLoop names them); the
     # former vehicle= / gains= warn and give the same run for a release.
-    from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+    from workbench.controllers.adaptive import AdaptiveParameters
+    from workbench.core.params import SimulationSettings
+    from workbench.models.quarter_car_declaration import QuarterCarParameters
     settings = SimulationSettings(duration=0.05)
-    v, g = Vehicle(m_s=300.0), ControllerGains(k1=12.0)
+    v, g = QuarterCarParameters(m_s=300.0), AdaptiveParameters(k1=12.0)
     new = simulate("adaptive", "bump", plant_params=v, controller_params=g, settings=settings)
     with pytest.warns(DeprecationWarning, match="vehicle= is deprecated, use plant_params="):
         with pytest.warns(DeprecationWarning, match="gains= is deprecated"):

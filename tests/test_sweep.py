@@ -8,9 +8,11 @@ import pytest
 import xarray as xr
 
 from workbench.cli import main
-from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings
 from workbench.explore import sweep as sweep_module
 from workbench.explore.sweep import SweepSpec, parse_axis, parse_random, run_sweep
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.sim.simulation import simulate
 
 SHORT = {"duration": 1.5}  # the bump (from 1 s) is in
@@ -37,7 +39,7 @@ def test_every_point_equals_simulate(tmp_path):
     for controller in ("adaptive", "skyhook"):
         for m_s in (250.0, 450.0):
             for tau in (0.005, 0.02):
-                direct = simulate(controller, "bump", Vehicle(m_s=m_s), settings=
+                direct = simulate(controller, "bump", QuarterCarParameters(m_s=m_s), settings=
                                   SimulationSettings(tau=tau, **SHORT), backend="c").metrics()
                 cell = ds.sel(controller=controller, m_s=m_s, tau=tau)
                 for key, value in direct.items():
@@ -59,7 +61,7 @@ def test_backends_and_random_samples_and_csv(tmp_path):
     assert python["k1"].dims == ("sample",) and python.sizes["sample"] == 4
     assert 5 <= float(python["k1"].min()) and float(python["k1"].max()) <= 20
     k1, m_s = float(python["k1"][2]), float(python["m_s"][2])
-    direct = simulate("adaptive", "bump", Vehicle(m_s=m_s), ControllerGains(k1=k1),
+    direct = simulate("adaptive", "bump", QuarterCarParameters(m_s=m_s), AdaptiveParameters(k1=k1),
                       SimulationSettings(**SHORT)).metrics()["rms_sprung_acc"]
     assert float(python["rms_sprung_acc"][0, 2]) == pytest.approx(direct, rel=1e-12)
     lines = (tmp_path / "p.csv").read_text().splitlines()
@@ -111,7 +113,7 @@ def test_the_command(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["runs"] == 4 and doc["dims"] == {"controller": 1, "m_s": 2, "tau": 2}
     ds = xr.open_dataset(out)
-    direct = simulate("adaptive", "bump", Vehicle(m_s=450), ControllerGains(k1=12),
+    direct = simulate("adaptive", "bump", QuarterCarParameters(m_s=450), AdaptiveParameters(k1=12),
                       SimulationSettings(tau=0.02, duration=1.5), backend="c")
     assert float(ds.rms_sprung_acc.sel(controller="adaptive", m_s=450, tau=0.02)) == \
         pytest.approx(direct.metrics()["rms_sprung_acc"], rel=1e-12)

@@ -8,6 +8,8 @@ use (SPEC 1, through ``lazy_loader``: importing the package costs nothing of sym
 or casadi)::
 
     wb.Plant, wb.Controller, wb.ClosedLoop, wb.SimulationSettings   the nouns
+    wb.QuarterCarParameters, wb.AdaptiveParameters                   the paper's numbers
+    wb.Parameters, wb.Interval                                       a plug-in's numbers
     wb.simulate -> wb.SimulationResult                               one run
     wb.sweep -> xarray.Dataset (wb.SweepSpec, wb.Axis)               many runs
     wb.margins -> wb.Margins, wb.roots -> wb.Roots,                  the loop at rest
@@ -39,11 +41,13 @@ _lazy_getattr, __dir__, __all__ = _lazy.attach(
     submodules=["codegen"],
     submod_attrs={
         "closed_loop": ["ClosedLoop"],
+        "controllers.adaptive": ["AdaptiveParameters"],
         "controllers.controller": ["Controller"],
-        "core.params": ["SimulationSettings"],
+        "core.params": ["Interval", "Parameters", "SimulationSettings"],
         "lti.loop_analysis": ["Certificate", "Margins", "Roots", "certify", "margins",
                               "roots"],
         "models.plant": ["Plant"],
+        "models.quarter_car_declaration": ["QuarterCarParameters"],
         "sim.simulation": ["SimulationResult", "simulate"],
         "explore.sweep": ["Axis", "SweepSpec", "sweep"],
     },

@@ -307,7 +307,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_table3(args) -> int:
     from workbench.paper.table3 import compute_table3
     loop = _loop(args, "adaptive")
-    vehicle, gains = loop.plant_params, loop.params
+    vehicle, gains = loop.plant_params, loop.controller_params
     if args.csv is not None:
         _check_csv_target(args.csv)
     table = compute_table3(vehicle, gains, backend=args.backend,
@@ -449,7 +449,7 @@ _LINEARISATION = ("at rest: x = 0, road = 0, x1r = 0, the law's memory frozen at
 
 
 def _linear_parameters(loop, tau: float) -> dict:
-    return {**loop.plant_params.as_dict(), **loop.params.as_dict(), **loop.law.reported,
+    return {**loop.plant_params.as_dict(), **loop.controller_params.as_dict(), **loop.law.reported,
             "tau": tau, "plant": loop.plant.name, "linearisation": _LINEARISATION}
 
 
@@ -532,7 +532,7 @@ def _cmd_freq(args) -> int:
         return 0
     from workbench.paper.frequency_study import FIG3_OUTPUTS, paper_loops
     loop = _loop(args, "adaptive")
-    vehicle, gains = loop.plant_params, loop.params
+    vehicle, gains = loop.plant_params, loop.controller_params
     data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)
     findings = section31_findings(data)
     linear_loops = paper_loops(vehicle, gains, args.tau)

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 from workbench.controllers.controller import Controller, LawNumbers
 from workbench.controllers.registry import get_controller
+from workbench.core.deprecation import deprecated_name, renamed_keyword
 from workbench.core.params import Parameters, SimulationSettings, delay_steps
 from workbench.models.plant import Plant
 from workbench.models.registry import get_plant
@@ -46,7 +47,7 @@ __all__ = ["ClosedLoop"]
 
 @dataclass(frozen=True, eq=False)
 class ClosedLoop:
-    """``ClosedLoop(plant, controller, plant_params, params, settings)``.
+    """``ClosedLoop(plant, controller, plant_params, controller_params, settings)``.
 
     The law's numbers and the loop's structure are made when the loop is, so a bad
     parameter, an LQR design that fails or a plant the controller cannot read fails
@@ -59,7 +60,7 @@ class ClosedLoop:
     controller : Controller
     plant_params : Parameters
         Numbers of the plant (its ``parameters`` dataclass).
-    params : Parameters
+    controller_params : Parameters
         Numbers of the controller (its ``parameters`` dataclass).
     settings : SimulationSettings
         ``dt``, control period, delay ``τ`` (a whole number ``d`` of periods), duration.
@@ -70,7 +71,7 @@ class ClosedLoop:
     plant: Plant
     controller: Controller
     plant_params: Parameters
-    params: Parameters
+    controller_params: Parameters
     settings: SimulationSettings = field(default_factory=SimulationSettings)
     numbers: LawNumbers = field(init=False, repr=False)
 
@@ -82,13 +83,15 @@ class ClosedLoop:
         # (Classes are hashable: mypy reads the dataclasses' __eq__ as unhashing them.)
         seen = _parameter_groups(
             type(self.plant_params), type(self.settings),  # type: ignore[arg-type]
-            type(self.params), self.controller.name)  # type: ignore[arg-type]
+            type(self.controller_params), self.controller.name)  # type: ignore[arg-type]
         settings = _one_step(self.settings)
         if self.controller.split:
-            numbers = _numbers(self.controller, self.plant, self.plant_params, self.params,
+            numbers = _numbers(self.controller, self.plant, self.plant_params,
+                               self.controller_params,
                                settings)
         else:  # the whole law is built to know its numbers: keep it
-            law = _law(self.controller, self.plant, self.plant_params, self.params, settings)
+            law = _law(self.controller, self.plant, self.plant_params, self.controller_params,
+                       settings)
             object.__setattr__(self, "_law", law)
             numbers = LawNumbers({str(k): v for k, v in law.values.items()}, law.initial,
                                  law.reported, law.warnings)
@@ -105,28 +108,46 @@ class ClosedLoop:
 
     @classmethod
     def build(cls, controller: str | Controller, plant: str | Plant = "quarter-car",
-              plant_params: Parameters | None = None, params: Parameters | None = None,
-              settings: SimulationSettings | None = None) -> ClosedLoop:
-        """A loop from names (or objects), defaults for everything not given."""
+              plant_params: Parameters | None = None,
+              controller_params: Parameters | None = None,
+              settings: SimulationSettings | None = None, *,
+              params: Parameters | None = None) -> ClosedLoop:
+        """A loop from names (or objects), defaults for everything not given (``params``:
+        the former name of ``controller_params``, deprecated)."""
+        controller_params = renamed_keyword("ClosedLoop.build", "params", params,
+                                            "controller_params", controller_params)
         plant = get_plant(plant)
         controller = get_controller(controller)
         return cls(plant, controller,
                    plant_params if plant_params is not None else plant.parameters(),
-                   params if params is not None else controller.default_parameters(),
+                   controller_params if controller_params is not None
+                   else controller.default_parameters(),
                    settings if settings is not None else SimulationSettings())
 
     def replace(self, **changes) -> ClosedLoop:
-        """A copy with some of the five inputs changed (the numbers made again)."""
+        """A copy with some of the five inputs changed (the numbers made again; ``params``:
+        the former name of ``controller_params``, deprecated)."""
+        if "params" in changes:
+            changes["controller_params"] = renamed_keyword(
+                "ClosedLoop.replace", "params", changes.pop("params"), "controller_params",
+                changes.get("controller_params"))
         inputs: dict[str, Any] = {"plant": self.plant, "controller": self.controller,
-                  "plant_params": self.plant_params, "params": self.params,
-                  "settings": self.settings}
+                                  "plant_params": self.plant_params,
+                                  "controller_params": self.controller_params,
+                                  "settings": self.settings}
         inputs.update(changes)
         return ClosedLoop(**inputs)
+
+    @property
+    def params(self) -> Parameters:
+        """The former name of :attr:`controller_params` (deprecated, removed in 0.3.0)."""
+        deprecated_name("ClosedLoop", "params", "controller_params")
+        return self.controller_params
 
     # --- identity: equal numbers, same plant and controller objects ----------------------
 
     def _key(self):
-        return (id(self.plant), id(self.controller), self.plant_params, self.params,
+        return (id(self.plant), id(self.controller), self.plant_params, self.controller_params,
                 self.settings)
 
     def __eq__(self, other) -> bool:
@@ -154,7 +175,7 @@ class ClosedLoop:
         sympy): made when first asked for."""
         law = self.__dict__.get("_law")
         if law is None:
-            structure = self.controller.law_structure(self.plant, self.params,
+            structure = self.controller.law_structure(self.plant, self.controller_params,
                                                       _one_step(self.settings))
             law = structure.with_numbers(self.numbers)
             object.__setattr__(self, "_law", law)
@@ -247,7 +268,7 @@ class ClosedLoop:
         plant's name and what the law reports (an LQR gain, …): the ``parameters`` of the
         JSON."""
         return {**self.plant_params.as_dict(), **self.settings.as_dict(),
-                **self.params.as_dict(), **self.numbers.reported}
+                **self.controller_params.as_dict(), **self.numbers.reported}
 
     @property
     def label(self) -> str:

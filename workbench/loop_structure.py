@@ -170,7 +170,7 @@ def loop_structure(loop) -> LoopStructure:
     if plant_source is not None and controller_source is not None and controller.split:
         from workbench.core.source_digest import derivation_key
         key = "loop-" + derivation_key("loop", plant_source, controller_source,
-                                       controller.key_of(loop.params, loop.settings))
+                                       controller.key_of(loop.controller_params, loop.settings))
         found = _MEMO.get(key)
         if found is None:
             found = _cached(key, lambda: _symbolic_parts(loop))
@@ -215,7 +215,7 @@ def _symbolic_parts(loop):
     placeholders — and those placeholders."""
     controller = loop.controller
     if controller.split:
-        law = controller.law_structure(loop.plant, loop.params, loop.settings)
+        law = controller.law_structure(loop.plant, loop.controller_params, loop.settings)
         return loop, law, ()
     from dataclasses import replace
 

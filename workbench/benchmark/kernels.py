@@ -29,8 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from workbench.codegen.compiler import compiler_command, load_shared, template
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.core.expression import as_expression
-from workbench.core.params import ControllerGains, SimulationSettings, Vehicle, delay_steps
+from workbench.core.params import SimulationSettings, delay_steps
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.paper.published import PROPOSED
 from workbench.sim.simulation import RoadSamples, simulate
 
@@ -50,7 +52,7 @@ def _handwritten(settings: SimulationSettings, repeat: int) -> tuple[float, floa
                           flags=("-O3", "-march=native", "-std=c99", "-fPIC", "-shared"))
     function = library.wb_reference_simulate
     function.restype = ctypes.c_int
-    v, g = Vehicle(), ControllerGains()
+    v, g = QuarterCarParameters(), AdaptiveParameters()
     p = _ReferenceParameters(*(getattr(v, n) for n in ("m_s", "m_u", "k_s", "delta_s", "k_u",
                                                        "c_s", "c_u")),
                              *(getattr(g, n) for n in ("k1", "k2", "r", "theta_min",
@@ -127,7 +129,7 @@ def _jitcdde(samples_every: int = 10) -> dict | None:
     from workbench.models import quarter_car as model
     from workbench.roads.profiles import Bump
 
-    g, settings = ControllerGains(), SimulationSettings()
+    g, settings = AdaptiveParameters(), SimulationSettings()
     tau = settings.tau
     values = exact_values(ClosedLoop.build(PROPOSED, settings=settings).values)
     exprs = backstepping.control_expressions(True, True, "estimate")
@@ -323,13 +325,13 @@ def sweep_benchmark(counts=(1_000, 10_000), singles: int = 20, workers: int | No
     * ``lane_ns_per_run_step`` — the batched C loop alone (:func:`simulate_batch` of the
       whole count in this thread, CPU time per run-step).
     """
-    from workbench.core.params import Vehicle
     from workbench.explore.sweep import Axis, SweepSpec, run_sweep
+    from workbench.models.quarter_car_declaration import QuarterCarParameters
     rng = np.random.default_rng(0)
     walls = []
     for m_s in rng.uniform(250, 450, singles + 1):
         start = time.perf_counter()
-        simulate(PROPOSED, "bump", Vehicle(m_s=float(m_s)), backend="c")
+        simulate(PROPOSED, "bump", QuarterCarParameters(m_s=float(m_s)), backend="c")
         walls.append(time.perf_counter() - start)
     single = statistics.median(walls[1:])  # the first may compile
     steps = SimulationSettings().steps
@@ -414,9 +416,9 @@ def _command_seconds(count: int) -> float:
 def _lane_ns_per_run_step(masses) -> float:
     """CPU ns per run-step of the batched C loop for these sprung masses (one thread)."""
     from workbench.closed_loop import ClosedLoop
-    from workbench.core.params import Vehicle
+    from workbench.models.quarter_car_declaration import QuarterCarParameters
     from workbench.sim import batch
-    loops = [ClosedLoop.build(PROPOSED, plant_params=Vehicle(m_s=m)) for m in masses]
+    loops = [ClosedLoop.build(PROPOSED, plant_params=QuarterCarParameters(m_s=m)) for m in masses]
     batch.simulate_batch(loops[:2], "bump")  # the library loaded, the road cached
     start = time.thread_time()
     batch.simulate_batch(loops, "bump")

@@ -60,13 +60,13 @@ def _in_process_margin_ms(count: int = 200) -> float:
     """Median ms of loop + LQR design + linearisation + exact delay margin at new
     numbers."""
     from workbench.closed_loop import ClosedLoop
-    from workbench.core.params import Vehicle
     from workbench.lti.linear_loop import linearize
     from workbench.lti.margins import delay_margin
+    from workbench.models.quarter_car_declaration import QuarterCarParameters
     delay_margin(linearize(ClosedLoop.build("lqr")))  # warm: imports, derived forms
     times = []
     for i in range(count):
-        vehicle = Vehicle(m_s=250.0 + 200.0 * (i + 0.5) / count)
+        vehicle = QuarterCarParameters(m_s=250.0 + 200.0 * (i + 0.5) / count)
         start = time.perf_counter()
         delay_margin(linearize(ClosedLoop.build("lqr", plant_params=vehicle)))
         times.append(time.perf_counter() - start)

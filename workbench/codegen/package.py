@@ -324,7 +324,7 @@ def _parameter_rows(loop) -> str:
     """README table rows: every number of the plant, the settings, the controller and what
     the law reports (an LQR gain, …), with its unit where it has one."""
     groups = [("plant", loop.plant_params), ("simulation", loop.settings),
-              ("controller", loop.params)]
+              ("controller", loop.controller_params)]
     rows = []
     for group, params in groups:
         for name, value in params.as_dict().items():

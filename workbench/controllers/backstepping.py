@@ -9,7 +9,7 @@ law, the discrete update and the Lyapunov candidate of Eq. 13) are written here 
 the quarter car's symbols; the checks in ``derivations/`` import the same objects. The
 law reads the four sampled states, the reference and the window integral ``I`` and keeps
 one memory value, the estimate ``θ̂`` of ``θ = 1/m_s`` (Eq. 11), with its parameters in
-:class:`workbench.core.params.ControllerGains`. The controllers themselves are declared,
+:class:`workbench.controllers.adaptive.AdaptiveParameters`. The controllers themselves are declared,
 without sympy, in :mod:`workbench.controllers.adaptive`.
 
 Examples
@@ -53,7 +53,7 @@ k1, k2 = sp.symbols("k1 k2", positive=True)
 r = sp.Symbol("r", nonnegative=True)
 theta_hat = sp.Symbol("theta_hat", positive=True)
 theta_min, theta_max = sp.symbols("theta_min theta_max", positive=True)
-#: The gain symbols, by the name of their field in ControllerGains.
+#: The gain symbols, by the name of their field in AdaptiveParameters.
 GAINS = {"k1": k1, "k2": k2, "r": r, "theta_min": theta_min, "theta_max": theta_max}
 #: The adaptive rate θ̂̇ as a symbol of the discrete update.
 theta_hat_rate = sp.Symbol("theta_hat_rate", real=True)

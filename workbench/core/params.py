@@ -1,24 +1,25 @@
-"""Parameters of the quarter car, the controller and a simulation.
+"""Parameters: the validated, frozen dataclass every plant, controller and run declares its
+numbers with, and the settings of a simulation.
 
-Three frozen dataclasses, validated when built: an invalid value raises ``ValueError``
-naming the field and the allowed range (:data:`VEHICLE_RANGES`, :data:`GAIN_RANGES`,
-:data:`SETTINGS_RANGES`: every value of a real vehicle and far beyond, but bounded, so that
-no backend meets an overflow before the divergence check can see it).
+* :class:`Parameters` — the base: a range (:class:`Interval`) for each real field, the
+  allowed strings for a choice; an invalid value raises ``ValueError`` naming the field and
+  the allowed range (bounded, so that no backend meets an overflow before the divergence
+  check can see it). The command line's parameter flags are generated from the fields.
+* :class:`SimulationSettings` — the discrete-time contract (README, "The discrete-time
+  contract"): duration, step, control period, delay.
 
-* :class:`Vehicle` — Table 1 of Yao et al. (2019), with the two damping values the
-  transcription damaged decided from the evidence (see the class docstring).
-* :class:`ControllerGains` — stand-ins for the paper's missing Table 2. Every default is an
-  assumption of this workbench, not a value from the paper.
-* :class:`SimulationSettings` — the discrete-time contract (README, "The discrete-time contract").
+The parameters of the paper's plant and controller are declared beside them:
+:class:`workbench.models.quarter_car_declaration.QuarterCarParameters` (Table 1) and
+:class:`workbench.controllers.adaptive.AdaptiveParameters` (the missing Table 2).
 
 Examples
 --------
->>> Vehicle().m_s
-324.0
->>> Vehicle(m_s=-1.0)
+>>> SimulationSettings().duration
+5.0
+>>> SimulationSettings(dt=-1.0)
 Traceback (most recent call last):
 ...
-ValueError: m_s must be in [0.001, 1e+06] kg (got -1.0)
+ValueError: dt must be in [1e-09, 1] s (got -1.0)
 """
 
 from __future__ import annotations
@@ -29,9 +30,8 @@ from dataclasses import asdict, dataclass, fields, replace
 from functools import lru_cache
 from typing import ClassVar
 
-__all__ = ["DIVERGENCE_BOUND", "GAIN_RANGES", "MAX_DELAY_STEPS", "MAX_STEPS",
-           "SETTINGS_RANGES", "VEHICLE_RANGES", "ControllerGains", "Interval", "Parameters",
-           "SimulationSettings", "Vehicle", "delay_steps"]
+__all__ = ["DIVERGENCE_BOUND", "MAX_DELAY_STEPS", "MAX_STEPS", "SETTINGS_RANGES", "Interval",
+           "Parameters", "SimulationSettings", "delay_steps"]
 
 #: Tolerance on ``value/step`` (relative to the count) for "is a whole number of steps".
 _INTEGER_TOLERANCE = 1e-9
@@ -68,25 +68,6 @@ class Interval:
             raise ValueError(f"{name} must be in {interval}{unit} (got {value!r})")
 
 
-#: Allowed values of the vehicle's fields. Wide enough for any road vehicle (and far
-#: beyond), narrow enough that products of parameters and states stay finite in double
-#: precision on every backend: a value outside is an input error, not a simulation.
-VEHICLE_RANGES = {
-    "m_s": Interval(1e-3, 1e6, "kg"), "m_u": Interval(1e-3, 1e6, "kg"),
-    "k_s": Interval(0.0, 1e9, "N/m", open_low=True), "delta_s": Interval(0.0, 1e12, "N/m³"),
-    "k_u": Interval(0.0, 1e10, "N/m", open_low=True),
-    "c_s": Interval(0.0, 1e7, "N·s/m"), "c_u": Interval(0.0, 1e7, "N·s/m"),
-    "g": Interval(0.0, 100.0, "m/s²", open_low=True),
-    "z_max": Interval(0.0, 10.0, "m", open_low=True),
-}
-#: Allowed values of the controller gains (θ bounds: the masses of :data:`VEHICLE_RANGES`).
-GAIN_RANGES = {
-    "k1": Interval(0.0, 1e6, "1/s", open_low=True), "k2": Interval(0.0, 1e6, "1/s",
-                                                                    open_low=True),
-    "r": Interval(0.0, 1e3, "1/(kg·J)"),
-    "theta_min": Interval(1e-6, 1e3, "1/kg"), "theta_max": Interval(1e-6, 1e3, "1/kg"),
-    "theta_hat0": Interval(1e-6, 1e3, "1/kg"),
-}
 #: Allowed values of the simulation settings (the step counts are capped separately).
 SETTINGS_RANGES = {
     "dt": Interval(1e-9, 1.0, "s"), "control_period": Interval(1e-9, 10.0, "s"),
@@ -160,130 +141,6 @@ class Parameters:
     def unit(cls, name: str) -> str:
         """The unit of a real field ("" for a choice)."""
         return cls.ranges[name].unit if name in cls.ranges else ""
-
-
-@dataclass(frozen=True)
-class Vehicle(Parameters):
-    """The nonlinear quarter car of Eq. 1 (Table 1 of the paper).
-
-    The states are measured from the static equilibrium, as in the paper: gravity does
-    not appear in Eqs. 1-2 and the cubic term acts on the deviation of the suspension
-    deflection from its static value.
-
-    Damping values. Table 1 of the transcription prints the two dampings as "?,000" and
-    "500" N·s/m with the first digit and the order lost. Tyre damping is far below
-    suspension damping in every quarter-car data set, so "?,000" is ``c_s`` and 500 is
-    ``c_u``. The first digit is the one whose passive bump response reproduces Table 3's
-    passive RMS sprung acceleration, 0.7868 m/s² over the 5 s bump run: among
-    ``c_s = 1000, 2000, …, 9000`` N·s/m only 1000 comes within 1 % (see
-    :func:`workbench.paper.omitted_values.damping_digit_study`, which recomputes this, and
-    ``tests/test_omitted_values.py``).
-
-    Attributes
-    ----------
-    m_s : float
-        Sprung mass [kg] (nominal; the controller only knows ``θ = 1/m_s`` lies in
-        ``[theta_min, theta_max]``, Eq. 3).
-    m_u : float
-        Unsprung mass [kg].
-    k_s : float
-        Linear suspension stiffness [N/m].
-    delta_s : float
-        Cubic suspension stiffness [N/m³] (Table 1 prints N/m; the cubic term needs N/m³).
-    k_u : float
-        Tyre stiffness [N/m].
-    c_s : float
-        Suspension damping [N·s/m] (decided, see above).
-    c_u : float
-        Tyre damping [N·s/m].
-    g : float
-        Gravitational acceleration [m/s²], for the static tyre load of Eq. 4a.
-    z_max : float
-        Suspension working space [m] of Eq. 4b. Not given in the paper; 0.08 m is the
-        rattle space of the quarter-car benchmarks this controller family is tested on
-        (an assumption).
-    """
-
-    m_s: float = 324.0
-    m_u: float = 45.0
-    k_s: float = 20_000.0
-    delta_s: float = 2_000.0
-    k_u: float = 180_000.0
-    c_s: float = 1_000.0
-    c_u: float = 500.0
-    g: float = 9.81
-    z_max: float = 0.08
-
-    ranges: ClassVar[dict[str, Interval]] = VEHICLE_RANGES
-
-    @property
-    def theta(self) -> float:
-        """True ``θ = 1/m_s`` [1/kg] (Eq. 2)."""
-        return 1.0 / self.m_s
-
-    @property
-    def static_tire_load(self) -> float:
-        """Static tyre load ``(m_s + m_u)·g`` [N]."""
-        return (self.m_s + self.m_u) * self.g
-
-
-@dataclass(frozen=True)
-class ControllerGains(Parameters):
-    """Gains of the adaptive backstepping controller (Eqs. 9, 11, 12).
-
-    Table 2 of the paper, which held these values, is missing from every available copy.
-    Each default below is an assumption of this workbench, with its reason.
-
-    Attributes
-    ----------
-    k1 : float
-        Gain of the virtual control ``x2d = ẋ1r − k1·e1`` (Eq. 9) [1/s]. Default 10: the
-        error dynamics with ``θ̂ = θ`` are ``ė1 = −k1 e1 + e2``, ``ė2 = −e1 − k2 e2``
-        (Eqs. 7-12), whose poles with ``k1 = k2 = k`` are ``−k ± j``; ``k = 10`` puts them
-        near 1.6 Hz, above the body mode (≈1.2 Hz) so the body is held, and a decade below
-        the delay's corner ``1/τ = 100 rad/s`` so the 10 ms delay is a small phase lag.
-    k2 : float
-        Gain of the control law on ``e2`` (Eq. 12) [1/s]. Default 10 (as ``k1``).
-    r : float
-        Adaptation gain of Eq. 11 [1/(kg·J)]: ``θ̂̇ = r·e2·(f + u)``. Default 1e-5. With
-        ``ė2 ∋ −θ̃·(f + u)`` (Eqs. 8-12) the pair (e2, θ̃) oscillates at
-        ``ω_a ≈ √r·|f + u|``; ``|f + u|`` is a few hundred N RMS on the bump and the C road,
-        so ``ω_a ≈ 1-3 rad/s``: adaptation slower than the error dynamics (k ≈ 10 rad/s),
-        the time-scale separation such designs assume.
-    theta_min, theta_max : float
-        Bounds of θ = 1/m_s (Eq. 3) [1/kg]. Default: sprung mass between 250 kg and
-        450 kg (the nominal 324 kg quarter car from empty to fully loaded, an assumption).
-    theta_hat0 : float
-        Initial estimate θ̂(0) [1/kg]. Default ``1/400`` (a loaded car): deliberately not
-        the true θ, so that the estimate has something to learn.
-    e2_theta : {"estimate", "true"}
-        θ multiplying the compensation integral in ``e2`` (Eq. 6): the estimate θ̂
-        (implementable, default) or the true θ (an oracle, for study).
-    """
-
-    k1: float = 10.0
-    k2: float = 10.0
-    r: float = 1e-5
-    theta_min: float = 1.0 / 450.0
-    theta_max: float = 1.0 / 250.0
-    theta_hat0: float = 1.0 / 400.0
-    e2_theta: str = "estimate"
-
-    ranges: ClassVar[dict[str, Interval]] = GAIN_RANGES
-    choices: ClassVar[dict[str, tuple[str, ...]]] = {"e2_theta": ("estimate", "true")}
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if not self.theta_min < self.theta_max:
-            raise ValueError(
-                f"theta_min must be < theta_max (got theta_min={self.theta_min!r}, "
-                f"theta_max={self.theta_max!r})"
-            )
-        if not self.theta_min <= self.theta_hat0 <= self.theta_max:
-            raise ValueError(
-                f"theta_hat0 must lie in [theta_min, theta_max] = "
-                f"[{self.theta_min!r}, {self.theta_max!r}] (got {self.theta_hat0!r})"
-            )
 
 
 def _whole_multiple(value: float, step: float) -> int | None:

@@ -15,7 +15,7 @@ import sympy as sp
 
 from workbench.controllers import backstepping as bs
 from workbench.controllers import controller as law_inputs
-from workbench.core.params import ControllerGains
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.derivations.checks import (
     Check,
     identity_verdict,
@@ -68,7 +68,7 @@ _V0, _ALPHA = sp.symbols("v0 alpha", real=True)
 #: (adaptation off), for which Eq. 13 is undefined.
 _R = sp.Symbol("r", positive=True)
 #: The workbench's default θ_max, to say what a condition means for a real car.
-_THETA_MAX_DEFAULT = sp.nsimplify(ControllerGains().theta_max)
+_THETA_MAX_DEFAULT = sp.nsimplify(AdaptiveParameters().theta_max)
 
 
 def paper() -> dict[str, sp.Expr]:
@@ -311,7 +311,7 @@ def check_eq18(lam: sp.Expr | None = None) -> Check:
                      f"with λ = {sp.sstr(lam_value)} −2λv + α − v̇ is positive semidefinite "
                      "for every admissible value")
     condition = sp.And(*conditions)
-    defaults = ControllerGains()
+    defaults = AdaptiveParameters()
     at_default = bool(condition.subs({bs.theta_max: _THETA_MAX_DEFAULT,
                                       bs.k1: sp.nsimplify(defaults.k1)}))
     return Check(

@@ -48,7 +48,8 @@ from itertools import pairwise
 
 import numpy as np
 
-from workbench.core.params import SimulationSettings, Vehicle
+from workbench.core.params import SimulationSettings
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.roads.profiles import Road
 
 __all__ = ["CRITERION", "LQR_FIXED_WEIGHTS", "PAPER_TAU", "BaselineDefault", "Evaluation",
@@ -65,12 +66,12 @@ CRITERION = ("smallest RMS sprung acceleration on Table 3's ISO 8608 class C roa
              "simulation, on the paper's quarter car")
 
 
-def tire_weight(vehicle: Vehicle | None = None) -> float:
+def tire_weight(plant_params: QuarterCarParameters | None = None) -> float:
     """Bryson's weight on the tyre deflection, ``1/δ²`` [1/m²], with ``δ = (m_s + m_u)·g/k_u``
     the static tyre deflection: the deflection at which the dynamic load equals the
     static load (the wheel would lift off) is weighted as 1 m/s² of body acceleration."""
-    vehicle = vehicle or Vehicle()
-    return 1.0 / (vehicle.static_tire_load / vehicle.k_u) ** 2
+    plant_params = plant_params or QuarterCarParameters()
+    return 1.0 / (plant_params.static_tire_load / plant_params.k_u) ** 2
 
 
 #: The LQR weights held fixed in :func:`lqr_default`.
@@ -133,7 +134,7 @@ def evaluate(controller: str, params=None, road: Road | None = None,
         default_road, default_settings = criterion_scenario()
         road = road if road is not None else default_road
         settings = settings if settings is not None else default_settings
-    loop = ClosedLoop.build(controller, plant, params=params, settings=settings)
+    loop = ClosedLoop.build(controller, plant, controller_params=params, settings=settings)
     result = simulate(loop, road, backend=backend)
     metrics = result.metrics()
     acc, travel = metrics["rms_sprung_acc"], metrics["rms_suspension_travel"]

@@ -35,8 +35,8 @@ def robustness_map(controllers, masses, taus, *, backend: str = "c",
     sweep's) with a variable ``delay_margin`` (controller × m_s, NaN where none or not
     linearisable)."""
     from workbench.closed_loop import ClosedLoop
-    from workbench.core.params import Vehicle
     from workbench.lti.margins import margin_summary
+    from workbench.models.quarter_car_declaration import QuarterCarParameters
     spec = SweepSpec(controllers=tuple(controllers), road="bump", backend=backend,
                      axes=(Axis("m_s", tuple(float(m) for m in masses)),
                            Axis("tau", tuple(float(t) for t in taus))),
@@ -46,7 +46,8 @@ def robustness_map(controllers, masses, taus, *, backend: str = "c",
     for i, c in enumerate(controllers):
         for j, m in enumerate(masses):
             try:
-                value = margin_summary(ClosedLoop.build(c, plant_params=Vehicle(m_s=float(m))))
+                value = margin_summary(ClosedLoop.build(c,
+                                                        plant_params=QuarterCarParameters(m_s=float(m))))
             except ValueError:  # a law the linearisation does not support
                 continue
             if value["delay_margin"] is not None:

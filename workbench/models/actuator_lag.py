@@ -4,7 +4,8 @@
 directly into one where that force is a new state ``f_a`` driven, through a first-order
 lag of bandwidth ``ω_a`` [rad/s], by the delayed command. The built-in
 ``quarter-car-actuator`` (:mod:`workbench.models.registry`) is the paper's quarter car so
-extended (5 states), parameters :class:`ActuatorVehicle`. Nothing here imports sympy until
+extended (5 states), parameters :class:`QuarterCarActuatorParameters`. Nothing here imports sympy
+until
 the source is asked for.
 
 Examples
@@ -22,15 +23,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from workbench.core.params import VEHICLE_RANGES, Interval, Vehicle
+from workbench.core.params import Interval
 from workbench.models.plant import Plant, PlantModel
+from workbench.models.quarter_car_declaration import QUARTER_CAR_RANGES, QuarterCarParameters
 
-__all__ = ["ActuatorVehicle", "lag_model", "with_actuator_lag"]
+__all__ = ["QuarterCarActuatorParameters", "lag_model", "with_actuator_lag"]
 
 
 @dataclass(frozen=True)
-class ActuatorVehicle(Vehicle):
-    """:class:`Vehicle` and the actuator bandwidth.
+class QuarterCarActuatorParameters(QuarterCarParameters):
+    """:class:`QuarterCarParameters` and the actuator bandwidth.
 
     Attributes
     ----------
@@ -42,7 +44,7 @@ class ActuatorVehicle(Vehicle):
     omega_a: float = 60.0
 
     ranges: ClassVar[dict[str, Interval]] = {
-        **VEHICLE_RANGES, "omega_a": Interval(0.0, 1e5, "rad/s", open_low=True)}
+        **QUARTER_CAR_RANGES, "omega_a": Interval(0.0, 1e5, "rad/s", open_low=True)}
 
 
 def lag_model(base: PlantModel) -> PlantModel:

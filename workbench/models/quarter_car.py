@@ -7,7 +7,7 @@ Equation numbers are those of Yao et al. (2019).
 Signals (all ``sympy.Symbol``, real): states ``x = (z_s, zdot_s, z_u, zdot_u)`` =
 ``(x1, x2, x3, x4)`` (Eq. 2); road ``q, qdot``; the force reaching the plant
 ``u_delayed`` = u(t − τ). Parameters are symbols too (:data:`PARAMETERS`), with the
-numbers of :class:`workbench.core.params.Vehicle`.
+numbers of :class:`workbench.models.quarter_car_declaration.QuarterCarParameters`.
 
 The source of two plants (their declarations, without sympy, are in
 :mod:`workbench.models.registry`): :func:`quarter_car_model` (the paper's; the spring law
@@ -29,19 +29,44 @@ from functools import lru_cache
 
 import sympy as sp
 
-from workbench.core.params import Vehicle
 from workbench.models.plant import Plant, PlantModel
 from workbench.models.quarter_car_declaration import (
+    QuarterCarParameters,
     quarter_car_declaration,
-    vehicle_numbers,
+    quarter_car_numbers,
 )
 
 __all__ = [
-    "PARAMETERS", "STATES", "SYMBOLS", "c_s", "c_u", "delta_s", "dynamic_tire_force", "f_cs",
-    "f_cu", "f_ks", "f_ku", "k_s", "k_u", "m_s", "m_u", "newton_residuals", "plant_rhs", "q",
-    "qdot", "quarter_car", "quarter_car_model", "suspension_force_f", "t", "theta",
-    "u_delayed", "vehicle_values",
-    "z_s", "z_u", "zdot_s", "zdot_u",
+    "PARAMETERS",
+    "STATES",
+    "SYMBOLS",
+    "c_s",
+    "c_u",
+    "delta_s",
+    "dynamic_tire_force",
+    "f_cs",
+    "f_cu",
+    "f_ks",
+    "f_ku",
+    "k_s",
+    "k_u",
+    "m_s",
+    "m_u",
+    "newton_residuals",
+    "plant_rhs",
+    "q",
+    "qdot",
+    "quarter_car",
+    "quarter_car_model",
+    "quarter_car_values",
+    "suspension_force_f",
+    "t",
+    "theta",
+    "u_delayed",
+    "z_s",
+    "z_u",
+    "zdot_s",
+    "zdot_u",
 ]
 
 t = sp.Symbol("t", real=True)
@@ -59,7 +84,8 @@ m_s, m_u, k_s, k_u = sp.symbols("m_s m_u k_s k_u", positive=True)
 delta_s, c_s, c_u = sp.symbols("delta_s c_s c_u", nonnegative=True)
 theta = sp.Symbol("theta", positive=True)
 
-#: Every parameter symbol, by the name of its field in :class:`workbench.core.params.Vehicle`.
+#: Every parameter symbol, by the name of its field in
+#: :class:`workbench.models.quarter_car_declaration.QuarterCarParameters`.
 PARAMETERS = {
     "m_s": m_s, "m_u": m_u, "k_s": k_s, "delta_s": delta_s, "k_u": k_u,
     "c_s": c_s, "c_u": c_u,
@@ -139,9 +165,10 @@ def plant_rhs(spring: Callable[[sp.Expr], sp.Expr] = f_ks,
     ])
 
 
-def vehicle_values(vehicle: Vehicle) -> dict[sp.Symbol, float]:
-    """The numbers of :data:`PARAMETERS` and of ``θ = 1/m_s`` for a :class:`Vehicle`."""
-    numbers = vehicle_numbers(vehicle)
+def quarter_car_values(vehicle: QuarterCarParameters) -> dict[sp.Symbol, float]:
+    """The numbers of :data:`PARAMETERS` and of ``θ = 1/m_s`` for a
+    :class:`QuarterCarParameters`."""
+    numbers = quarter_car_numbers(vehicle)
     return {symbol: numbers[name] for name, symbol in SYMBOLS.items()}
 
 
@@ -168,7 +195,8 @@ def quarter_car_model(spring: Callable[[sp.Expr], sp.Expr] = f_ks) -> PlantModel
 @lru_cache(maxsize=8)
 def quarter_car(spring: Callable[[sp.Expr], sp.Expr] = f_ks, name: str = "quarter-car",
                 label: str = "Quarter car (cubic spring)") -> Plant:
-    """The paper's quarter car (Eq. 2) as a :class:`Plant`, parameters :class:`Vehicle`.
+    """The paper's quarter car (Eq. 2) as a :class:`Plant`, parameters
+    :class:`QuarterCarParameters`.
 
     A plant of its own, whose derived forms are keyed by its expressions (derived with
     sympy in each process): for the paper's car use the built-in

@@ -14,7 +14,7 @@ Examples
 
 from __future__ import annotations
 
-from workbench.models.actuator_lag import ActuatorVehicle, with_actuator_lag
+from workbench.models.actuator_lag import QuarterCarActuatorParameters, with_actuator_lag
 from workbench.models.plant import Plant
 from workbench.models.quarter_car_declaration import quarter_car_declaration
 
@@ -32,7 +32,7 @@ QUARTER_CAR = quarter_car_declaration("quarter-car", "Quarter car (cubic spring)
 #: The same car behind a first-order actuator (5 states).
 QUARTER_CAR_ACTUATOR = with_actuator_lag(
     QUARTER_CAR, "quarter-car-actuator", "Quarter car with a first-order actuator",
-    ActuatorVehicle, source_key=("quarter-car-actuator",))
+    QuarterCarActuatorParameters, source_key=("quarter-car-actuator",))
 
 #: The built-in plants, by command-line name.
 PLANTS: dict[str, Plant] = {p.name: p for p in (QUARTER_CAR, QUARTER_CAR_ACTUATOR)}

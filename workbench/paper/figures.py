@@ -128,7 +128,7 @@ def plot_result(result, axes=None):
     limit = result.plant.travel_limit
     if limit is not None:
         for sign in (1, -1):
-            axes[2].axhline(sign * limit(result.vehicle), color="0.6", ls="--", lw=0.8)
+            axes[2].axhline(sign * limit(result.plant_params), color="0.6", ls="--", lw=0.8)
     axes[2].set_ylabel("z_s − z_u [m]")
     axes[3].plot(result.t, result.u, label="u(t)")
     axes[3].plot(result.t, result.u_applied, label="u(t − τ)", ls="--")

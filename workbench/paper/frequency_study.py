@@ -22,9 +22,11 @@ import time
 import numpy as np
 
 from workbench.closed_loop import ClosedLoop
-from workbench.core.params import ControllerGains, SimulationSettings, Vehicle
+from workbench.controllers.adaptive import AdaptiveParameters
+from workbench.core.params import SimulationSettings
 from workbench.lti.linear_loop import LinearLoop, linearize
 from workbench.models.plant import Plant
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.paper.published import PAPER_CONTROLLERS
 
 __all__ = [
@@ -60,25 +62,27 @@ FIG3_OUTPUTS = {"sprung_acc": ("m/s²", "Sprung-mass acceleration"),
                 "tire_load": ("N", "Dynamic tyre load")}
 
 
-def paper_loops(vehicle: Vehicle | None = None, gains: ControllerGains | None = None,
+def paper_loops(plant_params: QuarterCarParameters | None = None,
+                controller_params: AdaptiveParameters | None = None,
                 tau: float = 0.01, *, plant: str | Plant = "quarter-car",
                 ) -> dict[str, LinearLoop]:
     """The paper's three cases (:data:`PAPER_CONTROLLERS`), linearised at rest with the
     delay ``tau`` [s], by name.
 
-    ``vehicle`` are the numbers of ``plant`` (default: the paper's quarter car, Eq. 2, with
-    :class:`Vehicle`; e.g. ``"quarter-car-actuator"`` with an ``ActuatorVehicle``).
+    ``plant_params`` are the numbers of ``plant`` (default: the paper's quarter car, Eq. 2, with
+    :class:`QuarterCarParameters`; e.g. ``"quarter-car-actuator"`` with an
+    ``QuarterCarActuatorParameters``).
     """
-    return {name: linearize(ClosedLoop.build(name, plant, plant_params=vehicle,
-                                             params=gains), tau)
+    return {name: linearize(ClosedLoop.build(name, plant, plant_params=plant_params,
+                                             controller_params=controller_params), tau)
             for name in PAPER_CONTROLLERS}
 
 
-def pade_study(orders=range(1, 13), omega=DEFAULT_OMEGA, vehicle=None, gains=None,
+def pade_study(orders=range(1, 13), omega=DEFAULT_OMEGA, plant_params=None, controller_params=None,
                tau: float = 0.01, *, plant: str | Plant = "quarter-car") -> dict:
     """``{controller: {output: [max relative magnitude error per order]}}`` and the orders."""
     errors = {}
-    for name, loop in paper_loops(vehicle, gains, tau, plant=plant).items():
+    for name, loop in paper_loops(plant_params, controller_params, tau, plant=plant).items():
         if loop.is_passive:  # no delay in the loop: Padé changes nothing
             continue
         exact = loop.response(omega)
@@ -101,16 +105,18 @@ def default_pade_order(study: dict | None = None) -> int:
     raise ValueError(f"no Padé order in {study['orders']} is within {PADE_TOLERANCE:.0%}")
 
 
-def fig3_data(omega=DEFAULT_OMEGA, pade_order: int | None = None, vehicle=None, gains=None,
+def fig3_data(omega=DEFAULT_OMEGA, pade_order: int | None = None, plant_params=None,
+              controller_params=None,
               tau: float = 0.01, *, plant: str | Plant = "quarter-car") -> dict:
     """Magnitudes of Fig. 3 (Padé of ``pade_order``, default: :func:`default_pade_order`,
     and exact) of :data:`FIG3_OUTPUTS` for the paper's cases, and the time it took."""
     start = time.perf_counter()
     if pade_order is None:
-        pade_order = default_pade_order(pade_study(omega=omega, vehicle=vehicle, gains=gains,
+        pade_order = default_pade_order(pade_study(omega=omega, plant_params=plant_params,
+                                                   controller_params=controller_params,
                                                    tau=tau, plant=plant))
     responses, exact = {}, {}
-    for name, loop in paper_loops(vehicle, gains, tau, plant=plant).items():
+    for name, loop in paper_loops(plant_params, controller_params, tau, plant=plant).items():
         approx, true = loop.response(omega, pade_order), loop.response(omega)
         responses[name] = {k: np.abs(approx[k]) for k in FIG3_OUTPUTS}
         exact[name] = {k: np.abs(true[k]) for k in FIG3_OUTPUTS}
@@ -177,12 +183,13 @@ def section31_findings(data: dict) -> list[dict]:
     return out
 
 
-def gain_dependence(ks=(2.0, 5.0, 10.0, 20.0), omega=DEFAULT_OMEGA, vehicle=None) -> dict:
+def gain_dependence(ks=(2.0, 5.0, 10.0, 20.0), omega=DEFAULT_OMEGA, plant_params=None) -> dict:
     """The findings at ``k1 = k2 = k`` for each ``k``: which claims depend on the gains."""
     table = {}
     for k in ks:
-        gains = ControllerGains(k1=k, k2=k)
-        data = fig3_data(omega, pade_order=8, vehicle=vehicle, gains=gains)
+        controller_params = AdaptiveParameters(k1=k, k2=k)
+        data = fig3_data(omega, pade_order=8, plant_params=plant_params,
+                         controller_params=controller_params)
         table[k] = [(f["claim"], f["controller"], f["holds"]) for f in section31_findings(data)]
     return table
 
@@ -205,7 +212,8 @@ def welch_segment(samples: int) -> int:
 
 
 def fig5_data(duration: float | None = None, backend: str | None = None, seed: int = 1,
-              vehicle: Vehicle | None = None, gains: ControllerGains | None = None, *,
+              plant_params: QuarterCarParameters | None = None,
+              controller_params: AdaptiveParameters | None = None, *,
               plant: str | Plant = "quarter-car") -> dict:
     """Welch PSD of z̈_s on the C road, three cases, and the linear prediction.
 
@@ -233,7 +241,8 @@ def fig5_data(duration: float | None = None, backend: str | None = None, seed: i
     out = {"backend": backend, "duration": duration, "simulated": {}, "linear": {}}
     for name in PAPER_CONTROLLERS:
         # One loop for both: the simulation and its linearisation share every number.
-        loop = ClosedLoop.build(name, plant, plant_params=vehicle, params=gains,
+        loop = ClosedLoop.build(name, plant, plant_params=plant_params,
+                                controller_params=controller_params,
                                 settings=settings)
         result = simulate(loop, road, backend=backend)
         nperseg = welch_segment(result.sprung_acc.size)

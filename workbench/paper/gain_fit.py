@@ -1,7 +1,7 @@
 """The Table 2 inverse problem: which controller parameters, if any, give Table 3's values.
 
 The paper's Table 2 (k1, k2, r, θ_min, θ_max, θ̂(0)) is missing, so the workbench runs on
-stand-ins (:class:`workbench.core.params.ControllerGains`). This module asks the inverse
+stand-ins (:class:`workbench.controllers.adaptive.AdaptiveParameters`). This module asks the inverse
 question: over a documented box of physically sensible parameters (:class:`FitBox`) and
 both readings of Eq. 6 (``e2_theta``: the estimate θ̂, implementable, or the true θ, the
 oracle), which point brings the four *controlled* cells of Table 3 — with and without the
@@ -60,7 +60,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from workbench.core.params import GAIN_RANGES, ControllerGains
+from workbench.controllers.adaptive import ADAPTIVE_RANGES, AdaptiveParameters
 from workbench.explore.scenarios import scenarios
 from workbench.explore.sweep import MAX_WORKERS as SWEEP_MAX_WORKERS
 from workbench.explore.sweep import RandomAxis, SweepSpec, run_sweep
@@ -126,7 +126,7 @@ def _pair(name: str, value) -> tuple[float, float]:
     except (TypeError, ValueError):
         raise ValueError(f"box {name} must be a pair (low, high) of numbers (got {value!r})"
                          ) from None
-    allowed = GAIN_RANGES[name]
+    allowed = ADAPTIVE_RANGES[name]
     if not (math.isfinite(low) and math.isfinite(high) and low < high):
         raise ValueError(f"box {name} must be finite numbers with low < high (got {low!r}, "
                          f"{high!r})")
@@ -202,15 +202,15 @@ class FitBox:
         out["theta_hat0"] = out["theta_min"] + u[..., 5] * (out["theta_max"] - out["theta_min"])
         return out
 
-    def parameters(self, unit, e2_theta: str) -> ControllerGains:
-        """The :class:`ControllerGains` at one unit-cube point."""
+    def parameters(self, unit, e2_theta: str) -> AdaptiveParameters:
+        """The :class:`AdaptiveParameters` at one unit-cube point."""
         if e2_theta not in self.e2_theta:
             raise ValueError(f"e2_theta must be one of the box's {self.e2_theta} "
                              f"(got {e2_theta!r})")
         values = {k: float(v) for k, v in self.values(unit).items()}
-        return ControllerGains(**values, e2_theta=e2_theta)
+        return AdaptiveParameters(**values, e2_theta=e2_theta)
 
-    def unit(self, gains: ControllerGains) -> np.ndarray | None:
+    def unit(self, gains: AdaptiveParameters) -> np.ndarray | None:
         """The unit-cube point of ``gains``, or None if they lie outside the box."""
         x = []
         for name in ("k1", "k2", "r"):
@@ -264,7 +264,8 @@ def _scenario(road: str, bump_duration: float, iso_duration: float):
     return scenarios(iso_duration, bump_duration)[road]
 
 
-def table3_runs(gains: ControllerGains, *, backend: str = "c", bump_duration: float = BUMP_DURATION,
+def table3_runs(gains: AdaptiveParameters, *, backend: str = "c",
+                bump_duration: float = BUMP_DURATION,
                 iso_duration: float | None = None, workers: int | None = None) -> dict:
     """The four controlled runs of Table 3 with ``gains``: ``{cell: SimulationResult}``.
 
@@ -287,7 +288,7 @@ def table3_runs(gains: ControllerGains, *, backend: str = "c", bump_duration: fl
         return dict(zip(CELLS, pool.map(run, CELLS), strict=True))
 
 
-def table3_cells(gains: ControllerGains, **kwargs) -> dict[str, float | None]:
+def table3_cells(gains: AdaptiveParameters, **kwargs) -> dict[str, float | None]:
     """RMS sprung acceleration [m/s²] of the four controlled cells with ``gains`` (None for
     a diverged run); keyword arguments as :func:`table3_runs`."""
     return {c: r.metrics()["rms_sprung_acc"] for c, r in table3_runs(gains, **kwargs).items()}
@@ -546,7 +547,7 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
                 return value if math.isfinite(value) else _DIVERGED
             x = refine(fun, unit[i].copy(), local_evaluations)
             candidates.append((objective(evaluate(x, reading)), x, reading, "local"))
-    defaults = ControllerGains()
+    defaults = AdaptiveParameters()
     default_cells = table3_cells(defaults, **kwargs)
     simulations += 4
     default_j = objective(default_cells)
@@ -976,7 +977,7 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
     return GainFit(document, samples, sources)
 
 
-def delay_margins(gains: ControllerGains) -> dict:
+def delay_margins(gains: AdaptiveParameters) -> dict:
     """The delay margins of both adaptive laws with ``gains``, linearised at rest
     (:func:`workbench.lti.margins.margin_summary`): per controller ``delay_margin`` [s],
     ``reason`` and ``exceeds_tau`` (the margin above τ = 10 ms).
@@ -991,7 +992,7 @@ def delay_margins(gains: ControllerGains) -> dict:
     out = {}
     for c in ("adaptive", "adaptive-nocomp"):
         try:
-            m = margin_summary(ClosedLoop.build(c, params=gains))
+            m = margin_summary(ClosedLoop.build(c, controller_params=gains))
         except (ValueError, ArithmeticError) as exc:
             reason = (str(exc).splitlines() or [type(exc).__name__])[0]
             out[c] = {"delay_margin": None, "reason": f"not computed: {reason}",

@@ -22,8 +22,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import integrate, optimize
 
-from workbench.core.params import SimulationSettings, Vehicle
+from workbench.core.params import SimulationSettings
 from workbench.models.quarter_car import quarter_car
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.paper.published import TABLE3
 from workbench.roads.profiles import DEFAULT_ISO_DURATION, IsoRoad
 
@@ -36,29 +37,30 @@ __all__ = [
 ]
 
 
-def damping_digit_study(digits=range(1, 10), vehicle: Vehicle | None = None,
+def damping_digit_study(digits=range(1, 10), plant_params: QuarterCarParameters | None = None,
                         ) -> dict[float, float]:
     """Passive bump RMS sprung acceleration [m/s²] for ``c_s = digit·1000`` N·s/m.
 
     Compare with Table 3's passive bump value (:data:`workbench.paper.published.TABLE3`).
     """
     from workbench.sim.simulation import simulate
-    vehicle = vehicle or Vehicle()
+    plant_params = plant_params or QuarterCarParameters()
     out = {}
     for digit in digits:
-        result = simulate("passive", "bump", plant_params=vehicle.replace(c_s=1000.0 * digit))
+        result = simulate("passive", "bump", plant_params=plant_params.replace(c_s=1000.0 * digit))
         out[1000.0 * digit] = result.metrics()["rms_sprung_acc"]
     return out
 
 
-def passive_acc_response(vehicle: Vehicle, frequency_hz: np.ndarray) -> np.ndarray:
+def passive_acc_response(plant_params: QuarterCarParameters,
+                         frequency_hz: np.ndarray) -> np.ndarray:
     """|z̈_s / q| of the passive car linearised at rest, at ``frequency_hz``.
 
     From the Jacobians of :func:`workbench.models.quarter_car.plant_rhs` (u = 0): with
     ``ẋ = A x + b_q q + b_q̇ q̇``, ``z̈_s = A[1]·x`` and ``Q(s) = (b_q + s·b_q̇)``,
     ``H(s) = A[1]·(sI − A)⁻¹·Q(s)``.
     """
-    lin = quarter_car().linearization(vehicle)  # u = 0: the passive car
+    lin = quarter_car().linearization(plant_params)  # u = 0: the passive car
     a, b_q, b_qd = lin["a"], lin["e_q"], lin["e_qd"]
     s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
     identity = np.eye(4)
@@ -68,25 +70,27 @@ def passive_acc_response(vehicle: Vehicle, frequency_hz: np.ndarray) -> np.ndarr
     return np.abs(out)
 
 
-def expected_passive_rms_acc(road: IsoRoad, vehicle: Vehicle | None = None) -> float:
+def expected_passive_rms_acc(road: IsoRoad,
+                             plant_params: QuarterCarParameters | None = None) -> float:
     """Expected RMS z̈_s [m/s²] of the linearised passive car on ``road``.
 
     ``σ² = ∫ |H(j2πf)|² G(f) df`` over the road's band ``[n_min·v, n_max·v]``, with the
     one-sided temporal PSD ``G`` of :meth:`workbench.roads.profiles.IsoRoad.temporal_psd`.
     """
-    vehicle = vehicle or Vehicle()
+    plant_params = plant_params or QuarterCarParameters()
     f_lo, f_hi = road.n_min * road.speed, road.n_max * road.speed
     f = np.geomspace(f_lo, f_hi, 4001)
-    integrand = passive_acc_response(vehicle, f) ** 2 * road.temporal_psd(f)
+    integrand = passive_acc_response(plant_params, f) ** 2 * road.temporal_psd(f)
     return float(np.sqrt(integrate.simpson(integrand, x=f)))
 
 
 def iso_speed_for_passive_rms(target: float = TABLE3["iso-c"]["passive"],
-                              road_class: str = "C", vehicle: Vehicle | None = None) -> float:
+                              road_class: str = "C",
+                              plant_params: QuarterCarParameters | None = None) -> float:
     """Speed v [m/s] at which :func:`expected_passive_rms_acc` equals ``target`` [m/s²]."""
     def gap(speed):
         road = IsoRoad(road_class=road_class, speed=speed, period=10.0)
-        return expected_passive_rms_acc(road, vehicle) - target
+        return expected_passive_rms_acc(road, plant_params) - target
     return float(optimize.brentq(gap, 0.5, 100.0, xtol=1e-6))
 
 

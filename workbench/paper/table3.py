@@ -15,10 +15,11 @@ import csv
 import io
 from dataclasses import dataclass, field
 
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.controllers.registry import CONTROLLERS
 from workbench.core.json_output import dumps
-from workbench.core.params import ControllerGains, Vehicle
 from workbench.explore.scenarios import ROAD_LABELS, scenarios
+from workbench.models.quarter_car_declaration import QuarterCarParameters
 from workbench.paper.published import TABLE3, TABLE3_REDUCTIONS_PERCENT
 from workbench.roads.catalog import BUMP_DURATION, DEFAULT_ISO_DURATION
 from workbench.sim.metrics import COMFORT_KEYS, comfort
@@ -179,14 +180,15 @@ class Table3:
         return "\n".join(lines) + "\n"
 
 
-def compute_table3(vehicle: Vehicle | None = None, gains: ControllerGains | None = None,
+def compute_table3(plant_params: QuarterCarParameters | None = None,
+                   controller_params: AdaptiveParameters | None = None,
                    backend: str = "python", iso_duration: float = DEFAULT_ISO_DURATION,
                    bump_duration: float = BUMP_DURATION, progress: bool = False) -> Table3:
     """Run the six simulations of Table 3 and compare them with the paper.
 
     Parameters
     ----------
-    vehicle, gains
+    plant_params, controller_params
         Parameters (defaults: :mod:`workbench.core.params`).
     backend : str
         Simulation backend.
@@ -204,7 +206,8 @@ def compute_table3(vehicle: Vehicle | None = None, gains: ControllerGains | None
     results, cells = {}, []
     for road_name, controller in iterator:
         road, settings = cases[road_name]
-        result = simulate(controller, road, vehicle, gains, settings, backend=backend)
+        result = simulate(controller, road, plant_params, controller_params, settings,
+                          backend=backend)
         results[(road_name, controller)] = result
         metrics = result.metrics()
         band = comfort(metrics, settings.duration)  # 6.3.3 needs T

@@ -18,8 +18,9 @@ that exceeds the memory budget before it allocates anything
 Examples
 --------
 >>> from workbench.closed_loop import ClosedLoop
->>> from workbench.core.params import SimulationSettings, Vehicle
->>> loops = [ClosedLoop.build("adaptive", plant_params=Vehicle(m_s=m),
+>>> from workbench.core.params import SimulationSettings
+>>> from workbench.models.quarter_car_declaration import QuarterCarParameters
+>>> loops = [ClosedLoop.build("adaptive", plant_params=QuarterCarParameters(m_s=m),
 ...                           settings=SimulationSettings(duration=0.5)) for m in (250, 450)]
 >>> [run.diverged for run in simulate_batch(loops, "bump")]  # doctest: +SKIP
 [False, False]

@@ -330,8 +330,8 @@ def delay_mismatch_acceleration(result) -> np.ndarray:
     import sympy as sp
 
     from workbench.codegen.lowering import exact_values
-    from workbench.models.quarter_car import STATES, suspension_force_f, vehicle_values
-    values = exact_values(vehicle_values(result.vehicle))
+    from workbench.models.quarter_car import STATES, quarter_car_values, suspension_force_f
+    values = exact_values(quarter_car_values(result.plant_params))
     force = sp.lambdify(STATES, suspension_force_f().xreplace(values), modules="numpy")
     f = force(result.z_s, result.zdot_s, result.z_u, result.zdot_u)
     # The force held during sample j was commanded at the start of control period
@@ -340,7 +340,7 @@ def delay_mismatch_acceleration(result) -> np.ndarray:
     source = (np.arange(f.size) // per - result.loop.delay_steps) * per
     arrived = source >= 0
     out = np.zeros_like(f)
-    out[arrived] = result.vehicle.theta * (f[arrived] - f[source[arrived]])
+    out[arrived] = result.plant_params.theta * (f[arrived] - f[source[arrived]])
     return out
 
 

@@ -58,6 +58,7 @@ import numpy as np
 
 from workbench.closed_loop import ClosedLoop
 from workbench.controllers.controller import Controller
+from workbench.core.deprecation import renamed_keyword
 from workbench.core.memory import BYTES_PER_DELAY_PERIOD, BYTES_PER_STEP, require_fits
 from workbench.core.params import DIVERGENCE_BOUND, Parameters, SimulationSettings
 from workbench.models.plant import Plant
@@ -270,13 +271,13 @@ class SimulationResult:
 
     @property
     def plant_params(self):
-        """The plant's parameters (a :class:`Vehicle` for the quarter cars)."""
+        """The plant's parameters (a :class:`QuarterCarParameters` for the quarter cars)."""
         return self.loop.plant_params
 
     @property
     def controller_params(self):
         """The controller's parameters."""
-        return self.loop.params
+        return self.loop.controller_params
 
     #: :attr:`plant_params` and :attr:`controller_params` under their former names
     #: (removed in 0.3.0).
@@ -325,7 +326,7 @@ class SimulationResult:
         out = list(self.loop.numbers.warnings)
         if not self.loop.is_passive:
             out.extend(self._margin_warnings())
-        static = self.plant.static_load(self.vehicle)
+        static = self.plant.static_load(self.plant_params)
         load = self.series["tire_load"]
         if load.size and float(np.max(load)) > static:
             at = float(self.t[int(np.argmax(load > static))])
@@ -534,19 +535,6 @@ def run_bytes(loop: ClosedLoop) -> float:
             + BYTES_PER_DELAY_PERIOD * loop.delay_steps)
 
 
-def _renamed(old: str, old_value, new: str, new_value):
-    """The value of a keyword given under its deprecated name ``old`` or its name ``new``
-    (both: ``ValueError``)."""
-    if old_value is None:
-        return new_value
-    if new_value is not None:
-        raise ValueError(f"simulate: give {new} only ({old} is its deprecated name)")
-    import warnings
-    warnings.warn(f"simulate: {old}= is deprecated, use {new}= (removed in 0.3.0)",
-                  DeprecationWarning, stacklevel=3)
-    return old_value
-
-
 def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump",
              plant_params: Parameters | None = None,
              controller_params: Parameters | None = None,
@@ -585,8 +573,9 @@ def simulate(controller: str | Controller | ClosedLoop, road: str | Road = "bump
     -------
     SimulationResult
     """
-    plant_params = _renamed("vehicle", vehicle, "plant_params", plant_params)
-    controller_params = _renamed("gains", gains, "controller_params", controller_params)
+    plant_params = renamed_keyword("simulate", "vehicle", vehicle, "plant_params", plant_params)
+    controller_params = renamed_keyword("simulate", "gains", gains, "controller_params",
+                                        controller_params)
     if isinstance(controller, ClosedLoop):
         if plant_params is not None or controller_params is not None \
                 or settings is not None or plant != "quarter-car":
