@@ -135,6 +135,8 @@ def test_the_command(tmp_path, capsys):
     (["--random", "k1=5:20"], "--random needs --samples"),
     (["--random", "k1=20:5", "--samples", "4"], "lo must be < hi"),
     (["--seeds", "1:4"], "seeds apply to iso-* roads only"),
+    (["--road", "iso-c", "--seeds", "3,3"], "seeds must be distinct integers >= 0 (got [3, 3])"),
+    (["--road", "iso-c", "--seeds=-1,2"], "seeds must be distinct integers >= 0"),
     (["--grid", "m_s=250:450:1000", "--grid", "k1=1:20:1001"], "more than 1000000"),
     (["--values", "m_s=250,450", "--grid", "m_s=250:450:3"], "one axis only"),
 ])

@@ -144,9 +144,7 @@ def parse_axis(kind: str, text: str) -> Axis:
         values = tuple(float(v) for v in grid)
     if len(values) > MAX_AXIS:
         raise ValueError(f"{what}: at most {MAX_AXIS} values (got {len(values)})")
-    if len(set(values)) < len(values):
-        raise ValueError(f"{what}: values must be distinct (they label the axis)")
-    return Axis(name, values)
+    return Axis(name, values)  # distinct: checked with the counts (_check_counts)
 
 
 def parse_random(text: str) -> RandomAxis:
@@ -181,7 +179,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
             raise
         raise ValueError(f"seeds must be a:b or a,b,… of integers >= 0 (got {text[:80]!r})"
                          ) from None
-    if not seeds or min(seeds) < 0 or len(set(seeds)) < len(seeds):
+    if not seeds:
         raise ValueError(f"seeds must be distinct integers >= 0, at least one (got "
                          f"{text[:80]!r})")
     return seeds
@@ -494,8 +492,15 @@ def _check_counts(spec: SweepSpec) -> int:
         if not 1 <= len(axis.values) <= MAX_AXIS:
             raise ValueError(f"grid/values {axis.name}: between 1 and {MAX_AXIS} values "
                              f"(got {len(axis.values)})")
+        # One check for the command line and the library: the values label the axis.
+        if len(set(axis.values)) < len(axis.values):
+            raise ValueError(f"grid/values {axis.name}: values must be distinct (they label "
+                             "the axis)")
     if len(spec.seeds) > MAX_AXIS:
         raise ValueError(f"seeds: at most {MAX_AXIS} (got {len(spec.seeds)})")
+    if spec.seeds and (min(spec.seeds) < 0 or len(set(spec.seeds)) < len(spec.seeds)):
+        raise ValueError(f"seeds must be distinct integers >= 0 (got "
+                         f"{list(spec.seeds)[:8]}{'…' if len(spec.seeds) > 8 else ''})")
     if spec.random:
         if isinstance(spec.samples, bool) or not isinstance(spec.samples, int) \
                 or not 1 <= spec.samples <= MAX_POINTS:
@@ -1090,8 +1095,8 @@ def run_sweep(spec: SweepSpec, out: Path | None = None, *, csv: Path | None = No
 
 
 def _grid_values(name: str, values) -> tuple[float, ...]:
-    """The values of one axis of :func:`sweep`'s grid: real numbers, at least one, all
-    distinct (they label the axis), as ``--values`` requires them."""
+    """The values of one axis of :func:`sweep`'s grid: real numbers, at least one (distinct,
+    as for ``--values``: :func:`_check_counts` checks both)."""
     import numbers
     from collections.abc import Iterable
     if isinstance(values, str | bytes) or not isinstance(values, Iterable):
@@ -1101,10 +1106,7 @@ def _grid_values(name: str, values) -> tuple[float, ...]:
         raise ValueError(f"grid[{name}] must be a sequence of numbers (got {values!r})")
     if not values:
         raise ValueError(f"grid[{name}]: at least one value")
-    out = tuple(float(v) for v in values)
-    if len(set(out)) != len(out):
-        raise ValueError(f"grid[{name}]: values must be distinct (they label the axis)")
-    return out
+    return tuple(float(v) for v in values)  # distinct: checked with the counts
 
 
 def sweep(controllers, road: str = "bump", *, grid=None, plant: str = "quarter-car",
