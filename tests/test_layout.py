@@ -95,3 +95,17 @@ def test_the_checks_can_fail():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
     assert _cycles({"a": {"b"}, "b": set()}) == []
     assert "workbench.lti.linear_loop" in _graph()["workbench.sim.simulation"]  # lazy
+
+
+def test_every_module_is_tracked_by_git():
+    # An ignore pattern once matched workbench/report/ (meant for the top-level report
+    # output): the modules there existed on disk but not in a clean checkout.
+    import shutil
+    import subprocess
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        import pytest
+        pytest.skip("not a git checkout")
+    tracked = set(subprocess.run(["git", "-C", str(ROOT), "ls-files", "workbench"],
+                                 capture_output=True, text=True, check=True).stdout.split())
+    on_disk = {p.relative_to(ROOT).as_posix() for p in (ROOT / "workbench").rglob("*.py")}
+    assert on_disk - tracked == set()
