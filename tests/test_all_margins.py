@@ -110,14 +110,14 @@ def test_delay_margin_from_phase_margin_is_the_exact_one(loops, margins, control
     linear = loops[controller]
     assert linear.k_i == 0
     exact = delay_margin(linear)
-    crossings = {round(c["omega"], 6): c["tau"] for c in exact["crossings"]}
+    crossings = {round(c["omega"], 6): c["tau"] for c in exact.crossings}
     phases = margins[controller]["phase_margins"]
     assert len(phases) == len(crossings)
     for p in phases:
         assert linear.tau + p["delay_margin"] == pytest.approx(
             crossings[round(p["omega"], 6)], rel=1e-9)
     assert linear.tau + margins[controller]["actuator_delay_margin"] == pytest.approx(
-        exact["delay_margin"], rel=1e-9)
+        exact.delay_margin, rel=1e-9)
 
 
 def _rightmost_pade_pole(linear, extra: float = 0.0, gain: float = 1.0) -> float:
@@ -133,7 +133,7 @@ def test_compensated_loop_margins_by_closed_loop_poles(loops, margins):
     # on either side), and at its frequency 1 + L·e^{−jωΔ} = 0.
     linear, ours = loops["adaptive"], margins["adaptive"]
     delta, w = ours["actuator_delay_margin"], ours["actuator_delay_margin_frequency"]
-    assert linear.k_i != 0 and 0 < delta < delay_margin(linear)["delay_margin"]
+    assert linear.k_i != 0 and 0 < delta < delay_margin(linear).delay_margin
     assert abs(1 + complex(loop_at_actuator(linear, 1j * w, extra_delay=delta)[0])) < 1e-9
     assert _rightmost_pade_pole(linear, 0.98 * delta) < 0 < _rightmost_pade_pole(
         linear, 1.02 * delta)

@@ -370,7 +370,7 @@ def test_skyhook_zero_is_passive():
     law = SKYHOOK.law(quarter_car(), params=SkyhookParameters(c_sky=0.0))
     assert law.command.xreplace(law.values) == 0
     linear = linearize(ClosedLoop.build("skyhook", controller_params=SkyhookParameters(c_sky=0.0)))
-    assert linear.is_passive and delay_margin(linear)["reason"] == "passive"
+    assert linear.is_passive and delay_margin(linear).reason == "passive"
 
 
 # --- delay margins, confirmed by simulation on either side -------------------------------

@@ -204,7 +204,7 @@ def test_lk_linearised_bounds_are_certified_and_below_the_exact_margins(document
         condition = sp.sympify(by_id[cid]["condition"])
         assert condition.lhs == tau  # tau <= b
         bound = float(condition.rhs)
-        exact = delay_margin(linearize(ClosedLoop.build(name)))["delay_margin"]
+        exact = delay_margin(linearize(ClosedLoop.build(name))).delay_margin
         assert 0.9 * exact <= bound <= exact
         assert condition.subs(tau, 0.01)  # the paper's delay is covered
 

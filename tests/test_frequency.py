@@ -136,7 +136,7 @@ def test_window_integral_has_no_pole_at_zero_but_the_naive_realisation_does():
 def test_delay_margin_is_a_root_on_the_axis_and_padé_agrees(controller):
     loop = paper(controller)
     m = delay_margin(loop)
-    tau, omega = m["delay_margin"], m["crossing_frequency"]
+    tau, omega = m.delay_margin, m.crossing_frequency
     assert 0.01 < tau < 1.0
     assert abs(loop.characteristic(1j * omega, tau)[0]) < 1e-9
     below, above = abscissa_over_delays(loop, [0.98 * tau, 1.02 * tau], pade_order=12)
@@ -148,7 +148,7 @@ def test_delay_margin_is_a_root_on_the_axis_and_padé_agrees(controller):
 def test_simulation_either_side_of_the_margin(controller):
     # Adaptation off (θ̂ frozen at θ̂0, as linearised); τ a whole number of steps.
     gains = AdaptiveParameters(r=0.0)
-    margin = delay_margin(paper(controller, controller_params=gains))["delay_margin"]
+    margin = delay_margin(paper(controller, controller_params=gains)).delay_margin
     runs = {}
     for factor in (0.8, 1.25):
         tau = round(factor * margin / 1e-4) * 1e-4
@@ -165,9 +165,9 @@ def test_simulation_either_side_of_the_margin(controller):
 
 def test_passive_has_no_margin_and_bad_tau():
     m = delay_margin(paper("passive"))
-    assert m["delay_margin"] is None and m["crossing_frequency"] is None
-    assert m["reason"] == "passive" and m["crossings"] == []
-    json.dumps(m, allow_nan=False)  # standard JSON: no inf
+    assert m.delay_margin is None and m.crossing_frequency is None
+    assert m.reason == "passive" and m.crossings == []
+    json.dumps(m.to_dict(), allow_nan=False)  # standard JSON: no inf
     for tau in (0.0, -0.01, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="tau must be > 0"):
             linearize(ClosedLoop.build("adaptive"), tau=tau)

@@ -168,10 +168,10 @@ def test_margins_reproduce_the_recorded_ones(controller):
     linear = linearize(ClosedLoop.build(controller))
     m = delay_margin(linear)
     recorded = BEFORE["margins"][controller]
-    omega_tolerance, tau_tolerance = margin_tolerances(linear, m, recorded)
+    omega_tolerance, tau_tolerance = margin_tolerances(linear, m.to_dict(), recorded)
     assert tau_tolerance < 1e-9 * recorded["delay_margin"]  # still a test of the digits
-    assert abs(m["delay_margin"] - recorded["delay_margin"]) <= tau_tolerance
-    assert abs(m["crossing_frequency"] - recorded["crossing_frequency"]) <= omega_tolerance
+    assert abs(m.delay_margin - recorded["delay_margin"]) <= tau_tolerance
+    assert abs(m.crossing_frequency - recorded["crossing_frequency"]) <= omega_tolerance
 
 
 # --- responses of other controllers and of the 5-state plant, against a typed solve --------
@@ -259,19 +259,19 @@ def test_margins_of_other_loops_against_a_direct_solve_and_the_argument_principl
     loop = linearize(ClosedLoop.build(controller, plant))
     m = delay_margin(loop)
     assert_json_safe(m)
-    assert m["reason"] is None and m["stable_without_delay"]
+    assert m.reason is None and m.stable_without_delay
     direct = axis_roots_by_direct_search(loop, omega_box, tau_box)
     first_tau, first_omega = direct[0]
-    assert m["delay_margin"] == pytest.approx(first_tau, rel=1e-6)
-    assert m["crossing_frequency"] == pytest.approx(first_omega, rel=1e-6)
+    assert m.delay_margin == pytest.approx(first_tau, rel=1e-6)
+    assert m.crossing_frequency == pytest.approx(first_omega, rel=1e-6)
     # Every reported crossing inside the box is a root the direct solve finds too.
-    for c in m["crossings"]:
+    for c in m.crossings:
         if tau_box[0] < c["tau"] < tau_box[1] and omega_box[0] < c["omega"] < omega_box[1]:
             assert any(math.isclose(c["tau"], t, rel_tol=1e-6)
                        and math.isclose(c["omega"], w, rel_tol=1e-6) for t, w in direct), c
-    counts = [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.5, 0.99, 1.01)]
+    counts = [rhp_root_count(loop, f * m.delay_margin) for f in (0.5, 0.99, 1.01)]
     assert counts == [0, 0, 2]
-    below, above = abscissa_over_delays(loop, [0.98 * m["delay_margin"], 1.02 * m["delay_margin"]])
+    below, above = abscissa_over_delays(loop, [0.98 * m.delay_margin, 1.02 * m.delay_margin])
     assert below < 0 < above
 
 
@@ -302,14 +302,14 @@ def test_lqr_behind_the_actuator_in_simulation_either_side_of_its_margin():
 
 def test_passive_on_the_actuator_plant_and_margin_summary():
     passive = linearize(ClosedLoop.build("passive", "quarter-car-actuator"))
-    assert passive.is_passive and delay_margin(passive)["reason"] == "passive"
+    assert passive.is_passive and delay_margin(passive).reason == "passive"
     summary = margin_summary(ClosedLoop.build("passive", "quarter-car-actuator"))
     assert summary == {"delay_margin": None, "crossing_frequency": None,
                        "stable_without_delay": True, "reason": "passive"}
     for plant in PLANTS:
         loop = ClosedLoop.build("lqr", plant)
         summary = margin_summary(loop)
-        full = delay_margin(linearize(loop))
+        full = delay_margin(linearize(loop)).to_dict()
         assert summary == {k: full[k] for k in summary}
         assert json.loads(json.dumps(summary, allow_nan=False)) == summary
     # The margin does not depend on the loop's own delay: τ = 0 is answered too (held to

@@ -8,6 +8,7 @@ Hand-made loops have their natural number of states (1, 2, 4): the search is gen
 The helpers here are reused by ``tests/test_lti_plugins.py``.
 """
 
+import dataclasses
 import json
 import math
 
@@ -18,10 +19,11 @@ from scipy import optimize
 from workbench.closed_loop import ClosedLoop
 from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.lti.linear_loop import LinearLoop, linearize
-from workbench.lti.margins import crossing_polynomial, delay_margin
+from workbench.lti.margins import DelayMargin, crossing_polynomial, delay_margin
 from workbench.models.quarter_car_declaration import QuarterCarParameters
 
-KEYS = {"delay_margin", "crossing_frequency", "crossings", "stable_without_delay", "reason"}
+#: The record's keys, in their order (the JSON's).
+KEYS = ["delay_margin", "crossing_frequency", "crossings", "stable_without_delay", "reason"]
 
 
 # --- hand-made loops ------------------------------------------------------------------------
@@ -151,8 +153,13 @@ def relative_residual(loop, omega, tau) -> float:
     return float(abs(loop.characteristic(s, tau)[0]) / (1 + g + window))
 
 
-def assert_json_safe(result):
-    assert set(result) == KEYS
+def assert_json_safe(margin):
+    """``margin`` is a :class:`DelayMargin` whose ``to_dict()`` is standard JSON, with the
+    attributes' values under their names."""
+    assert isinstance(margin, DelayMargin) and not isinstance(margin, dict)
+    result = margin.to_dict()
+    assert list(result) == KEYS
+    assert result == {key: getattr(margin, key) for key in KEYS}
     text = json.dumps(result, allow_nan=False)
     assert json.loads(text) == result
     numbers = [result["delay_margin"], result["crossing_frequency"]]
@@ -175,14 +182,14 @@ def test_default_margins_against_a_direct_solve(controller, tau, omega):
     loop = paper(controller)
     m = delay_margin(loop)
     assert_json_safe(m)
-    assert m["reason"] is None and m["stable_without_delay"]
-    assert m["delay_margin"] == pytest.approx(tau, rel=1e-4)
-    assert m["crossing_frequency"] == pytest.approx(omega, rel=1e-3)
+    assert m.reason is None and m.stable_without_delay
+    assert m.delay_margin == pytest.approx(tau, rel=1e-4)
+    assert m.crossing_frequency == pytest.approx(omega, rel=1e-3)
     first_tau, first_omega = axis_roots_by_direct_search(loop, (1.0, 1000.0), (1e-3, 0.3))[0]
-    assert m["delay_margin"] == pytest.approx(first_tau, rel=1e-6)
-    assert m["crossing_frequency"] == pytest.approx(first_omega, rel=1e-6)
-    assert [c["direction"] for c in m["crossings"]] == ["destabilising"]
-    assert [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.5, 0.99, 1.01)] == [0, 0, 2]
+    assert m.delay_margin == pytest.approx(first_tau, rel=1e-6)
+    assert m.crossing_frequency == pytest.approx(first_omega, rel=1e-6)
+    assert [c["direction"] for c in m.crossings] == ["destabilising"]
+    assert [rhp_root_count(loop, f * m.delay_margin) for f in (0.5, 0.99, 1.01)] == [0, 0, 2]
 
 
 # --- (b) extreme gains --------------------------------------------------------------------
@@ -196,9 +203,9 @@ def test_extreme_gains_have_a_finite_margin_with_a_root_on_the_axis(controller, 
     loop = paper(controller, controller_params=AdaptiveParameters(k1=k1, k2=k2))
     m = delay_margin(loop)
     assert_json_safe(m)
-    assert m["reason"] is None and 0 < m["delay_margin"] < 1
-    assert relative_residual(loop, m["crossing_frequency"], m["delay_margin"]) < 1e-12
-    counts = [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.5, 0.99, 1.01)]
+    assert m.reason is None and 0 < m.delay_margin < 1
+    assert relative_residual(loop, m.crossing_frequency, m.delay_margin) < 1e-12
+    counts = [rhp_root_count(loop, f * m.delay_margin) for f in (0.5, 0.99, 1.01)]
     assert counts == [0, 0, 2]
 
 
@@ -206,7 +213,7 @@ def test_extreme_gains_have_a_finite_margin_with_a_root_on_the_axis(controller, 
 def test_the_reported_high_gain_case_is_found_outside_the_old_band(controller):
     # k1 = 1e6: the simulation diverges at τ = 0.01 s; the old 1e-2..1e5 rad/s scan said inf.
     m = delay_margin(paper(controller, controller_params=AdaptiveParameters(k1=1e6)))
-    assert m["delay_margin"] < 0.01 and m["crossing_frequency"] > 1e5
+    assert m.delay_margin < 0.01 and m.crossing_frequency > 1e5
 
 
 # --- (c) crossings far outside any fixed band -----------------------------------------------
@@ -217,10 +224,10 @@ def test_first_order_loop_at_extreme_crossing_frequencies(omega_c, pole):
     loop = first_order(pole, -math.hypot(omega_c, pole))
     m = delay_margin(loop)
     assert_json_safe(m)
-    assert m["crossing_frequency"] == pytest.approx(omega_c, rel=1e-12)
-    assert m["delay_margin"] == pytest.approx((math.pi - math.atan(omega_c / pole)) / omega_c,
+    assert m.crossing_frequency == pytest.approx(omega_c, rel=1e-12)
+    assert m.delay_margin == pytest.approx((math.pi - math.atan(omega_c / pole)) / omega_c,
                                               rel=1e-12)
-    assert [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.99, 1.01)] == [0, 2]
+    assert [rhp_root_count(loop, f * m.delay_margin) for f in (0.99, 1.01)] == [0, 2]
 
 
 def test_two_crossings_eleven_decades_apart_in_a_badly_scaled_loop():
@@ -234,7 +241,7 @@ def test_two_crossings_eleven_decades_apart_in_a_badly_scaled_loop():
     assert crossing_polynomial(loop)[0] == pytest.approx(3.6e7, rel=1e-12)
     m = delay_margin(loop)
     assert_json_safe(m)
-    low, high = m["crossings"]
+    low, high = m.crossings
     assert low["omega"] == pytest.approx(1e-4, rel=1e-9)
     assert high["omega"] == pytest.approx(1e7, rel=1e-9)
     for crossing in (low, high):
@@ -242,8 +249,8 @@ def test_two_crossings_eleven_decades_apart_in_a_badly_scaled_loop():
         g = -c * 1j * w / ((1j * w + p1) * (1j * w + p2))  # typed here: z = 1/G
         assert crossing["tau"] == pytest.approx(np.angle(g) % (2 * np.pi) / w, rel=1e-9)
     assert (low["direction"], high["direction"]) == ("stabilising", "destabilising")
-    assert m["delay_margin"] == high["tau"] and m["crossing_frequency"] == high["omega"]
-    assert [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.99, 1.01)] == [0, 2]
+    assert m.delay_margin == high["tau"] and m.crossing_frequency == high["omega"]
+    assert [rhp_root_count(loop, f * m.delay_margin) for f in (0.99, 1.01)] == [0, 2]
 
 
 # --- (d), (e) no margin ---------------------------------------------------------------------
@@ -251,8 +258,8 @@ def test_two_crossings_eleven_decades_apart_in_a_badly_scaled_loop():
 def test_unstable_without_delay():
     m = delay_margin(first_order(1.0, 2.0))  # A + bK = 1 > 0
     assert_json_safe(m)
-    assert m["reason"] == "unstable without delay" and not m["stable_without_delay"]
-    assert m["crossings"] == []
+    assert m.reason == "unstable without delay" and not m.stable_without_delay
+    assert m.crossings == []
 
 
 @pytest.mark.parametrize("loop", [first_order(1.0, -0.5),  # |G| < 1: small gain
@@ -261,14 +268,14 @@ def test_unstable_without_delay():
 def test_no_crossing_means_stable_for_every_delay(loop):
     m = delay_margin(loop)
     assert_json_safe(m)
-    assert m["reason"] == "no crossing" and m["stable_without_delay"]
+    assert m.reason == "no crossing" and m.stable_without_delay
     assert [rhp_root_count(loop, tau) for tau in (1e-3, 0.1, 1.0, 10.0)] == [0, 0, 0, 0]
 
 
 def test_passive_has_no_feedback():
     m = delay_margin(paper("passive"))
     assert_json_safe(m)
-    assert m["reason"] == "passive" and m["stable_without_delay"]
+    assert m.reason == "passive" and m.stable_without_delay
 
 
 # --- (f) standard JSON, every case ----------------------------------------------------------
@@ -286,6 +293,20 @@ def test_results_are_standard_json(make):
     assert_json_safe(delay_margin(make()))
 
 
+def test_the_result_is_a_frozen_record_not_a_dict():
+    m = delay_margin(paper("adaptive"))
+    assert dataclasses.is_dataclass(m) and not isinstance(m, dict)
+    assert [f.name for f in dataclasses.fields(m)] == KEYS
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.delay_margin = 1.0
+    record = m.to_dict()
+    assert json.loads(json.dumps(record, allow_nan=False)) == record
+    record["crossings"][0]["tau"] = -1.0  # a copy: the result stays what it was
+    assert m.crossings[0]["tau"] == m.delay_margin > 0
+    again = delay_margin(paper("adaptive"))
+    assert m == again and hash(m) == hash(again)  # equal by value, and hashable
+
+
 # --- (g) the real root through s = 0 ------------------------------------------------------
 
 def test_real_root_through_the_origin_is_the_first_crossing():
@@ -293,10 +314,10 @@ def test_real_root_through_the_origin_is_the_first_crossing():
     loop = second_order(0.05, 1.0, 0.8, k_i=2.5)
     m = delay_margin(loop)
     assert_json_safe(m)
-    assert m["crossing_frequency"] == 0.0
-    assert m["delay_margin"] == pytest.approx(0.08, rel=1e-12)
-    assert abs(loop.characteristic(0.0, m["delay_margin"])[0]) < 1e-14
-    origin, *others = m["crossings"]
+    assert m.crossing_frequency == 0.0
+    assert m.delay_margin == pytest.approx(0.08, rel=1e-12)
+    assert abs(loop.characteristic(0.0, m.delay_margin)[0]) < 1e-14
+    origin, *others = m.crossings
     assert origin["direction"] == "destabilising" and len(others) >= 1
     assert all(c["tau"] > 0.08 and c["omega"] > 0 for c in others)
     assert [rhp_root_count(loop, f * 0.08) for f in (0.5, 0.99, 1.01)] == [0, 0, 1]
@@ -306,11 +327,11 @@ def test_a_stabilising_real_crossing_is_listed_but_is_not_the_margin():
     # G = −1.5/(s + 1), k_I = 1: τ0 = 2.5 comes after the crossing at ω = √4.25.
     loop = first_order(1.0, -1.5, k_i=1.0)
     m = delay_margin(loop)
-    origin, axis = m["crossings"]
+    origin, axis = m.crossings
     assert origin["omega"] == 0.0 and origin["tau"] == pytest.approx(2.5, rel=1e-12)
     assert origin["direction"] == "stabilising"
     assert axis["omega"] == pytest.approx(math.sqrt(4.25), rel=1e-12)
-    assert m["delay_margin"] == axis["tau"] < 2.5
+    assert m.delay_margin == axis["tau"] < 2.5
     # A real root leaves the right half plane through s = 0 as τ passes τ0.
     assert [rhp_root_count(loop, f * 2.5) for f in (0.99, 1.01)] == [2, 1]
 
@@ -322,17 +343,17 @@ def test_exact_and_near_tangencies():
     # ω = √0.75): the roots touch the axis without crossing. No sign change anywhere.
     loop = second_order(1.0, 1.25, 1.0)
     m = delay_margin(loop)
-    (crossing,) = m["crossings"]
+    (crossing,) = m.crossings
     assert crossing["direction"] == "tangent"
     assert crossing["omega"] == pytest.approx(math.sqrt(0.75), rel=1e-12)
-    assert relative_residual(loop, crossing["omega"], m["delay_margin"]) < 1e-12
-    assert [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.99, 1.01)] == [0, 0]
+    assert relative_residual(loop, crossing["omega"], m.delay_margin) < 1e-12
+    assert [rhp_root_count(loop, f * m.delay_margin) for f in (0.99, 1.01)] == [0, 0]
     # A hair above: two crossings 2e-6 apart (a 100-per-decade grid sees neither).
-    pair = delay_margin(second_order(1.0, 1.25, 1.0 + 1e-12))["crossings"]
+    pair = delay_margin(second_order(1.0, 1.25, 1.0 + 1e-12)).crossings
     assert [c["direction"] for c in pair] == ["stabilising", "destabilising"]
     assert 0 < pair[1]["omega"] / pair[0]["omega"] - 1 < 1e-5
     # A hair below: none.
-    assert delay_margin(second_order(1.0, 1.25, 1.0 - 1e-12))["reason"] == "no crossing"
+    assert delay_margin(second_order(1.0, 1.25, 1.0 - 1e-12)).reason == "no crossing"
 
 
 # --- the polynomial -----------------------------------------------------------------------
@@ -373,11 +394,11 @@ def test_random_loops_agree_with_the_argument_principle():
         loop = make_loop(a, rng.normal(size=n), k, k_i)
         m = delay_margin(loop)
         assert_json_safe(m)
-        if m["reason"] == "unstable without delay":
+        if m.reason == "unstable without delay":
             continue
-        checked[m["reason"]] += 1
-        if m["reason"] is None:
-            counts = [rhp_root_count(loop, f * m["delay_margin"]) for f in (0.5, 0.99, 1.01)]
+        checked[m.reason] += 1
+        if m.reason is None:
+            counts = [rhp_root_count(loop, f * m.delay_margin) for f in (0.5, 0.99, 1.01)]
             assert counts[:2] == [0, 0] and counts[2] > 0
         else:
             assert [rhp_root_count(loop, tau) for tau in (1e-3, 1.0, 100.0)] == [0, 0, 0]
@@ -388,4 +409,4 @@ def test_an_undamped_car_is_marginal_not_unstable():
     # Eigenvalues exactly ±63.2j with c_s = c_u = 0: rounding must not make them unstable.
     for name in ("adaptive", "adaptive-nocomp"):
         m = delay_margin(paper(name, plant_params=QuarterCarParameters(c_s=0.0, c_u=0.0)))
-        assert m["delay_margin"] is None and m["reason"].startswith("marginally stable")
+        assert m.delay_margin is None and m.reason.startswith("marginally stable")

@@ -47,8 +47,8 @@ def test_margins_are_the_crossing_method_s_numbers_typed():
     loop = ClosedLoop.build("lqr")
     m = wb.margins(loop, all_margins=True)
     exact = delay_margin(linearize(loop, loop.settings.tau))
-    assert m.delay_margin == exact["delay_margin"]
-    assert m.crossing_frequency == exact["crossing_frequency"]
+    assert m.delay_margin == exact.delay_margin
+    assert m.crossing_frequency == exact.crossing_frequency
     assert m.stable_without_delay is True and m.reason is None
     from workbench.lti.margins import DEFAULT_BAND, loop_margins
     classical = loop_margins(linearize(loop, loop.settings.tau), DEFAULT_BAND, stable=True)
@@ -59,10 +59,10 @@ def test_margins_are_the_crossing_method_s_numbers_typed():
     assert isinstance(m.loop_margins["band"], tuple)
     hash(m)  # a frozen result is hashable
     record = m.to_dict()
-    assert record["crossings"] == exact["crossings"]
+    assert {k: v for k, v in record.items() if k != "loop_margins"} == exact.to_dict()
     json.dumps(record)  # JSON-ready
     record["delay_margin"] = -1.0  # a copy: the result stays what it was
-    assert m.to_dict()["delay_margin"] == exact["delay_margin"]
+    assert m.to_dict()["delay_margin"] == exact.delay_margin
     with pytest.raises(AttributeError):
         m.delay_margin = 0.0  # frozen
 

@@ -407,14 +407,21 @@ def _inside(inner, outer) -> bool:
             and inner.y0 >= outer.y0 - 0.5 and inner.y1 <= outer.y1 + 0.5)
 
 
+def _margin(tau: float):
+    """A :class:`DelayMargin` of ``tau`` [s] (its other numbers unused here)."""
+    from workbench.lti.margins import DelayMargin
+    return DelayMargin(delay_margin=tau, crossing_frequency=10.0,
+                       crossings=[{"omega": 10.0, "tau": tau, "direction": "destabilising",
+                                   "abs_z": 1.0}], stable_without_delay=True, reason=None)
+
+
 def test_roots_plot_legend_clears_the_title():
     """Review: the legend ("outside right upper") covered the end of the title."""
     from workbench.paper.figures import roots_plot
     taus = np.linspace(0.001, 0.2, 5)
     fig = roots_plot(taus, {"adaptive-nocomp": np.linspace(-1, 4, 5),
                             "adaptive": np.linspace(-2, 1, 5)},
-                     {"adaptive-nocomp": {"delay_margin": 0.052},
-                      "adaptive": {"delay_margin": 0.1345}})
+                     {"adaptive-nocomp": _margin(0.052), "adaptive": _margin(0.1345)})
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     legend = fig.legends[0].get_window_extent(renderer)

@@ -81,7 +81,7 @@ def test_crossings_of_loops_agree_with_the_rank_one_method(loops):
     for name in ("adaptive-nocomp", "skyhook", "lqr"):
         equation = delay_equation(loops[name])
         general = axis_crossings(equation.a, equation.ad)["delay_margin"]
-        assert general == pytest.approx(delay_margin(loops[name])["delay_margin"], rel=1e-9)
+        assert general == pytest.approx(delay_margin(loops[name]).delay_margin, rel=1e-9)
 
 
 def test_abscissa_agrees_with_pade_poles(loops):
@@ -167,14 +167,14 @@ def test_zero_is_kept_where_a_real_root_crosses_it():
     assert result["spectral_abscissa"] >= 0 and not result["stable"]
     assert "also a (simple) root" in result["spurious"][0]["reason"]
     assert result["argument_principle"]["agrees"]  # det Δ has a double zero there
-    crossings = delay_margin(loop)["crossings"]
+    crossings = delay_margin(loop).crossings
     assert any(c["omega"] == 0 and c["tau"] == pytest.approx(0.5) for c in crossings)
 
 
 def test_margins_from_roots_agree_with_the_crossing_method(loops):
     eps = np.finfo(float).eps
     for name, loop in loops.items():
-        exact = delay_margin(loop)["delay_margin"]
+        exact = delay_margin(loop).delay_margin
         found = delay_margin_from_roots(loop, 0.3, points=30)["delay_margin"]
         # Brent's guarantee (xtol 1e-13 s + rtol 4ε·τ of the computed abscissa's sign
         # change), twice: the bracket's width, not its midpoint. What the README claims.

@@ -656,7 +656,7 @@ def certify_loop(loop: LinearLoop, orders=range(0, 3), rtol: float = 1e-4,
     """
     from workbench.lti.margins import delay_margin
     exact = delay_margin(loop)
-    margin, margin_reason = exact["delay_margin"], exact["reason"]
+    margin, margin_reason = exact.delay_margin, exact.reason
     if loop.is_passive:
         return {"bound": None, "order": None, "verified": False, "orders": {},
                 "reason": "passive: no feedback, so the delay does not enter the loop",

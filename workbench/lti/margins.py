@@ -67,9 +67,10 @@ it is included as a crossing at ω = 0. (A real root reaches the imaginary axis 
 
 No rational approximation of the delay enters; high-order Padé, time simulation and the
 argument principle cross-check the margins (``tests/test_frequency.py``,
-``tests/test_margins.py``, ``tests/test_lti_plugins.py``). The result holds only finite
-floats or ``None``: standard JSON (``json.dumps(..., allow_nan=False)``).
-:func:`margin_summary` answers for a :class:`~workbench.closed_loop.ClosedLoop` directly.
+``tests/test_margins.py``, ``tests/test_lti_plugins.py``). The result, a frozen
+:class:`DelayMargin`, holds only finite floats or ``None``: its ``to_dict()`` is standard JSON
+(``json.dumps(..., allow_nan=False)``). :func:`margin_summary` answers for a
+:class:`~workbench.closed_loop.ClosedLoop` directly, as a plain dict.
 
 **Classical margins at the actuator** (:func:`loop_margins`, MATLAB's ``allmargin``): the
 loop broken at the actuator input is ``L(s) = −e^{−sτ}G(s)/(1 − k_I(1 − e^{−sτ})/s)``
@@ -90,6 +91,7 @@ Examples
 from __future__ import annotations
 
 import math
+from dataclasses import asdict, dataclass, field
 from fractions import Fraction
 from functools import lru_cache
 from itertools import pairwise
@@ -116,11 +118,12 @@ __all__ = [
 _EPS = np.finfo(float).eps
 
 
-class DelayMargin(dict):
-    """The result of :func:`delay_margin` (a plain ``dict``, JSON-ready).
+@dataclass(frozen=True)
+class DelayMargin:
+    """The result of :func:`delay_margin`: a frozen record, JSON-ready by :meth:`to_dict`.
 
-    Keys
-    ----
+    Attributes
+    ----------
     delay_margin : float or None
         Smallest delay [s] with a closed-loop root on the imaginary axis; ``None`` when there
         is none (see ``reason``).
@@ -130,13 +133,26 @@ class DelayMargin(dict):
         Every crossing frequency, ascending: ``omega`` [rad/s]; ``tau`` [s], the smallest
         positive delay with a root at ``jω`` (the others are ``tau + 2πm/omega``);
         ``direction``, ``"destabilising"``, ``"stabilising"`` or ``"tangent"`` (how the
-        roots cross as τ grows); ``abs_z``, |z| there (1 to rounding).
+        roots cross as τ grows); ``abs_z``, |z| there (1 to rounding). Plain JSON data, to
+        be read, not changed (left out of the hash).
     stable_without_delay : bool
         Whether ``A + bK`` (the loop at τ → 0) has all eigenvalues in Re < 0.
     reason : str or None
         ``None`` when a finite margin exists; otherwise ``"passive"`` (no feedback),
-        ``"unstable without delay"`` or ``"no crossing"`` (stable for every delay).
+        ``"unstable without delay"``, ``"marginally stable …"`` or ``"no crossing"``
+        (stable for every delay).
     """
+
+    delay_margin: float | None
+    crossing_frequency: float | None
+    crossings: list[dict] = field(hash=False)
+    stable_without_delay: bool
+    reason: str | None
+
+    def to_dict(self) -> dict:
+        """The record as a plain dict, a deep copy: the keys are the attributes, in their
+        order (standard JSON: only finite floats, ``None``, bools and strings)."""
+        return asdict(self)
 
 
 # --- exact polynomials (lists of Fractions, lowest power first, no trailing zeros) ----------
@@ -529,8 +545,8 @@ def delay_margin(loop: LinearLoop) -> DelayMargin:
     Returns
     -------
     DelayMargin
-        ``{"delay_margin", "crossing_frequency", "crossings", "stable_without_delay",
-        "reason"}``, every number finite or ``None`` (see :class:`DelayMargin`).
+        ``delay_margin``, ``crossing_frequency``, ``crossings``, ``stable_without_delay``
+        and ``reason``, every number finite or ``None`` (``to_dict()``: standard JSON).
     """
     undelayed = np.linalg.eigvals(loop.a + np.outer(loop.b, loop.k))
     # Real parts within rounding of zero (an undamped car: ±63.2j) are marginal, not
@@ -681,8 +697,8 @@ def loop_margins(loop: LinearLoop, band: tuple[float, float] = DEFAULT_BAND,
         raise ValueError(f"band must satisfy 0 < low < high rad/s (got {band!r})")
     if stable is None:
         exact = delay_margin(loop)
-        bound = exact["delay_margin"]
-        stable = bool(exact["stable_without_delay"] and (bound is None or loop.tau < bound))
+        bound = exact.delay_margin
+        stable = bool(exact.stable_without_delay and (bound is None or loop.tau < bound))
     empty = {"gain_margins": [], "phase_margins": [], "gain_margin": None,
              "gain_margin_frequency": None, "phase_margin": None,
              "phase_margin_frequency": None, "actuator_delay_margin": None,
@@ -789,14 +805,15 @@ def rest_delay(loop: ClosedLoop) -> float:
 def margin_record(loop: ClosedLoop, all_margins: bool = False,
                   band: tuple[float, float] = DEFAULT_BAND) -> dict:
     """:func:`delay_margin` of ``loop`` linearised at rest at its τ (its control period
-    when it has none), every key of :class:`DelayMargin`; with ``all_margins`` also
-    ``loop_margins`` (:func:`margin_summary` shows a part of it, and
+    when it has none) as a plain dict, :meth:`DelayMargin.to_dict`; with ``all_margins``
+    also ``loop_margins`` (:func:`margin_summary` shows a part of it, and
     :func:`workbench.lti.loop_analysis.margins` types it)."""
     tau = rest_delay(loop)
     linear = linearize(loop, tau)
-    record = dict(delay_margin(linear))
+    margin = delay_margin(linear)
+    record = margin.to_dict()
     if all_margins:
-        bound = record["delay_margin"]
-        stable = bool(record["stable_without_delay"] and (bound is None or tau < bound))
+        bound = margin.delay_margin
+        stable = bool(margin.stable_without_delay and (bound is None or tau < bound))
         record["loop_margins"] = loop_margins(linear, band, stable=stable)
     return record

@@ -238,11 +238,15 @@ def pade_study_plot(study: dict, default_order: int):
 
 
 def roots_plot(taus, rightmost: dict, margins: dict):
-    """Largest real part of the closed-loop roots against τ, with the delay margins."""
+    """Largest real part of the closed-loop roots against τ, with the delay margins.
+
+    ``rightmost`` maps each controller to its abscissae at ``taus``, ``margins`` to its
+    :class:`~workbench.lti.margins.DelayMargin` (a dotted line at the margin).
+    """
     fig, ax = plt.subplots(figsize=(7.0, 3.4), layout="constrained")
     for controller, values in rightmost.items():
         (line,) = ax.plot(taus, values, label=_label(controller), **_style(controller))
-        margin = margins[controller]["delay_margin"]
+        margin = margins[controller].delay_margin
         if margin is not None and np.isfinite(margin):
             ax.axvline(margin, color=line.get_color(), ls=":", lw=0.8)
     from matplotlib.lines import Line2D

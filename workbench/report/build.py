@@ -94,7 +94,8 @@ def _frequency_outputs(tmp: Path, sections: dict, short: bool) -> None:
     data = fig3_data()
     loops = paper_loops()
     findings = section31_findings(data)
-    margins = {name: {k: m[k] for k in ("delay_margin", "crossing_frequency", "reason")}
+    margins = {name: {"delay_margin": m.delay_margin,
+                      "crossing_frequency": m.crossing_frequency, "reason": m.reason}
                for name, loop in loops.items() if not loop.is_passive
                for m in [delay_margin(loop)]}
     frequency = {"pade_order": data["pade_order"], "findings": findings, "margins": margins}

@@ -348,13 +348,13 @@ class SimulationResult:
         except ValueError:  # a law the linearisation does not support: nothing to say
             return []
         margin = delay_margin(linear)
-        if (margin.get("reason") or "").startswith("marginally"):
+        if (margin.reason or "").startswith("marginally"):
             return ["the loop linearised at rest is only marginally stable without delay "
                     "(undamped modes): disturbances do not decay"]
-        if not margin.get("stable_without_delay", True):
+        if not margin.stable_without_delay:
             return ["the loop linearised at rest is unstable even without delay: expect "
                     "divergence (a run that has not diverged yet is growing)"]
-        bound = margin.get("delay_margin")
+        bound = margin.delay_margin
         if bound is not None and math.isfinite(bound) and tau >= bound:
             return [f"tau = {tau:g} s is at or beyond the delay margin {bound:.6g} s of the "
                     "loop linearised at rest: expect divergence (a run that has not "
