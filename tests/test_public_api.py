@@ -77,8 +77,9 @@ def test_roots_are_the_collocation_s_roots_typed():
     tau = loop.settings.tau
     r = wb.roots(loop, count=6)
     raw = characteristic_roots(linearize(loop, tau), tau, count=6)
-    assert r.tau == tau and r.verified is raw["verified"]
-    assert np.allclose([z.real for z in r.roots], [z[0] for z in raw["roots"]], rtol=0,
+    assert r.tau == tau and r.verified is raw.verified
+    assert r.to_dict() == raw.to_dict()  # the engine's record, to the last digit
+    assert np.allclose([z.real for z in r.roots], [z[0] for z in raw.roots], rtol=0,
                        atol=1e-12 * max(1.0, abs(r.spectral_abscissa)))
     assert r.spectral_abscissa == max(z.real for z in r.roots)
     assert r.stable is (r.spectral_abscissa < 0)

@@ -1,5 +1,6 @@
 """Characteristic roots by spectral discretisation: closed forms, other methods, the s = 0 mode."""
 
+import dataclasses
 import itertools
 import json
 from dataclasses import replace
@@ -44,24 +45,24 @@ def test_scalar_equation_against_lambert_w():
     result = characteristic_roots(DelayEquation([[a]], [[b]]), tau, count=6)
     exact = np.array([a + lambertw(b * tau * np.exp(-a * tau), k) / tau for k in range(-6, 7)])
     exact = exact[np.argsort(-exact.real, kind="stable")][:6]
-    found = _complex(result["roots"])
+    found = _complex(result.roots)
     assert len(found) == 6
     for s in exact:
         assert np.min(np.abs(found - s)) < 1e-10 * (1 + abs(s))
-    assert result["argument_principle"]["agrees"]
-    assert result["argument_principle"]["counted"] == 6
-    assert result["residual"] < 1e-14
+    assert result.argument_principle["agrees"]
+    assert result.argument_principle["counted"] == 6
+    assert result.residual < 1e-14
 
 
 def test_degree_grows_until_the_count_agrees():
     # Many roots of a long delay: degree 24 resolves too few, the argument principle says so.
     a, b, tau = -1.0, -2.0, 6.0
     result = characteristic_roots(DelayEquation([[a]], [[b]]), tau, count=30, degree=8)
-    assert result["degree"] > 8
-    assert result["argument_principle"]["agrees"]
+    assert result.degree > 8
+    assert result.argument_principle["agrees"]
     exact = np.array([a + lambertw(b * tau * np.exp(-a * tau), k) / tau
                       for k in range(-20, 21)])
-    for s in _complex(result["roots"]):
+    for s in _complex(result.roots):
         assert np.min(np.abs(exact - s)) < 1e-9 * (1 + abs(s))
 
 
@@ -90,9 +91,9 @@ def test_abscissa_agrees_with_pade_poles(loops):
     for name, loop in loops.items():
         result = characteristic_roots(loop, 0.01)
         pade = np.max(loop.poles(16).real)
-        assert result["spectral_abscissa"] == pytest.approx(pade, abs=1e-6), name
-        assert result["argument_principle"]["agrees"], name
-        assert result["characteristic_residual"] < 1e-10, name
+        assert result.spectral_abscissa == pytest.approx(pade, abs=1e-6), name
+        assert result.argument_principle["agrees"], name
+        assert result.characteristic_residual < 1e-10, name
     # Along τ, where the rightmost root changes branch (a root Newton once dropped at
     # τ = 0.03 s made the compensated loop's abscissa jump to the next one).
     taus = np.linspace(0.002, 0.2, 34)
@@ -124,7 +125,7 @@ def test_independent_collocation_agrees(loops):
         return np.max(values[resolved].real)
     for name in ("adaptive", "adaptive-nocomp"):
         equation = delay_equation(loops[name])
-        ours = characteristic_roots(loops[name], 0.01)["spectral_abscissa"]
+        ours = characteristic_roots(loops[name], 0.01).spectral_abscissa
         theirs = lgl_abscissa(equation.a, equation.ad, 0.01, 20)
         assert abs(ours - theirs) < 1e-3, name  # the acceptance criterion's 1e-3
 
@@ -147,12 +148,32 @@ def test_the_window_integral_brings_a_spurious_root_at_zero(loops):
         rhs = s * np.linalg.det(s * np.eye(loop.n) - loop.a) * loop.characteristic(s, 0.05)[0]
         assert lhs == pytest.approx(rhs, rel=1e-9)
     result = characteristic_roots(loop, 0.01)
-    assert len(result["spurious"]) == 1 and "conserves" in result["spurious"][0]["reason"]
-    assert all(abs(complex(*r)) > 1e-3 for r in result["roots"])
+    assert len(result.spurious) == 1 and "conserves" in result.spurious[0]["reason"]
+    assert all(abs(complex(*r)) > 1e-3 for r in result.roots)
     # The argument principle counted the zero of det Δ at 0 and it was accounted for.
-    assert result["argument_principle"]["agrees"]
+    assert result.argument_principle["agrees"]
     # Without the window there is nothing to exclude.
-    assert characteristic_roots(loops["adaptive-nocomp"], 0.01)["spurious"] == []
+    assert characteristic_roots(loops["adaptive-nocomp"], 0.01).spurious == []
+
+
+#: The record's keys, in their order (the JSON's of ``workbench roots``).
+ROOTS_KEYS = ["roots", "spectral_abscissa", "stable", "verified", "reason", "tau", "degree",
+              "spurious", "residual", "characteristic_residual", "argument_principle"]
+
+
+def test_the_result_is_a_frozen_record_not_a_dict(loops):
+    result = characteristic_roots(loops["adaptive"], 0.01, count=4)
+    assert dataclasses.is_dataclass(result) and not isinstance(result, dict)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        result.stable = False
+    record = result.to_dict()
+    assert list(record) == ROOTS_KEYS
+    assert record == {key: getattr(result, key) for key in ROOTS_KEYS}
+    assert json.loads(json.dumps(record, allow_nan=False)) == record
+    record["roots"].clear()  # a copy: the result stays what it was
+    assert len(result.roots) >= 4
+    again = characteristic_roots(loops["adaptive"], 0.01, count=4)
+    assert result == again and hash(result) == hash(again)  # equal by value, and hashable
 
 
 def test_zero_is_kept_where_a_real_root_crosses_it():
@@ -163,10 +184,10 @@ def test_zero_is_kept_where_a_real_root_crosses_it():
                       k_i=4.0, c=[[1.0]], d_u=[0.0], d_q=[0.0], d_qd=[0.0], outputs=("x",))
     assert loop.characteristic(0.0, 0.5)[0] == 0
     result = characteristic_roots(loop, 0.5, count=3)
-    assert any(r == [0.0, 0.0] for r in result["roots"])
-    assert result["spectral_abscissa"] >= 0 and not result["stable"]
-    assert "also a (simple) root" in result["spurious"][0]["reason"]
-    assert result["argument_principle"]["agrees"]  # det Δ has a double zero there
+    assert any(r == [0.0, 0.0] for r in result.roots)
+    assert result.spectral_abscissa >= 0 and not result.stable
+    assert "also a (simple) root" in result.spurious[0]["reason"]
+    assert result.argument_principle["agrees"]  # det Δ has a double zero there
     crossings = delay_margin(loop).crossings
     assert any(c["omega"] == 0 and c["tau"] == pytest.approx(0.5) for c in crossings)
 
@@ -226,6 +247,10 @@ def test_roots_command(capsys, loops):
     assert main(["roots", "--controller", "adaptive", "--tau", "0.01", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert len(doc["spurious"]) == 1 and doc["stable"]
+    # The document begins with the engine's record, its keys in their order.
+    record = characteristic_roots(loops["adaptive"], 0.01).to_dict()
+    assert list(doc)[:len(record)] == list(record) == ROOTS_KEYS
+    assert {key: doc[key] for key in record} == record
     assert main(["roots", "--controller", "adaptive"]) == 0
     out = capsys.readouterr().out
     assert "spectral abscissa" in out and "spurious" in out and "agrees" in out
@@ -270,10 +295,10 @@ def test_long_delay_count_on_the_adaptive_loop(loops):
     # phase test blind to 2π) said "agrees" with 2nd-8th roots missing.
     loop = loops["adaptive"]
     result = characteristic_roots(loop, 15.0)
-    assert result["verified"] and result["argument_principle"]["agrees"]
-    found = _complex(result["roots"])
+    assert result.verified and result.argument_principle["agrees"]
+    found = _complex(result.roots)
     assert len(found) == 8
-    sigma = result["argument_principle"]["sigma"]
+    sigma = result.argument_principle["sigma"]
     assert round(_independent_count(loop, 15.0, sigma)) == 8  # none missing
     for s in (0.09936 + 7.3796j, 0.09747 + 7.7772j, 0.09613 + 6.9821j, 0.09136 + 8.1772j):
         assert np.min(np.abs(found - s)) < 1e-4
@@ -282,7 +307,7 @@ def test_long_delay_count_on_the_adaptive_loop(loops):
 def test_very_short_delays_are_counted(loops):
     # τ → 0: the contour is long and thin (σ ≈ −ln 64/τ); the old sampling aliased.
     for name, tau, roots in (("adaptive", 1e-9, 5), ("adaptive-nocomp", 1e-6, 4)):
-        ap = characteristic_roots(loops[name], tau)["argument_principle"]
+        ap = characteristic_roots(loops[name], tau).argument_principle
         assert ap["counted"] == ap["found"] == roots, (name, ap)
 
 
@@ -294,14 +319,14 @@ def test_the_contour_of_a_short_delay_is_sampled_by_its_density_not_by_1_over_ta
     # for these loops. The exact step count along an edge keeps them at a few thousand.
     for name in ("adaptive", "skyhook", "lqr"):
         result = characteristic_roots(loops[name], tau)
-        ap = result["argument_principle"]
-        assert result["verified"] and ap["counted"] == ap["found"], (name, ap)
+        ap = result.argument_principle
+        assert result.verified and ap["counted"] == ap["found"], (name, ap)
         assert ap["evaluations"] < 20_000, (name, ap["evaluations"])
         # τ → 0: the roots tend to the eigenvalues of A + bK (the window vanishes), moved
         # by |ds/dτ|·τ ≲ (‖A‖ + ‖A_d‖)²·τ ~ 1e5·τ ≤ 1e-6.
         loop = loops[name]
         undelayed = np.max(np.linalg.eigvals(loop.a + np.outer(loop.b, loop.k)).real)
-        assert abs(result["spectral_abscissa"] - undelayed) < 1e-6, name
+        assert abs(result.spectral_abscissa - undelayed) < 1e-6, name
 
 
 def test_unresolved_roots_are_unverified_and_get_no_verdict(loops, monkeypatch, capsys):
@@ -310,8 +335,8 @@ def test_unresolved_roots_are_unverified_and_get_no_verdict(loops, monkeypatch, 
     # takes 15 s to find out): the count disagrees, and nothing is claimed.
     monkeypatch.setattr(spectral_roots, "MAX_DEGREE", 24)
     result = characteristic_roots(loops["adaptive"], 15.0)
-    assert not result["verified"] and result["stable"] is None
-    assert "missing" in result["reason"]
+    assert not result.verified and result.stable is None
+    assert "missing" in result.reason
     assert main(["roots", "--controller", "adaptive", "--tau", "15"]) == 0
     out = capsys.readouterr().out
     assert "unverified" in out and "NOT stable" not in out and ": stable" not in out
@@ -339,7 +364,7 @@ def test_residual_is_meaningful_where_roots_are_plant_poles(loops):
     # and of order one 1 % away from them.
     passive = linearize(ClosedLoop.build("passive"))
     result = characteristic_roots(passive, 0.01)
-    assert result["characteristic_residual"] < 1e-13
+    assert result.characteristic_residual < 1e-13
     # The plant's rightmost pole by eig (LAPACK balances first): its rounding is ε·‖A_b‖
     # times the pole's condition number (left and right eigenvectors) per computation,
     # 8(n + 1)ε per entry allowed for either (as in test_lti_plugins), twice.
@@ -350,9 +375,9 @@ def test_residual_is_meaningful_where_roots_are_plant_poles(loops):
                  / abs(left[:, k].conj() @ right[:, k]))
     tolerance = 2 * 8 * (passive.n + 1) * np.finfo(float).eps * np.linalg.norm(
         balanced, 2) * condition
-    assert abs(poles[k].real - result["spectral_abscissa"]) <= tolerance
+    assert abs(poles[k].real - result.spectral_abscissa) <= tolerance
     from workbench.lti.spectral_roots import _characteristic_residual
-    off = _characteristic_residual(delay_equation(passive), 0.01, 1.01 * _complex(result["roots"]))
+    off = _characteristic_residual(delay_equation(passive), 0.01, 1.01 * _complex(result.roots))
     assert off > 1e-4
 
 
@@ -362,5 +387,5 @@ def test_tolerances_are_relative_to_the_matrices():
     tiny = axis_crossings([[-1e-14]], [[0.5e-14]])
     assert tiny["stable_without_delay"] and tiny["reason"] == "no crossing"
     result = characteristic_roots(DelayEquation([[-1e-14]], [[0.5e-14]]), 1.0, count=1)
-    assert result["roots"][0][0] == pytest.approx(-0.5e-14, rel=1e-6)
-    assert result["verified"] and result["stable"]
+    assert result.roots[0][0] == pytest.approx(-0.5e-14, rel=1e-6)
+    assert result.verified and result.stable

@@ -636,7 +636,7 @@ def _cmd_roots(args) -> int:
         raise ValueError(f"count must be an integer in [1, 200] (got {args.count})")
     loop = _loop(args)
     roots = characteristic_roots(linearize(loop, args.tau), args.tau, count=args.count)
-    out = {**roots, "controller": args.controller, "plant": loop.plant.name,
+    out = {**roots.to_dict(), "controller": args.controller, "plant": loop.plant.name,
            "method": "Chebyshev collocation of the infinitesimal generator (Breda-Maset-"
                      "Vermiglio), each root polished by Newton's method on det(sI - A - "
                      "A_d e^{-s tau}), counted by the argument principle",
@@ -644,27 +644,27 @@ def _cmd_roots(args) -> int:
     if args.json:
         print(dumps(out, indent=2))
         return 0
-    ap = roots["argument_principle"]
+    ap = roots.argument_principle
     print(f"Rightmost characteristic roots of {loop.controller.label} on {loop.plant.label}, "
           f"linearised at rest, tau = {args.tau:g} s (spectral collocation of degree "
-          f"{roots['degree']}, Newton-polished):")
-    for re, im in roots["roots"]:
+          f"{roots.degree}, Newton-polished):")
+    for re, im in roots.roots:
         if im >= 0:
             print(f"  {re:.6g}" + (f" ± {im:.6g}j" if im > 0 else ""))
-    if roots["verified"]:
-        verdict = "stable" if roots["stable"] else "NOT stable"
+    if roots.verified:
+        verdict = "stable" if roots.stable else "NOT stable"
     else:  # roots may be missing: no verdict
-        verdict = f"unverified ({roots['reason']})"
-    abscissa = roots["spectral_abscissa"]  # None when no root was found: no number
+        verdict = f"unverified ({roots.reason})"
+    abscissa = roots.spectral_abscissa  # None when no root was found: no number
     print(f"spectral abscissa {'none found' if abscissa is None else f'{abscissa:.6g} 1/s'}"
           f": {verdict}")
-    for s in roots["spurious"]:
+    for s in roots.spurious:
         print(f"excluded: s = {s['root'][0]:g} (spurious): {s['reason']}")
-    checks = ("no root to check" if not roots["roots"] else
-              f"backward error <= {roots['residual']:.2g}")
-    if roots["characteristic_residual"] is not None:
+    checks = ("no root to check" if not roots.roots else
+              f"backward error <= {roots.residual:.2g}")
+    if roots.characteristic_residual is not None:
         checks += (f", relative |det(sI - A)F(s)| <= "
-                   f"{roots['characteristic_residual']:.2g}")
+                   f"{roots.characteristic_residual:.2g}")
     if ap["counted"] is not None and ap["sigma"] is not None:
         agrees = "agrees" if ap["agrees"] else "DISAGREES"
         checks += (f"; argument principle: {ap['counted']} roots of det with Re s > "

@@ -261,10 +261,13 @@ def roots(loop, tau: float | None = None, count: int = 8) -> Roots:
     from workbench.lti.spectral_roots import characteristic_roots
     loop = _loop(loop)
     tau = _tau(loop, tau)
-    record = dict(characteristic_roots(linearize(loop, tau), tau, count=count))
-    return Roots(float(record["tau"]), tuple(complex(re, im) for re, im in record["roots"]),
-                 float(record["spectral_abscissa"]), record["stable"],
-                 bool(record["verified"]), record["reason"], MappingProxyType(record))
+    found = characteristic_roots(linearize(loop, tau), tau, count=count)
+    # float(None) fails when no root was found at all (spectral_abscissa None), as it did
+    # when the engine returned a dict: Roots promises a number.
+    abscissa = float(found.spectral_abscissa)  # type: ignore[arg-type]
+    return Roots(float(found.tau), tuple(complex(re, im) for re, im in found.roots),
+                 abscissa, found.stable, bool(found.verified), found.reason,
+                 MappingProxyType(found.to_dict()))
 
 
 def certify(loop, orders: Iterable[int] = range(0, 3), rtol: float = 1e-4) -> Certificate:

@@ -73,7 +73,7 @@ Examples
 >>> round(axis_crossings(a, ad)["delay_margin"], 5)
 6.17258
 >>> roots = characteristic_roots(DelayEquation(a, ad), 1.0, count=2)
->>> roots["argument_principle"]["agrees"], roots["spectral_abscissa"] < 0
+>>> roots.argument_principle["agrees"], roots.spectral_abscissa < 0
 (True, True)
 """
 
@@ -82,7 +82,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy import linalg, optimize
@@ -448,16 +448,21 @@ def _winding(a, ad, tau: float, sigma: float) -> dict:
 
 # --- the roots ---------------------------------------------------------------------------
 
-class CharacteristicRoots(dict):
-    """The result of :func:`characteristic_roots` (a plain ``dict``, JSON-ready).
+@dataclass(frozen=True)
+class CharacteristicRoots:
+    """The result of :func:`characteristic_roots`: a frozen record, JSON-ready by
+    :meth:`to_dict`.
 
-    Keys
-    ----
+    ``roots``, ``spurious`` and ``argument_principle`` are plain JSON data, to be read, not
+    changed (left out of the hash).
+
+    Attributes
+    ----------
     roots : list of [float, float]
         The rightmost characteristic roots ``[Re, Im]``, by decreasing real part (complex
         pairs both), the spurious one excluded.
-    spectral_abscissa : float
-        The largest real part among ``roots``.
+    spectral_abscissa : float or None
+        The largest real part among ``roots`` (None when no root was found).
     stable : bool or None
         ``spectral_abscissa < 0`` when ``verified``; None otherwise (no verdict).
     verified : bool
@@ -485,6 +490,23 @@ class CharacteristicRoots(dict):
         ``agrees``, ``evaluations`` and ``radius`` of the contour, ``reason`` when no
         count was possible.
     """
+
+    roots: list[list[float]] = field(hash=False)
+    spectral_abscissa: float | None
+    stable: bool | None
+    verified: bool
+    reason: str | None
+    tau: float
+    degree: int
+    spurious: list[dict] = field(hash=False)
+    residual: float
+    characteristic_residual: float | None
+    argument_principle: dict = field(hash=False)
+
+    def to_dict(self) -> dict:
+        """The record as a plain dict, a deep copy: the keys are the attributes, in their
+        order (standard JSON)."""
+        return asdict(self)
 
 
 def _f0_vanishes(equation: DelayEquation, tau: float) -> tuple[bool, complex]:
@@ -594,7 +616,7 @@ def characteristic_roots(equation: DelayEquation | LinearLoop, tau: float, count
     scale = _size(a, ad)
     while True:
         result = _roots_at_degree(equation, a, ad, tau, count, degree, scale, check)
-        ap = result["argument_principle"]
+        ap = result.argument_principle
         if not check or ap["agrees"] or 2 * degree > MAX_DEGREE:
             return result
         degree *= 2
@@ -710,7 +732,7 @@ def spectral_abscissa(equation: DelayEquation | LinearLoop, tau: float,
     The two rightmost roots are found and counted by the argument principle (a missed
     root raises the degree), as by :func:`characteristic_roots`.
     """
-    return characteristic_roots(equation, tau, count=2, degree=degree)["spectral_abscissa"]
+    return characteristic_roots(equation, tau, count=2, degree=degree).spectral_abscissa
 
 
 def delay_margin_from_roots(equation: DelayEquation | LinearLoop, tau_max: float,
