@@ -1,5 +1,6 @@
 """Certified delay bounds: sound (never beyond an exact margin), tight, verified after solving."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 from workbench.cli import main
 from workbench.closed_loop import ClosedLoop
 from workbench.lti.delay_certificate import (
+    Bound,
     _Scaled,
     certified_bound,
     certify_equation,
@@ -38,9 +40,9 @@ def bench():
 
 
 def test_benchmark_hierarchy_rises_and_stays_below_the_exact_margin(bench):
-    bounds = [bench["orders"][n]["bound"] for n in range(4)]
+    bounds = [bench["orders"][n].bound for n in range(4)]
     assert all(b is not None for b in bounds)
-    assert all(bench["orders"][n]["verified"] for n in range(4))
+    assert all(bench["orders"][n].verified for n in range(4))
     # Each order's search starts from the previous order's certificate, lifted (the
     # hierarchy is nested, test_lifted_certificates_verify_at_higher_orders): they cannot
     # fall, and they rise by more than the bisection's width until they meet the exact value.
@@ -60,10 +62,10 @@ def test_the_certificate_verifies_again_and_covers_every_smaller_delay(bench):
     scaled = scaled_system(equation)
     for n in (0, 2):
         found = bench["orders"][n]
-        cert = found["certificate"]
+        cert = found.certificate
         matrices = {k: cert[k] for k in ("p", "s", "r")}
         h = cert["scaled_delay"]
-        assert h * cert["time_scale"] == found["bound"]
+        assert h * cert["time_scale"] == found.bound
         assert verify(lmi_blocks(scaled, h, n, **matrices))["verified"]
         # The same matrices for the functional of window τ < h (the interval claim).
         for fraction in (0.5, 0.1, 0.01):
@@ -76,6 +78,35 @@ def test_the_certificate_verifies_again_and_covers_every_smaller_delay(bench):
                                      r=matrices["r"]))["verified"]
         assert not verify(lmi_blocks(scaled, h, n, p=-matrices["p"], s=matrices["s"],
                                      r=matrices["r"]))["verified"]
+
+
+#: A bound's keys, in their order (the JSON's of ``workbench certify``).
+BOUND_KEYS = ["order", "bound", "verified", "status", "solver", "seconds", "solves",
+              "verification", "reason", "certificate", "lifted_from"]
+
+
+def test_a_bound_is_a_frozen_record_not_a_dict(bench):
+    found = bench["orders"][1]
+    assert isinstance(found, Bound) and dataclasses.is_dataclass(found)
+    assert not isinstance(found, dict)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        found.bound = 0.0
+    record = found.to_dict()
+    assert list(record) == BOUND_KEYS
+    assert {k: v for k, v in record.items() if k != "certificate"} == {
+        key: getattr(found, key) for key in BOUND_KEYS if key != "certificate"}
+    # JSON-ready: the certificate's matrices as lists, the same numbers.
+    assert json.loads(json.dumps(record, allow_nan=False)) == record
+    assert record["certificate"].keys() == found.certificate.keys()
+    for key, value in found.certificate.items():
+        np.testing.assert_array_equal(record["certificate"][key], value)
+    record["certificate"]["p"][0][0] = 1e9  # a copy: the result stays what it was
+    assert found.certificate["p"][0, 0] != 1e9
+    hash(found)  # hashable (the matrices are left out)
+    # Without a certificate (no delay certified): None, and the record is JSON too.
+    none = certify_equation(DelayEquation([[0.5]], [[0.2]]), 1)
+    assert none.certificate is None and none.to_dict()["certificate"] is None
+    assert json.loads(json.dumps(none.to_dict(), allow_nan=False)) == none.to_dict()
 
 
 def test_scaling_is_exact():
@@ -128,8 +159,8 @@ def test_unstable_without_delay_gets_bound_zero():
 def test_delay_independent_system_reaches_the_cap():
     # |A_d| < −A in the scalar case: stable for every delay; the search stops at its cap.
     result = certify_equation(DelayEquation([[-2.0]], [[1.0]]), 1, rtol=0.5)
-    assert result["verified"] and result["bound"] >= 1000
-    assert "search cap" in result["reason"]
+    assert result.verified and result.bound >= 1000
+    assert "search cap" in result.reason
     assert axis_crossings([[-2.0]], [[1.0]])["reason"] == "no crossing"
 
 
@@ -139,8 +170,8 @@ def test_paper_loops_within_their_exact_margins():
     assert nocomp["form"].startswith("standard")
     assert 0.9 * nocomp["exact_margin"] <= nocomp["bound"] <= nocomp["exact_margin"]
     compensated = certify_loop(linearize(ClosedLoop.build("adaptive")), (0, 1), rtol=1e-2)
-    assert compensated["orders"][0]["bound"] is None
-    assert "Jensen" in compensated["orders"][0]["reason"]
+    assert compensated["orders"][0].bound is None
+    assert "Jensen" in compensated["orders"][0].reason
     assert compensated["form"].startswith("augmented")
     assert 0.9 * compensated["exact_margin"] <= compensated["bound"] \
         <= compensated["exact_margin"]
@@ -152,7 +183,7 @@ def test_the_spurious_mode_needs_the_hyperplane():
     equation = delay_equation(linearize(ClosedLoop.build("adaptive")))
     bare = DelayEquation(equation.a, equation.ad)
     result = certify_equation(bare, 1, rtol=0.5)
-    assert result["bound"] == 0.0 and "unstable without delay" in result["reason"]
+    assert result.bound == 0.0 and "unstable without delay" in result.reason
 
 
 def test_passive_and_refused_laws():
@@ -216,8 +247,8 @@ def test_the_fallback_solver_is_verified_too():
     result = certified_bound(BENCH_A, BENCH_AD, orders=(0, 1), rtol=1e-2, solvers=("SCS",))
     for n in (0, 1):
         found = result["orders"][n]
-        assert found["solver"] == "SCS" and found["verified"]
-        assert 0.9 * (BENCH_JENSEN, BENCH_WIRTINGER)[n] < found["bound"] <= BENCH_EXACT
+        assert found.solver == "SCS" and found.verified
+        assert 0.9 * (BENCH_JENSEN, BENCH_WIRTINGER)[n] < found.bound <= BENCH_EXACT
 
 
 #: Stable for every delay (no crossing), yet the solver's order-1 search alone stopped
@@ -233,7 +264,7 @@ def test_lifted_certificates_verify_at_higher_orders(bench):
     # are a certificate of orders 1 and 2 at the same delay; the same for order 1 → 3.
     scaled = scaled_system(DelayEquation(BENCH_A, BENCH_AD))
     for low, high in ((0, 1), (0, 2), (1, 3)):
-        cert = bench["orders"][low]["certificate"]
+        cert = bench["orders"][low].certificate
         lifted = lift(cert, high, 2)
         assert lifted["p"].shape == (2 * (high + 1),) * 2
         assert verify(lmi_blocks(scaled, cert["scaled_delay"], high, **lifted))["verified"]
@@ -242,11 +273,11 @@ def test_lifted_certificates_verify_at_higher_orders(bench):
 def test_the_hierarchy_does_not_fall():
     result = certified_bound(NONMONOTONE_A, NONMONOTONE_AD, orders=(0, 1), rtol=1e-3)
     b0, b1 = (result["orders"][n] for n in (0, 1))
-    assert b0["verified"] and b1["verified"]
-    assert b1["bound"] >= b0["bound"]
+    assert b0.verified and b1.verified
+    assert b1.bound >= b0.bound
     # Here the solver's own order-1 certificates stop below order 0's bound: the bound
     # is order 0's certificate, lifted.
-    assert b1["lifted_from"] == 0 and b1["bound"] == b0["bound"]
+    assert b1.lifted_from == 0 and b1.bound == b0.bound
     assert result["exact_reason"] == "no crossing"  # so no bound can be unsound here
 
 
@@ -255,15 +286,15 @@ def test_solver_failure_is_no_statement():
     # (None), unlike an unstable system's 0.0.
     result = certify_equation(DelayEquation(BENCH_A, BENCH_AD), 1, rtol=0.5,
                               solvers=("NO_SUCH_SOLVER",))
-    assert result["bound"] is None and not result["verified"]
-    assert result["reason"].startswith("solver failed")
+    assert result.bound is None and not result.verified
+    assert result.reason.startswith("solver failed")
 
 
 def test_tiny_matrices_are_not_called_unstable(tmp_path, capsys):
     # Stable for every delay; an absolute tolerance called −5e-15 "not negative".
     result = certify_equation(DelayEquation([[-1e-14]], [[0.5e-14]]), 1, rtol=0.5)
-    assert result["verified"] and result["bound"] > 0
-    assert "unstable" not in (result["reason"] or "")
+    assert result.verified and result.bound > 0
+    assert "unstable" not in (result.reason or "")
 
 
 def test_certify_command_refuses_overflow_and_mixed_options(tmp_path, capsys):

@@ -110,6 +110,7 @@ def test_certify_is_certify_loop_typed():
     assert c.ratio == pytest.approx(c.bound / c.exact_margin)
     record = json.loads(json.dumps(c.to_dict()))  # JSON-ready: matrices as lists
     assert record["bound"] == c.bound and set(record["orders"]) == {"0"}
+    assert list(record["orders"]["0"]) == list(raw["orders"][0].to_dict())  # each a Bound's
 
 
 def test_the_keyword_sweep_is_the_spec_s_sweep():

@@ -802,7 +802,7 @@ def _orders_table(orders: dict) -> list[str]:
 
 def _without_certificates(doc: dict) -> dict:
     """The per-order results without their matrices (the library keeps them)."""
-    return {**doc, "orders": {n: {k: v for k, v in b.items() if k != "certificate"}
+    return {**doc, "orders": {n: {k: v for k, v in b.to_dict().items() if k != "certificate"}
                               for n, b in doc.get("orders", {}).items()}}
 
 

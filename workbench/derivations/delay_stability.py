@@ -72,13 +72,13 @@ def check_lk_linearised(controller: str = "adaptive") -> Check:
                      f"no verified certificate for the loop {which}: {found['reason']}")
     bound = _floor(found["bound"])
     margin = found["exact_margin"]
-    checked = found["orders"][CERTIFICATE_ORDER]["verification"]
+    checked = found["orders"][CERTIFICATE_ORDER].verification
     worst = max(v for k, v in checked["relative_extreme_eigenvalues"].items()
                 if k.startswith("derivative"))
     return Check(
         cid, ["12", "17", "18", "19"], text, "holds-if", f"tau <= {bound!r}",
         f"a Lyapunov-Krasovskii functional (Bessel-Legendre order {CERTIFICATE_ORDER}, "
-        f"solved by {found['orders'][CERTIFICATE_ORDER]['solver']} and verified afterwards: "
+        f"solved by {found['orders'][CERTIFICATE_ORDER].solver} and verified afterwards: "
         f"largest eigenvalue of V̇'s LMI {worst:.2g} times its norm, every block with a "
         f"margin) proves the loop {which}, linearised at rest at the default gains with θ̂ "
         f"frozen at θ̂(0), exponentially stable for every constant delay in (0, "

@@ -68,7 +68,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -355,11 +355,16 @@ class _Problem:
 
 # --- the bound ---------------------------------------------------------------------------
 
-class Bound(dict):
-    """The result of :func:`certify_equation` at one order (a plain ``dict``).
+@dataclass(frozen=True)
+class Bound:
+    """The result of :func:`certify_equation` at one order: a frozen record, JSON-ready by
+    :meth:`to_dict`.
 
-    Keys
-    ----
+    ``verification`` and ``certificate`` are plain data, to be read, not changed (left out
+    of the hash; ``certificate``, numpy arrays, also out of ``==``).
+
+    Attributes
+    ----------
     order : int
     bound : float or None
         The largest delay [s] whose certificate was verified: the system is exponentially
@@ -367,9 +372,6 @@ class Bound(dict):
         without delay (``reason``); ``None`` when the method does not apply at this order,
         the solver failed, or no certificate verified although A + A_d is Hurwitz (a
         numerical failure; ``reason`` says which).
-    lifted_from : int or None
-        The lower order whose certificate, lifted to this order (:func:`lift`) and verified
-        again, is the one at ``bound`` (the solver found none better).
     verified : bool
         Whether ``bound`` carries a verified certificate.
     status : str or None
@@ -386,9 +388,34 @@ class Bound(dict):
     certificate : dict or None
         The verified certificate at ``bound``: ``p``, ``s``, ``r`` (and ``y``, ``y_xi``
         with an invariant) of the scaled system ``x = diag(state_scale)·x̃``,
-        ``t = time_scale·t̃``, at ``scaled_delay`` = bound/time_scale; check it again
-        with :func:`lmi_blocks` and :func:`verify` on that scaled system.
+        ``t = time_scale·t̃``, at ``scaled_delay`` = bound/time_scale (numpy arrays; check
+        it again with :func:`lmi_blocks` and :func:`verify` on that scaled system,
+        :func:`scaled_system`).
+    lifted_from : int or None
+        The lower order whose certificate, lifted to this order (:func:`lift`) and verified
+        again, is the one at ``bound`` (the solver found none better).
     """
+
+    order: int
+    bound: float | None
+    verified: bool
+    status: str | None
+    solver: str | None
+    seconds: float
+    solves: int
+    verification: dict | None = field(hash=False)
+    reason: str | None
+    certificate: dict | None = field(hash=False, compare=False)
+    lifted_from: int | None
+
+    def to_dict(self) -> dict:
+        """The record as a plain dict, a deep copy: the keys are the attributes, in their
+        order, the certificate's matrices as nested lists (JSON-ready)."""
+        out = asdict(replace(self, certificate=None))
+        if self.certificate is not None:
+            out["certificate"] = {key: value.tolist() if isinstance(value, np.ndarray)
+                                  else value for key, value in self.certificate.items()}
+        return out
 
 
 def _feasible(problem: _Problem, equation: DelayEquation, h: float, solvers):
@@ -494,7 +521,7 @@ def certify_equation(equation: DelayEquation, order: int, rtol: float = 1e-4,
                      status=status, solver=solver, seconds=time.perf_counter() - clock,
                      solves=solves, verification=verification, reason=reason,
                      certificate=certificate,
-                     lifted_from=(int(below["order"]) if floor is not None and certificate
+                     lifted_from=(int(below.order) if floor is not None and certificate
                                   is not None and certificate["scaled_delay"] == floor[0]
                                   and np.array_equal(certificate["p"], floor[4]["p"])
                                   else None))
@@ -523,13 +550,13 @@ def certify_equation(equation: DelayEquation, order: int, rtol: float = 1e-4,
         return found
 
     # A lower order's certificate, lifted: verified here, it is this order's floor.
-    if below is not None and below.get("certificate") is not None and below["verified"]:
-        cert = below["certificate"]
+    if below is not None and below.certificate is not None and below.verified:
+        cert = below.certificate
         values = lift(cert, order, equation.n)
         check = verify(lmi_blocks(_scaled_equation(scaled), cert["scaled_delay"], order,
                                   **values))
         if check["verified"]:
-            floor = (float(cert["scaled_delay"]), below["status"], below["solver"], check,
+            floor = (float(cert["scaled_delay"]), below.status, below.solver, check,
                      values)
 
     h = 0.125
@@ -604,9 +631,10 @@ def certified_bound(a, ad, order: int | None = None, orders=None, rtol: float = 
     Returns
     -------
     dict
-        ``bound`` [s], ``order`` (the one that gave it), ``verified``, ``orders``
-        ({N: :class:`Bound`}), ``exact_margin`` (:func:`~workbench.lti.spectral_roots.
-        axis_crossings`) and its ``exact_reason``.
+        A summary of the typed per-order results: ``bound`` [s], ``order`` (the one that
+        gave it), ``verified``, ``reason``, ``orders`` ({N: :class:`Bound`}: JSON with
+        each ``Bound.to_dict()``), ``exact_margin``
+        (:func:`~workbench.lti.spectral_roots.axis_crossings`) and its ``exact_reason``.
     """
     equation = DelayEquation(a, ad)
     orders = [order] if order is not None else list(range(0, 3) if orders is None
@@ -623,20 +651,20 @@ def _per_order(equation: DelayEquation, orders, rtol, solvers) -> dict[int, Boun
     per, start, below = {}, None, None
     for n in sorted({int(n) for n in orders}):
         per[n] = certify_equation(equation, n, rtol, solvers, start, below)
-        if per[n]["bound"] and (start is None or per[n]["bound"] >= start):
-            start = per[n]["bound"]
-            below = per[n] if per[n].get("certificate") is not None else below
+        if per[n].bound and (start is None or per[n].bound >= start):
+            start = per[n].bound
+            below = per[n] if per[n].certificate is not None else below
     return per
 
 
-def _best(per: dict) -> dict:
-    found = [b for b in per.values() if b["bound"] is not None]
+def _best(per: dict[int, Bound]) -> dict:
+    found = [b for b in per.values() if b.bound is not None]
     if not found:
-        reasons = "; ".join(f"order {n}: {b['reason']}" for n, b in per.items())
+        reasons = "; ".join(f"order {n}: {b.reason}" for n, b in per.items())
         return {"bound": None, "order": None, "verified": False, "reason": reasons}
-    top = max(found, key=lambda b: (b["bound"], -b["order"]))
-    return {"bound": top["bound"], "order": top["order"], "verified": top["verified"],
-            "reason": top["reason"]}
+    top = max(found, key=lambda b: (b.bound, -b.order))
+    return {"bound": top.bound, "order": top.order, "verified": top.verified,
+            "reason": top.reason}
 
 
 def certify_loop(loop: LinearLoop, orders=range(0, 3), rtol: float = 1e-4,
@@ -651,8 +679,10 @@ def certify_loop(loop: LinearLoop, orders=range(0, 3), rtol: float = 1e-4,
     Returns
     -------
     dict
-        ``bound``, ``order``, ``verified``, ``reason``, ``form``, ``orders``,
-        ``exact_margin``, ``exact_reason``, ``ratio`` (bound / exact margin, or None).
+        A summary of the typed per-order results: ``bound``, ``order``, ``verified``,
+        ``reason``, ``form``, ``orders`` ({N: :class:`Bound`}: JSON with each
+        ``Bound.to_dict()``), ``exact_margin``, ``exact_reason``, ``ratio`` (bound / exact
+        margin, or None). :func:`workbench.lti.loop_analysis.certify` types it.
     """
     from workbench.lti.margins import delay_margin
     exact = delay_margin(loop)

@@ -295,8 +295,8 @@ def certify(loop, orders: Iterable[int] = range(0, 3), rtol: float = 1e-4) -> Ce
         raise ValueError(f"orders must be at least one integer in [0, {MAX_ORDER}] "
                          f"(got {orders!r})")
     loop = _loop(loop)
-    record = dict(certify_loop(linearize(loop, _tau(loop, None)), orders,
-                               _number(rtol, "rtol")))
+    found = certify_loop(linearize(loop, _tau(loop, None)), orders, _number(rtol, "rtol"))
+    record = {**found, "orders": {n: b.to_dict() for n, b in found["orders"].items()}}
     return Certificate(record["bound"], record["order"], bool(record["verified"]),
                        record["reason"], record["exact_margin"], record["ratio"],
                        MappingProxyType(record))
