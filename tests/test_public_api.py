@@ -47,8 +47,8 @@ def test_margins_are_the_crossing_method_s_numbers_typed():
     loop = ClosedLoop.build("lqr")
     m = wb.margins(loop, all_margins=True)
     exact = delay_margin(linearize(loop, loop.settings.tau))
-    assert m.delay_margin == exact["delay_margin"]
-    assert m.crossing_frequency == exact["crossing_frequency"]
+    assert m.delay_margin == exact.delay_margin
+    assert m.crossing_frequency == exact.crossing_frequency
     assert m.stable_without_delay is True and m.reason is None
     from workbench.lti.margins import DEFAULT_BAND, loop_margins
     classical = loop_margins(linearize(loop, loop.settings.tau), DEFAULT_BAND, stable=True)
@@ -59,10 +59,10 @@ def test_margins_are_the_crossing_method_s_numbers_typed():
     assert isinstance(m.loop_margins["band"], tuple)
     hash(m)  # a frozen result is hashable
     record = m.to_dict()
-    assert record["crossings"] == exact["crossings"]
+    assert {k: v for k, v in record.items() if k != "loop_margins"} == exact.to_dict()
     json.dumps(record)  # JSON-ready
     record["delay_margin"] = -1.0  # a copy: the result stays what it was
-    assert m.to_dict()["delay_margin"] == exact["delay_margin"]
+    assert m.to_dict()["delay_margin"] == exact.delay_margin
     with pytest.raises(AttributeError):
         m.delay_margin = 0.0  # frozen
 
@@ -77,8 +77,9 @@ def test_roots_are_the_collocation_s_roots_typed():
     tau = loop.settings.tau
     r = wb.roots(loop, count=6)
     raw = characteristic_roots(linearize(loop, tau), tau, count=6)
-    assert r.tau == tau and r.verified is raw["verified"]
-    assert np.allclose([z.real for z in r.roots], [z[0] for z in raw["roots"]], rtol=0,
+    assert r.tau == tau and r.verified is raw.verified
+    assert r.to_dict() == raw.to_dict()  # the engine's record, to the last digit
+    assert np.allclose([z.real for z in r.roots], [z[0] for z in raw.roots], rtol=0,
                        atol=1e-12 * max(1.0, abs(r.spectral_abscissa)))
     assert r.spectral_abscissa == max(z.real for z in r.roots)
     assert r.stable is (r.spectral_abscissa < 0)
@@ -109,6 +110,7 @@ def test_certify_is_certify_loop_typed():
     assert c.ratio == pytest.approx(c.bound / c.exact_margin)
     record = json.loads(json.dumps(c.to_dict()))  # JSON-ready: matrices as lists
     assert record["bound"] == c.bound and set(record["orders"]) == {"0"}
+    assert list(record["orders"]["0"]) == list(raw["orders"][0].to_dict())  # each a Bound's
 
 
 def test_the_keyword_sweep_is_the_spec_s_sweep():
