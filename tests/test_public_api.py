@@ -84,6 +84,21 @@ def test_roots_are_the_collocation_s_roots_typed():
     assert r.stable is (r.spectral_abscissa < 0)
 
 
+def test_roots_when_none_was_found_have_no_abscissa(monkeypatch):
+    # Newton may converge from none of the discretisation's eigenvalues: the engine's
+    # record then has no abscissa (None) and says why; the typed result keeps that.
+    from workbench.lti import spectral_roots
+    found_nothing = {"roots": [], "spectral_abscissa": None, "stable": None,
+                     "verified": False, "reason": "the roots could not be counted"}
+    real = spectral_roots.characteristic_roots
+    monkeypatch.setattr(spectral_roots, "characteristic_roots",
+                        lambda *a, **k: {**real(*a, **k), **found_nothing})
+    r = wb.roots("lqr")
+    assert r.roots == () and r.spectral_abscissa is None and r.stable is None
+    assert not r.verified and r.reason == "the roots could not be counted"
+    assert r.to_dict()["spectral_abscissa"] is None
+
+
 def test_roots_and_margin_agree_on_stability_across_the_margin():
     # Independent engines: collocation roots just inside and just beyond the crossing
     # method's margin lie left and right of the imaginary axis.

@@ -135,8 +135,9 @@ class Roots:
         The delay [s].
     roots : tuple of complex
         By decreasing real part (complex pairs both), the spurious ones excluded.
-    spectral_abscissa : float
-        The largest real part among them.
+    spectral_abscissa : float or None
+        The largest real part among them; None when no root was found (``reason`` says
+        why).
     stable : bool or None
         ``spectral_abscissa < 0`` when ``verified``; None otherwise (no verdict).
     verified : bool
@@ -150,7 +151,7 @@ class Roots:
 
     tau: float
     roots: tuple[complex, ...]
-    spectral_abscissa: float
+    spectral_abscissa: float | None
     stable: bool | None
     verified: bool
     reason: str | None
@@ -262,8 +263,9 @@ def roots(loop, tau: float | None = None, count: int = 8) -> Roots:
     loop = _loop(loop)
     tau = _tau(loop, tau)
     record = dict(characteristic_roots(linearize(loop, tau), tau, count=count))
+    abscissa = record["spectral_abscissa"]  # None when Newton converged from no eigenvalue
     return Roots(float(record["tau"]), tuple(complex(re, im) for re, im in record["roots"]),
-                 float(record["spectral_abscissa"]), record["stable"],
+                 None if abscissa is None else float(abscissa), record["stable"],
                  bool(record["verified"]), record["reason"], MappingProxyType(record))
 
 
