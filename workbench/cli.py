@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import math
 import os
 import statistics
@@ -330,8 +329,7 @@ def _check_csv_target(path: str) -> None:
 
 def _cmd_road(args) -> int:
     from workbench.core.memory import BYTES_PER_ROAD_SAMPLE, require_fits
-    from workbench.core.output_file import write_file
-    from workbench.explore.exports import check_output_file
+    from workbench.explore.exports import check_output_file, write_road_csv
     # The suffix, the target and its directory before any work (as every single file).
     check_output_file(args.out, "out", (".csv",), "the road profile")
     if not 1e-9 <= args.step <= 1:
@@ -344,14 +342,7 @@ def _cmd_road(args) -> int:
                  f"a profile of {count} samples")
     from workbench.roads.profiles import make_road
     road = make_road(args.road, args.speed, args.seed, duration=duration)
-    q, qdot = road.sample(args.step, count)
-
-    def write(handle) -> None:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(["t", "q", "qdot"])
-        for i in range(count):
-            writer.writerow([f"{i * args.step:.10g}", f"{q[i]:.10g}", f"{qdot[i]:.10g}"])
-    write_file(args.out, write, name="out")
+    write_road_csv(args.out, road, args.step, count, name="out")
     print(f"wrote {count} samples of {args.road} to {args.out}", file=sys.stderr)
     return 0
 
@@ -492,76 +483,61 @@ def _write_freq_files(args, responses: dict, omega, labels: dict, title: str) ->
         print(f"wrote {args.plot}", file=sys.stderr)
 
 
-def _phases(block: dict) -> dict:
-    import numpy as np
-    return {o: np.degrees(np.unwrap(np.angle(v))).tolist() for o, v in block.items()}
-
-
 def _cmd_freq(args) -> int:
     import numpy as np
 
-    from workbench.lti.linear_loop import linearize
-    from workbench.paper.frequency_study import default_pade_order, fig3_data, section31_findings
+    from workbench.paper.frequency_study import (
+        fig3_responses,
+        loop_responses,
+        magnitudes,
+        phases_deg,
+        response_peaks,
+    )
     _check_frequency_options(args)
     _check_freq_files(args)
     omega = np.geomspace(args.omega_min, args.omega_max, args.points)
     if args.controller is not None:  # one loop, any controller the linearisation supports
         loop = _loop(args)
-        linear = linearize(loop, args.tau)
-        order = args.pade_order or default_pade_order()
-        exact = linear.response(omega)
-        pade = linear.response(omega, order)
+        study = loop_responses(loop, omega, args.tau, args.pade_order)
+        order, exact, pade = study["pade_order"], study["exact"], study["pade"]
         _write_freq_files(args, {args.controller: {"exact": exact, "pade": pade}}, omega,
                           {args.controller: loop.controller.label},
                           f"{loop.controller.label}, {loop.plant.label}: responses per metre "
                           f"of road, τ = {args.tau:g} s, Padé order {order}")
         if args.json:
-            print(dumps({"omega": omega.tolist(), "pade_order": order,
+            print(dumps({"omega": omega, "pade_order": order,
                          "controller": args.controller, "plant": loop.plant.name,
                          "parameters": _linear_parameters(loop, args.tau),
-                         "responses": {o: np.abs(v).tolist() for o, v in pade.items()},
-                         "exact": {o: np.abs(v).tolist() for o, v in exact.items()},
-                         "phase_deg": _phases(pade), "exact_phase_deg": _phases(exact)}))
+                         "responses": magnitudes(pade), "exact": magnitudes(exact),
+                         "phase_deg": phases_deg(pade), "exact_phase_deg": phases_deg(exact)}))
             return 0
         print(f"Frequency responses |y/q| of {loop.controller.label} on {loop.plant.label}, "
               f"{args.points} points {args.omega_min:g}-{args.omega_max:g} rad/s, exact delay "
               f"(peak over the band):")
-        for name, values in exact.items():
-            k = int(np.argmax(np.abs(values)))
-            print(f"  {name:18s} peak {abs(values[k]):.4g} at {omega[k]:.4g} rad/s")
+        for name, (peak, where) in response_peaks(exact, omega).items():
+            print(f"  {name:18s} peak {peak:.4g} at {where:.4g} rad/s")
         return 0
-    from workbench.paper.frequency_study import FIG3_OUTPUTS, paper_loops
     loop = _loop(args, "adaptive")
-    vehicle, gains = loop.plant_params, loop.controller_params
-    data = fig3_data(omega, args.pade_order, vehicle, gains, args.tau)
-    findings = section31_findings(data)
-    linear_loops = paper_loops(vehicle, gains, args.tau)
-    complex_responses = {}  # the phases: fig3_data keeps magnitudes only
-    for name, linear in linear_loops.items():
-        exact, pade = linear.response(omega), linear.response(omega, data["pade_order"])
-        complex_responses[name] = {"exact": {o: exact[o] for o in FIG3_OUTPUTS},
-                                   "pade": {o: pade[o] for o in FIG3_OUTPUTS}}
-    _write_freq_files(args, complex_responses, omega,
-                      {n: lin.label for n, lin in linear_loops.items()},
+    data = fig3_responses(omega, args.pade_order, loop.plant_params, loop.controller_params,
+                          args.tau)
+    complex_responses = data["complex"]
+    _write_freq_files(args, complex_responses, omega, data["labels"],
                       f"Fig. 3: responses per metre of road, τ = {args.tau:g} s, Padé "
                       f"order {data['pade_order']} (dashed) and exact (solid)")
     if args.json:
-        def listed(block):
-            return {c: {o: v.tolist() for o, v in per.items()} for c, per in block.items()}
-        print(dumps({"omega": omega.tolist(), "pade_order": data["pade_order"],
+        print(dumps({"omega": omega, "pade_order": data["pade_order"],
                      "parameters": _linear_parameters(loop, args.tau),
-                     "responses": listed(data["responses"]),
-                     "exact": listed(data["exact"]),
-                     "phase_deg": {c: _phases(r["pade"]) for c, r in
-                                   complex_responses.items()},
-                     "exact_phase_deg": {c: _phases(r["exact"]) for c, r in
-                                         complex_responses.items()},
-                     "findings": findings, "seconds": data["seconds"]}))
+                     "responses": data["responses"], "exact": data["exact"],
+                     "phase_deg": {c: phases_deg(r["pade"])
+                                   for c, r in complex_responses.items()},
+                     "exact_phase_deg": {c: phases_deg(r["exact"])
+                                         for c, r in complex_responses.items()},
+                     "findings": data["findings"], "seconds": data["seconds"]}))
         return 0
     print(f"Frequency responses per metre of road displacement, {args.points} points "
           f"{args.omega_min:g}-{args.omega_max:g} rad/s, Padé order {data['pade_order']} "
           f"and exact ({data['seconds']:.2f} s). Section 3.1 claims (exact responses):")
-    for f in findings:
+    for f in data["findings"]:
         print(f"  [{'true ' if f['holds'] else 'FALSE'}] {f['controller']}: {f['claim']} — "
               f"{f['detail']}")
     return 0

@@ -1,5 +1,6 @@
-"""Results as files: a run's time series (CSV, NetCDF), frequency responses (CSV) and Bode
-figures (PNG, SVG), each written whole by :func:`workbench.core.output_file.write_file`.
+"""Results as files: a run's time series (CSV, NetCDF), a road profile (CSV), frequency
+responses (CSV) and Bode figures (PNG, SVG), each written whole by
+:func:`workbench.core.output_file.write_file`.
 
 * :func:`write_time_series` — every per-sample signal of a
   :class:`~workbench.sim.simulation.SimulationResult`: ``t``, the plant's states, the road
@@ -9,6 +10,8 @@ figures (PNG, SVG), each written whole by :func:`workbench.core.output_file.writ
   numbers with 17 significant digits (they read back as the same doubles); ``.nc``: an
   xarray Dataset along ``t`` (netCDF3 by scipy, as the sweeps), each variable with its
   ``units`` attribute (CF syntax), the run's parameters and metrics as attributes.
+* :func:`write_road_csv` — samples of a road profile, ``t,q,qdot`` (10 significant
+  digits).
 * :func:`frequency_rows` / :func:`write_frequency_csv` — the long table
   ``controller,model,output,omega,magnitude,phase_deg`` (``model`` ``exact``: e^{−jωτ};
   ``pade``: ``control.pade`` of the order given), the phase unwrapped along ω.
@@ -44,7 +47,7 @@ from workbench.core.output_file import check_writable_target, write_file
 __all__ = ["CF_UNITS", "CONTROLLER_COLOURS", "FREQUENCY_COLUMNS", "METRIC_UNITS",
            "SIGNAL_UNITS", "bode_figure", "check_output_file", "check_suffix", "frequency_rows",
            "time_series_columns", "with_unit", "write_figure", "write_frequency_csv",
-           "write_time_series"]
+           "write_road_csv", "write_time_series"]
 
 #: Units of the per-sample signals of the built-in plants and controllers, by name.
 SIGNAL_UNITS = {
@@ -172,6 +175,22 @@ def write_time_series(path: str | Path, result, attributes: dict | None = None,
                          attrs=attrs)
     payload = dataset.to_netcdf(engine="scipy")
     return write_file(path, lambda handle: handle.write(payload), binary=True, name=name)
+
+
+def write_road_csv(path: str | Path, road, step: float, count: int, name: str = "out") -> Path:
+    """Write ``count`` samples of ``road`` (a :class:`~workbench.roads.profiles.Road`), one
+    every ``step`` [s] from t = 0, as CSV ``t,q,qdot`` (``.csv`` only; 10 significant
+    digits); errors name the option ``name``."""
+    path = Path(path)
+    _suffix(path, (".csv",), "the road profile", name)
+    q, qdot = road.sample(step, count)
+
+    def write(handle) -> None:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(["t", "q", "qdot"])
+        for i in range(count):
+            writer.writerow([f"{i * step:.10g}", f"{q[i]:.10g}", f"{qdot[i]:.10g}"])
+    return write_file(path, write, name=name)
 
 
 def _cf_attributes(unit: str) -> dict:

@@ -7,6 +7,10 @@
   magnitude there;
 * :func:`section31_findings` — the paper's claims of Section 3.1 checked on the exact
   responses, each true or false with the numbers;
+* :func:`fig3_responses` — :func:`fig3_data` with the complex responses (their phases) and
+  the findings, and :func:`loop_responses` — one loop's, any controller the linearisation
+  supports (``workbench freq``); :func:`magnitudes`, :func:`phases_deg` and
+  :func:`response_peaks` of such responses;
 * :func:`fig5_data` — Welch PSD of z̈_s on the C road from simulation, three cases, beside
   the linear prediction ``|H(jω)|²·G_q(f)``.
 
@@ -38,10 +42,15 @@ __all__ = [
     "WELCH_MIN_AVERAGES",
     "default_pade_order",
     "fig3_data",
+    "fig3_responses",
     "fig5_data",
     "gain_dependence",
+    "loop_responses",
+    "magnitudes",
     "pade_study",
     "paper_loops",
+    "phases_deg",
+    "response_peaks",
     "section31_findings",
     "similar",
     "welch_segment",
@@ -122,6 +131,74 @@ def fig3_data(omega=DEFAULT_OMEGA, pade_order: int | None = None, plant_params=N
         exact[name] = {k: np.abs(true[k]) for k in FIG3_OUTPUTS}
     return {"omega": np.asarray(omega), "pade_order": pade_order, "responses": responses,
             "exact": exact, "seconds": time.perf_counter() - start}
+
+
+def fig3_responses(omega=DEFAULT_OMEGA, pade_order: int | None = None, plant_params=None,
+                   controller_params=None, tau: float = 0.01) -> dict:
+    """:func:`fig3_data` of the paper's cases with what ``workbench freq`` reports beside.
+
+    Returns
+    -------
+    dict
+        The keys of :func:`fig3_data` (its ``seconds``: the magnitudes' time), and
+        ``findings`` (:func:`section31_findings`), ``complex`` — ``{controller: {"exact":
+        {output: complex array}, "pade": {…}}}`` of :data:`FIG3_OUTPUTS` (the phases:
+        ``fig3_data`` keeps magnitudes only) — and ``labels`` (each case's label).
+    """
+    data = fig3_data(omega, pade_order, plant_params, controller_params, tau)
+    findings = section31_findings(data)
+    linear_loops = paper_loops(plant_params, controller_params, tau)
+    complex_responses = {}
+    for name, linear in linear_loops.items():
+        exact, pade = linear.response(omega), linear.response(omega, data["pade_order"])
+        complex_responses[name] = {"exact": {o: exact[o] for o in FIG3_OUTPUTS},
+                                   "pade": {o: pade[o] for o in FIG3_OUTPUTS}}
+    return {**data, "findings": findings, "complex": complex_responses,
+            "labels": {name: linear.label for name, linear in linear_loops.items()}}
+
+
+def loop_responses(loop: ClosedLoop, omega, tau: float, pade_order: int | None = None
+                   ) -> dict:
+    """The frequency responses of ``loop`` linearised at rest with the delay ``tau`` [s]:
+    any plant and any controller the linearisation supports.
+
+    Returns
+    -------
+    dict
+        ``pade_order`` (default: :func:`default_pade_order` of the paper's cases),
+        ``exact`` and ``pade`` — ``{output: complex array}`` per metre of road — of every
+        output of the plant.
+
+    Raises
+    ------
+    ValueError
+        For a law :func:`~workbench.lti.linear_loop.linearize` does not support.
+    """
+    linear = linearize(loop, tau)
+    order = pade_order or default_pade_order()
+    return {"pade_order": order, "exact": linear.response(omega),
+            "pade": linear.response(omega, order)}
+
+
+def magnitudes(responses: dict) -> dict[str, np.ndarray]:
+    """``|H|`` of ``{output: complex array}``."""
+    return {output: np.abs(values) for output, values in responses.items()}
+
+
+def phases_deg(responses: dict) -> dict[str, np.ndarray]:
+    """The phases [deg] of ``{output: complex array}``, unwrapped along ω."""
+    return {output: np.degrees(np.unwrap(np.angle(values)))
+            for output, values in responses.items()}
+
+
+def response_peaks(responses: dict, omega) -> dict[str, tuple[float, float]]:
+    """The peak of each output of ``{output: complex array}`` over ``omega``:
+    ``(|H| [per metre of road], ω [rad/s])``."""
+    peaks = {}
+    for output, values in responses.items():
+        k = int(np.argmax(np.abs(values)))
+        peaks[output] = (float(abs(values[k])), float(omega[k]))
+    return peaks
 
 
 def similar(a: np.ndarray, b: np.ndarray) -> np.ndarray:
