@@ -352,3 +352,32 @@ def test_table3_and_compare_csv_refuse_a_bad_name_before_the_work(tmp_path, caps
         code, _, err = run(capsys, *argv)
         assert code == 2 and "csv: the file must end in .csv" in err
     assert not list(tmp_path.iterdir())
+
+
+def test_one_sub_command_per_command_module():
+    """Every module of ``workbench/cli/`` that defines ``configure`` or ``run`` is a command
+    with both, listed in ``COMMANDS`` under its own name; ``build_parser`` has exactly those
+    sub-commands, in that order, each running its module's ``run`` (the table cannot
+    drift from the modules)."""
+    import importlib
+    import pkgutil
+
+    from workbench import cli
+    modules = {info.name: importlib.import_module(f"workbench.cli.{info.name}")
+               for info in pkgutil.iter_modules(cli.__path__) if info.name != "__main__"}
+    commands = {name: module for name, module in modules.items()
+                if hasattr(module, "configure") or hasattr(module, "run")}
+    assert len(commands) == 15 and set(commands) == set(cli.COMMANDS)
+    for name, module in cli.COMMANDS.items():
+        assert module is commands[name], name
+        assert callable(module.configure) and callable(module.run), name
+        assert isinstance(module.HELP, str) and module.HELP, name
+    shared = set(modules) - set(commands)
+    assert {"option_types", "parameter_options", "deprecated_options", "error_output"} <= shared
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert list(sub.choices) == list(cli.COMMANDS)
+    helps = {action.dest: action.help for action in sub._choices_actions}
+    for name, module in cli.COMMANDS.items():
+        assert sub.choices[name].get_default("func") is module.run, name
+        assert helps[name] == module.HELP, name

@@ -263,7 +263,7 @@ def _number_options():
         for action in sub._actions:
             parse = action.type
             if parse is not None and getattr(parse, "__qualname__", "").split(".")[0] in (
-                    "_real", "_integer"):
+                    "real", "integer") and parse.__module__ == "workbench.cli.option_types":
                 yield name, action.option_strings[0], parse
 
 

@@ -210,8 +210,9 @@ def test_source_hash_sees_code_not_comments(tmp_path):
 
 
 #: Modules a calibrate run imports that parse, store, report or register but compute none of
-#: the fit's numbers (everything else it imports must be in CALIBRATE_SOURCES).
-_NOT_NUMBERS = {"__init__.py", "cli.py", "launcher.py", "core/__init__.py",
+#: the fit's numbers (everything else it imports must be in CALIBRATE_SOURCES); and the
+#: command line, every module of it (:data:`_COMMAND_LINE`).
+_NOT_NUMBERS = {"__init__.py", "launcher.py", "core/__init__.py",
                 "core/cache.py", "core/interruption.py", "core/json_output.py",
                 "core/memory.py", "core/numerals.py", "core/output_file.py",
                 "core/output_directory.py", "core/source_digest.py", "core/provenance.py",
@@ -219,6 +220,8 @@ _NOT_NUMBERS = {"__init__.py", "cli.py", "launcher.py", "core/__init__.py",
                 "controllers/registry.py", "models/registry.py", "lti/__init__.py",
                 "paper/__init__.py", "explore/__init__.py", "roads/__init__.py",
                 "explore/exports.py"}
+#: The package of the command line: it parses and prints, the library computes.
+_COMMAND_LINE = "cli/"
 
 
 @needs_compiler
@@ -250,7 +253,9 @@ def test_calibrate_sources_cover_what_a_calibrate_run_imports(tmp_path):
         done.stderr[-2000:]
     hashed = {p.relative_to(package).as_posix() for pattern in gain_fit.CALIBRATE_SOURCES
               for p in package.glob(pattern)}
-    assert imported - hashed - _NOT_NUMBERS == set()
+    assert {m for m in imported - hashed - _NOT_NUMBERS
+            if not m.startswith(_COMMAND_LINE)} == set()
+    assert "cli/calibrate.py" in imported  # the control: the command line's modules are seen
 
 
 def test_the_shipped_result_reproduces_and_names_its_provenance():

@@ -160,6 +160,7 @@ def test_an_interrupt_a_library_swallowed_still_ends_the_command(capsys, monkeyp
     """A bare ``except:`` somewhere below may eat the first Interrupted: the command
     still ends as interrupted at its next checkpoint."""
     from workbench import cli
+    from workbench.cli import derive
 
     def swallowing(args):
         try:
@@ -169,7 +170,7 @@ def test_an_interrupt_a_library_swallowed_still_ends_the_command(capsys, monkeyp
             pass
         return 0
 
-    monkeypatch.setattr(cli, "_cmd_derive", swallowing)  # build_parser looks it up
+    monkeypatch.setattr(derive, "run", swallowing)  # build_parser looks it up
     assert cli.main(["derive"]) == 143
     assert capsys.readouterr().err.strip() == "error: interrupted (SIGTERM)"
 
