@@ -135,8 +135,9 @@ class Roots:
         The delay [s].
     roots : tuple of complex
         By decreasing real part (complex pairs both), the spurious ones excluded.
-    spectral_abscissa : float
-        The largest real part among them.
+    spectral_abscissa : float or None
+        The largest real part among them; None when no root was found (``reason`` says
+        why).
     stable : bool or None
         ``spectral_abscissa < 0`` when ``verified``; None otherwise (no verdict).
     verified : bool
@@ -150,7 +151,7 @@ class Roots:
 
     tau: float
     roots: tuple[complex, ...]
-    spectral_abscissa: float
+    spectral_abscissa: float | None
     stable: bool | None
     verified: bool
     reason: str | None
@@ -262,12 +263,10 @@ def roots(loop, tau: float | None = None, count: int = 8) -> Roots:
     loop = _loop(loop)
     tau = _tau(loop, tau)
     found = characteristic_roots(linearize(loop, tau), tau, count=count)
-    # float(None) fails when no root was found at all (spectral_abscissa None), as it did
-    # when the engine returned a dict: Roots promises a number.
-    abscissa = float(found.spectral_abscissa)  # type: ignore[arg-type]
+    abscissa = found.spectral_abscissa  # None when Newton converged from no eigenvalue
     return Roots(float(found.tau), tuple(complex(re, im) for re, im in found.roots),
-                 abscissa, found.stable, bool(found.verified), found.reason,
-                 MappingProxyType(found.to_dict()))
+                 None if abscissa is None else float(abscissa), found.stable,
+                 bool(found.verified), found.reason, MappingProxyType(found.to_dict()))
 
 
 def certify(loop, orders: Iterable[int] = range(0, 3), rtol: float = 1e-4) -> Certificate:
