@@ -13,7 +13,7 @@ from conftest import needs_compiler
 from workbench.cli import main
 from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.core.params import SimulationSettings
-from workbench.paper import gain_fit
+from workbench.paper import fit_search, fit_sensitivity, gain_fit
 from workbench.paper.gain_fit import CELLS, FitBox, fit_gains, objective, table3_cells
 from workbench.roads.profiles import Bump, IsoRoad
 from workbench.sim.simulation import simulate
@@ -121,10 +121,10 @@ def test_no_compensation_ignores_the_reading_of_eq6():
 def test_first_order_indices_on_a_closed_form():
     # y = x0 + 2·x1 (x uniform, independent): S0 = 1/5, S1 = 4/5, S2 = 0.
     x = gain_fit.unit_points(4096, "sobol", 1)[:, :3]
-    s = gain_fit._first_order_indices(x, x[:, 0] + 2 * x[:, 1], bins=16)
+    s = fit_sensitivity.first_order_indices(x, x[:, 0] + 2 * x[:, 1], bins=16)
     np.testing.assert_allclose(s, [0.2, 0.8, 0.0], atol=0.01)
     groups = [np.zeros(10), np.ones(10)]
-    assert gain_fit._factor_index(groups) == pytest.approx(1.0)
+    assert fit_sensitivity.factor_index(groups) == pytest.approx(1.0)
 
 
 @pytest.mark.slow
@@ -589,7 +589,8 @@ def test_a_fit_whose_best_point_has_no_margin_keeps_its_result(monkeypatch):
 
 @pytest.mark.parametrize("workers", [0, -1, 1025, 10**6, 1.5, True])
 def test_workers_are_bounded_before_any_run(workers, monkeypatch):
-    monkeypatch.setattr(gain_fit, "run_sweep", lambda *a, **k: pytest.fail("a run started"))
+    # The global stage (fit_search) is the first step that runs anything.
+    monkeypatch.setattr(fit_search, "run_sweep", lambda *a, **k: pytest.fail("a run started"))
     with pytest.raises(ValueError, match=r"^workers must be an integer in \[1, 1024\]"):
         fit_gains(4, workers=workers, **TINY)
 
