@@ -56,7 +56,7 @@ def test_constraints_report_violations():
 def test_delay_mismatch_decomposition():
     # z̈_s = θ[f(t) − f(t−τ)] + θ·W(t−τ)/θ̂(t−τ), W = ẋ2d − k2 e2 − e1 = −k1 ż_s − k2 e2 − e1
     # for x1r = 0 (Eqs. 2b, 9, 12), with W from the recorded errors, typed here by hand.
-    from workbench.sim.metrics import delay_mismatch_acceleration
+    from workbench.paper.delay_mismatch import delay_mismatch_acceleration
 
     for per in (1, 10):  # control period dt and 10·dt (held commands)
         settings = SimulationSettings(duration=2.0, control_period=per * 1e-4)

@@ -53,7 +53,7 @@ def delay_margins(gains: AdaptiveParameters) -> dict:
 def delay_mismatch(result) -> dict | None:
     """The RMS decomposition of one run's z̈_s [m/s²]: the residual of the delayed
     cancellation ``θ[f(t) − f(t − τ)]``
-    (:func:`workbench.sim.metrics.delay_mismatch_acceleration`, Eq. 2b under the delay)
+    (:func:`workbench.paper.delay_mismatch.delay_mismatch_acceleration`, Eq. 2b under the delay)
     and the rest.
 
     Parameters
@@ -66,7 +66,8 @@ def delay_mismatch(result) -> dict | None:
         ``rms_sprung_acc``, ``rms_delay_residual``, ``rms_rest`` and ``correlation`` (ρ of
         the residual and the rest; None if either is constant), or None if the run diverged.
     """
-    from workbench.sim.metrics import delay_mismatch_acceleration, rms
+    from workbench.paper.delay_mismatch import delay_mismatch_acceleration
+    from workbench.sim.metrics import rms
     if result.diverged:
         return None
     acc = result.series["sprung_acc"]

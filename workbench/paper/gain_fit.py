@@ -30,7 +30,7 @@ ones, and can any point reach them?
    cells, gaps, Eq. 4 constraints and delay margins
    (:func:`workbench.lti.margins.margin_summary`), and the decomposition of z̈_s into the
    residual of the delayed cancellation ``θ[f(t) − f(t − τ)]``
-   (:func:`workbench.sim.metrics.delay_mismatch_acceleration`) and the rest;
+   (:func:`workbench.paper.delay_mismatch.delay_mismatch_acceleration`) and the rest;
 6. the sensitivity of the gap to each parameter (:mod:`workbench.paper.fit_sensitivity`:
    first-order indices from the samples, and one at a time through the best point);
 7. the checks beside the gap (:mod:`workbench.paper.fit_diagnostics`): whether the paper's
@@ -412,7 +412,8 @@ def _document(plan: _Settings, *, best: BestPoint, stand_ins: StandIns, floor: F
 CALIBRATE_SOURCES = ("paper/gain_fit.py", "paper/fit_problem.py", "paper/fit_search.py",
                      "paper/fit_points.py", "paper/fit_sensitivity.py",
                      "paper/fit_diagnostics.py", "paper/fit_findings.py", "explore/sweep.py",
-                     "paper/table3.py", "paper/published.py", "explore/scenarios.py",
+                     "paper/table3.py", "paper/published.py", "paper/delay_mismatch.py",
+                     "explore/scenarios.py",
                      "core/params.py", "core/expression.py", "core/numeric_code.py",
                      "core/brent.py", "closed_loop.py", "loop_structure.py",
                      "lti/linear_loop.py", "lti/margins.py",

@@ -40,7 +40,6 @@ __all__ = [
     "comfort",
     "compute_metrics",
     "constraints_from_reductions",
-    "delay_mismatch_acceleration",
     "metrics_from_reductions",
     "mtvv_window_samples",
     "rms",
@@ -311,37 +310,6 @@ def comfort(metrics: dict, duration: float) -> dict | None:
                      "the Wk-weighted RMS of the sprung-mass acceleration (body, one axis; "
                      "no seat), only where the basic method is sufficient (6.3.3: "
                      "MTVV/a_w <= 1.5 and VDV/(a_w·T^¼) <= 1.75)"}
-
-
-def delay_mismatch_acceleration(result) -> np.ndarray:
-    """The part of z̈_s that a delayed force cancellation leaves: ``θ·[f(t) − f(t − τ)]``.
-
-    For the paper's law (Eq. 12 makes ``u = −f + W/θ̂``) on the paper's quarter car the
-    plant receives ``u(t − τ)``, so by Eq. 2b
-    ``z̈_s = θ·[f(t) − f(t − τ)] + θ·W(t − τ)/θ̂(t − τ)`` (under the hold, ``t − τ`` means
-    the start of the control period whose command is arriving): the first term is what no
-    definition of ``e2`` can reach, since ``f(t)`` is driven by the road through the
-    suspension deflection. Zero before ``t = τ`` (no command has arrived) and for a
-    passive law. ``f`` is the quarter car's suspension force (below Eq. 2) with the
-    run's vehicle numbers.
-    """
-    if result.loop.is_passive:
-        return np.zeros_like(result.t)
-    import sympy as sp
-
-    from workbench.codegen.lowering import exact_values
-    from workbench.models.quarter_car import STATES, quarter_car_values, suspension_force_f
-    values = exact_values(quarter_car_values(result.plant_params))
-    force = sp.lambdify(STATES, suspension_force_f().xreplace(values), modules="numpy")
-    f = force(result.z_s, result.zdot_s, result.z_u, result.zdot_u)
-    # The force held during sample j was commanded at the start of control period
-    # (j // per) − d, from the state sampled there.
-    per = result.settings.steps_per_control
-    source = (np.arange(f.size) // per - result.loop.delay_steps) * per
-    arrived = source >= 0
-    out = np.zeros_like(f)
-    out[arrived] = result.plant_params.theta * (f[arrived] - f[source[arrived]])
-    return out
 
 
 def check_constraints(result) -> dict[str, bool]:
