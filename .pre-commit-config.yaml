@@ -2,11 +2,11 @@
 # these before every commit; the suite runs the same checks (tests/test_lint.py).
 repos:
   - repo: https://github.com/astral-sh/ruff-pre-commit
-    rev: v0.6.9
+    rev: v0.17.8  # as pyproject.toml's test extra
     hooks:
       - id: ruff
   - repo: https://github.com/pre-commit/mirrors-mypy
-    rev: v1.11.2
+    rev: v2.5.0  # as pyproject.toml's test extra
     hooks:
       - id: mypy
         # The configuration's files (pyproject.toml, [tool.mypy]), not the staged ones.

@@ -553,13 +553,13 @@ def test_a_huge_manifest_is_not_read(tmp_path, monkeypatch):
 def test_a_renamed_calibrate_option_still_works_and_says_it_is_deprecated(
         monkeypatch, capsys, old, new, value):
     # One vocabulary: calibrate's sampler seed is --sample-seed (as in sweep) and its
-    # threads --threads (sweep's --workers are processes); the old names stay for a
+    # threads --threads (sweep's --workers are its cluster's); the old names stay for a
     # release, each use one warning line, the same value reaching the fit.
     from workbench.paper import gain_fit
     seen = {}
 
-    def fit(budget, seed, **kwargs):
-        seen.update(seed=seed, workers=kwargs["workers"])
+    def fit(budget, sample_seed, **kwargs):
+        seen.update(sample_seed=sample_seed, threads=kwargs["threads"])
         raise ValueError("stop here")
     monkeypatch.setattr(gain_fit, "fit_gains", fit)
     assert main(["calibrate", "--budget", "4", old, value]) == 2

@@ -9,12 +9,13 @@ import pytest
 import workbench
 
 #: Modules that must carry at least one example.
-WITH_EXAMPLES = ["core.params", "models.quarter_car", "models.plant", "models.actuator_lag",
-                 "models.registry", "controllers.controller", "controllers.backstepping",
-                 "controllers.skyhook", "controllers.lqr", "controllers.registry",
-                 "closed_loop", "sim.lowering", "sim.casadi_loop", "sim.delay_line",
-                 "sim.roads", "sim.simulation", "sim.metrics", "study.paper",
-                 "study.omitted_values", "", "lti.loop_analysis"]
+WITH_EXAMPLES = ["core.params", "core.deprecation", "models.quarter_car", "models.plant",
+                 "models.actuator_lag", "models.registry", "models.quarter_car_declaration",
+                 "controllers.controller", "controllers.backstepping", "controllers.skyhook",
+                 "controllers.lqr", "controllers.registry", "closed_loop", "codegen.lowering",
+                 "codegen.casadi_loop", "sim.delay_line", "roads.profiles", "roads.catalog",
+                 "sim.simulation", "sim.metrics", "paper.published", "paper.omitted_values",
+                 "explore.scenarios", "", "lti.loop_analysis"]
 #: Every module of the package (examples anywhere are run).
 ALL = ["", *sorted(m.name.removeprefix("workbench.") for m in
                   pkgutil.walk_packages(workbench.__path__, "workbench.")
@@ -28,3 +29,8 @@ def test_docstring_examples(name):
     if name in WITH_EXAMPLES:
         assert tried > 0, f"workbench.{name} has no example"
     assert failures == 0
+
+
+def test_the_modules_that_need_examples_exist():
+    # A moved module left behind here would silently stop being checked.
+    assert set(WITH_EXAMPLES) <= set(ALL)

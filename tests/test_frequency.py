@@ -234,7 +234,7 @@ def test_paper_loops_and_replace():
     assert loops["passive"].is_passive and not loops["adaptive"].is_passive
     assert replace(loops["adaptive"], tau=0.03).tau == 0.03
     assert DEFAULT_OMEGA.size == 1000
-    # Vehicle and gains reach the loops.
+    # The plant's and the controller's parameters reach the loops.
     heavy = paper_loops(QuarterCarParameters(m_s=400.0), AdaptiveParameters(k1=5.0))["adaptive"]
     assert heavy.loop.plant_params.m_s == 400.0 and heavy.loop.controller_params.k1 == 5.0
     assert heavy.b[1] == pytest.approx(1 / 400.0)

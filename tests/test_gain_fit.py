@@ -20,7 +20,7 @@ from workbench.sim.simulation import simulate
 
 pytestmark = needs_compiler
 
-#: Table 3 as printed in the paper (typed here again, not read from study.paper).
+#: Table 3 as printed in the paper (typed here again, not read from paper.published).
 PUBLISHED = {"adaptive/bump": 0.0854, "adaptive-nocomp/bump": 0.1688,
              "adaptive/iso-c": 0.3446, "adaptive-nocomp/iso-c": 0.512}
 #: Short horizons for the tests (the bump starts at 1 s).
@@ -89,7 +89,7 @@ def test_box_validation(changes, word):
 
 @pytest.mark.parametrize("kwargs, word", [({"budget": 3}, "budget"),
                                           ({"budget": 1.5}, "budget"),
-                                          ({"seed": -1}, "seed"),
+                                          ({"sample_seed": -1}, "sample_seed"),
                                           ({"sampler": "grid"}, "sampler"),
                                           ({"local_evaluations": -1}, "local_evaluations")])
 def test_bad_arguments_before_any_run(kwargs, word):
@@ -592,12 +592,25 @@ def test_a_fit_whose_best_point_has_no_margin_keeps_its_result(monkeypatch):
     assert "Best point" in fit.to_markdown()
 
 
-@pytest.mark.parametrize("workers", [0, -1, 1025, 10**6, 1.5, True])
-def test_workers_are_bounded_before_any_run(workers, monkeypatch):
+@pytest.mark.parametrize("threads", [0, -1, 1025, 10**6, 1.5, True])
+def test_threads_are_bounded_before_any_run(threads, monkeypatch):
     # The global stage (fit_search) is the first step that runs anything.
     monkeypatch.setattr(fit_search, "run_sweep", lambda *a, **k: pytest.fail("a run started"))
-    with pytest.raises(ValueError, match=r"^workers must be an integer in \[1, 1024\]"):
-        fit_gains(4, workers=workers, **TINY)
+    with pytest.raises(ValueError, match=r"^threads must be an integer in \[1, 1024\]"):
+        fit_gains(4, threads=threads, **TINY)
+
+
+def test_the_former_keywords_warn_and_the_json_keeps_the_former_key(monkeypatch):
+    # fit_gains(seed=, workers=) are sample_seed= and threads= (as calibrate's options);
+    # the result names the sampler's seed sample_seed, and keeps "seed" for a release.
+    monkeypatch.setattr(fit_search, "run_sweep", lambda *a, **k: pytest.fail("a run started"))
+    with pytest.warns(DeprecationWarning, match="workers= is deprecated, use threads="), \
+            pytest.raises(ValueError, match=r"^threads must be"):
+        fit_gains(4, workers=0, **TINY)
+    with pytest.raises(ValueError, match="give sample_seed only"):
+        fit_gains(4, 1, seed=1, **TINY)
+    doc, _ = gain_fit.cached_fit()
+    assert doc["sample_seed"] == doc["seed"] == 0
 
 
 def test_command_line_refuses_too_many_workers(capsys):

@@ -38,3 +38,14 @@ def test_the_public_api_type_checks():
     done = subprocess.run([_tool("mypy"), "--cache-dir=/dev/null"], capture_output=True,
                           text=True, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_hooks_and_the_suite_run_the_same_linters():
+    # pre-commit's revisions are the versions the test extra pins: a hook that passes and
+    # a suite that fails (or the reverse) would teach people to ignore one of them.
+    import re
+    pins = dict(re.findall(r'"(ruff|mypy)==([0-9.]+)"', (ROOT / "pyproject.toml").read_text()))
+    config = (ROOT / ".pre-commit-config.yaml").read_text()
+    revs = {tool: re.search(repo + r"\n\s+rev: v([0-9.]+)", config).group(1)
+            for tool, repo in (("ruff", "ruff-pre-commit"), ("mypy", "mirrors-mypy"))}
+    assert pins == revs

@@ -107,3 +107,16 @@ def test_comfort_metrics_come_from_reductions_alone():
     assert full["wk_rms_sprung_acc"] ** 2 <= full["mtvv_sprung_acc"] ** 2 * window * (
         -(-n // window)) / n * (1 + 1e-12)
     assert full["mtvv_sprung_acc"] <= reduced.weighted_max_abs
+
+
+def test_the_delay_mismatch_refuses_what_it_does_not_describe():
+    # Eq. 2b under the delay with the paper's law: for another law the split is meaningless.
+    from workbench.core.params import SimulationSettings
+    from workbench.paper.delay_mismatch import delay_mismatch_acceleration
+    from workbench.sim.simulation import simulate
+    short = SimulationSettings(duration=0.05)
+    with pytest.raises(ValueError, match="defined for the paper's cases"):
+        delay_mismatch_acceleration(simulate("lqr", "bump", settings=short))
+    with pytest.raises(ValueError, match="on the quarter-car plant"):
+        delay_mismatch_acceleration(simulate("adaptive", "bump", plant="quarter-car-actuator",
+                                             settings=short))

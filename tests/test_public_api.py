@@ -177,6 +177,7 @@ def test_certify_s_record_is_json_and_bad_orders_are_value_errors():
 @pytest.mark.parametrize("call, message", [
     (lambda: wb.roots("lqr", tau="0.01"), "tau must be a number"),
     (lambda: wb.roots("lqr", tau=True), "tau must be a number"),
+    (lambda: wb.roots("lqr", count=True), "count must be an integer"),
     (lambda: wb.margins("lqr", all_margins=True, band="ab"), "band must be two"),
     (lambda: wb.margins("lqr", all_margins=True, band=(10.0, 1.0)), "band must be two"),
     (lambda: wb.sweep("lqr", grid={"m_s": "345"}), r"grid\[m_s\] must be a sequence"),
@@ -189,6 +190,9 @@ def test_certify_s_record_is_json_and_bad_orders_are_value_errors():
     (lambda: wb.sweep("lqr", road="iso-c", grid={"m_s": [250]}, seeds=[-1]),
      "seeds must be distinct integers >= 0"),
     (lambda: wb.sweep("lqr", grid=["m_s"]), "grid must be a mapping"),
+    (lambda: wb.sweep(5), "controllers must be a name"),
+    (lambda: wb.sweep(wb.SweepSpec(controllers=("lqr",)), grid={"m_s": [250]}),
+     "grid must not be given beside it"),
     (lambda: wb.sweep("lqr", grid={"m_s": [250]}, seeds="12"), "seeds must be"),
     (lambda: wb.sweep("lqr", grid={"m_s": [250]}, seeds=5), "seeds must be"),
 ])
@@ -239,3 +243,14 @@ def test_the_papers_parameters_are_public_and_validated():
     with pytest.raises(ValueError, match=r"m_s must be in \[0.001, 1e\+06\] kg"):
         wb.QuarterCarParameters(m_s=-1.0)
     assert issubclass(wb.QuarterCarParameters, wb.Parameters)
+
+
+def test_a_sweep_spec_runs_through_the_verb_as_it_is():
+    # The keywords cover grids; a SweepSpec (random axes, samples) runs through wb.sweep
+    # too, and gives the points run_sweep gives.
+    from workbench.explore.sweep import RandomAxis, run_sweep
+    spec = wb.SweepSpec(controllers=("passive",), backend="python", samples=2,
+                        random=(RandomAxis("m_s", 250.0, 450.0),), fixed={"duration": 0.05})
+    data, same = wb.sweep(spec), run_sweep(spec)
+    assert data.sizes["sample"] == 2
+    np.testing.assert_array_equal(data["rms_sprung_acc"], same["rms_sprung_acc"])

@@ -180,7 +180,7 @@ def test_conditions_in_sympy_syntax_become_plain_math():
     assert math_text.plain_math(None) == ""
 
 
-# Reasons as derivations/ writes them (from derive.json): prose with sympy's syntax inside.
+# Reasons as workbench.derivations writes them (from derive.json): prose with sympy's syntax inside.
 _REASONS = {
     "eq6": "Then ė2 = θ[f + u(t)] − ẋ2d + (thetahat_dot*Integral(u(s), (s, t - tau, t)) + "
            "thetatilde*(u(t) - u(t - tau))) with θ̃ = θ̂ − θ: the delayed force",

@@ -283,3 +283,18 @@ def test_the_former_keywords_still_work_and_warn():
     assert new.plant_params == v and new.controller_params == g
     with pytest.raises(ValueError, match="give plant_params only"):
         simulate("adaptive", "bump", plant_params=v, vehicle=v, settings=settings)
+
+
+def test_the_results_former_attributes_warn_and_it_is_frozen():
+    import dataclasses
+
+    from workbench.core.params import SimulationSettings
+    result = simulate("adaptive", "bump", settings=SimulationSettings(duration=0.05))
+    with pytest.warns(DeprecationWarning, match="vehicle is deprecated, use plant_params"):
+        assert result.vehicle == result.plant_params
+    with pytest.warns(DeprecationWarning, match="gains is deprecated, use controller_params"):
+        assert result.gains == result.controller_params
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        result.t = None
+    assert result == result and result != simulate("adaptive", "bump",
+                                                   settings=result.settings)  # identity

@@ -51,7 +51,7 @@ def _time(argv: list[str]) -> float:
     seconds = time.perf_counter() - start
     if done.returncode != 0:
         first = (done.stderr or "").strip().splitlines()
-        raise RuntimeError(f"{' '.join(argv[3:])} failed (exit {done.returncode}): "
+        raise ValueError(f"{' '.join(argv[3:])} failed (exit {done.returncode}): "
                            f"{first[-1] if first else 'no output'}")
     return seconds
 
@@ -66,9 +66,9 @@ def _in_process_margin_ms(count: int = 200) -> float:
     delay_margin(linearize(ClosedLoop.build("lqr")))  # warm: imports, derived forms
     times = []
     for i in range(count):
-        vehicle = QuarterCarParameters(m_s=250.0 + 200.0 * (i + 0.5) / count)
+        plant_params = QuarterCarParameters(m_s=250.0 + 200.0 * (i + 0.5) / count)
         start = time.perf_counter()
-        delay_margin(linearize(ClosedLoop.build("lqr", plant_params=vehicle)))
+        delay_margin(linearize(ClosedLoop.build("lqr", plant_params=plant_params)))
         times.append(time.perf_counter() - start)
     return 1e3 * statistics.median(times)
 

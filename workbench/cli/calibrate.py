@@ -81,7 +81,7 @@ def run(args) -> int:
     # Progress goes to stderr, the JSON to stdout: it follows stderr's terminal only.
     progress = sys.stderr.isatty()
     fit = fit_gains(budget, args.sample_seed, sampler=args.sampler, starts=args.starts,
-                    local_evaluations=args.local_evaluations, workers=args.threads,
+                    local_evaluations=args.local_evaluations, threads=args.threads,
                     progress=progress)
     if args.out is not None or args.samples_out is not None:
         write_fit(fit, args.out, args.samples_out,

@@ -41,7 +41,9 @@ def configure(parser, plugins=()) -> None:
 
 def run(args) -> int:
     """Run ``certify``; the exit status."""
+    from workbench.core.extras import require
     from workbench.lti.delay_certificate import MAX_ORDER
+    require("certify", "certify")  # before any linearisation or file read
     if not 0 <= args.order <= MAX_ORDER:
         raise ValueError(f"order must be an integer in [0, {MAX_ORDER}] (got {args.order})")
     if not 1e-6 <= args.rtol <= 0.1:

@@ -27,12 +27,12 @@ def run(args) -> int:
     """Run ``table3``; the exit status."""
     from workbench.paper.table3 import compute_table3
     loop = closed_loop(args, "adaptive")
-    vehicle, gains = loop.plant_params, loop.controller_params
+    plant_params, controller_params = loop.plant_params, loop.controller_params
     if args.csv is not None:
         from workbench.explore.exports import check_output_file
         # A .csv name, a target that may be replaced and an existing directory, first.
         check_output_file(args.csv, "csv", (".csv",))
-    table = compute_table3(vehicle, gains, backend=args.backend,
+    table = compute_table3(plant_params, controller_params, backend=args.backend,
                            progress=not args.json and sys.stderr.isatty())
     if args.csv is not None:
         from workbench.core.output_file import write_file

@@ -1,12 +1,13 @@
 """Symbolic checks of the paper's Section 2 (Eqs. 1-19), one module per group of equations.
 
 Each module imports the symbolic objects of :mod:`workbench.models.quarter_car` — the ones the
-simulator runs — and is runnable as ``python -m derivations.<name>``:
+simulator runs — and is runnable as ``python -m workbench.derivations.<name>``:
 
 * :mod:`workbench.derivations.model` — Eq. 2 from Newton's law (Eq. 1);
 * :mod:`workbench.derivations.error_dynamics` — Eqs. 5-8, the Leibniz rule, the implementable e2;
 * :mod:`workbench.derivations.control_adaptation` — Eqs. 9-12, closed loop and adaptive law;
-* :mod:`workbench.derivations.lyapunov` — Eqs. 13-19.
+* :mod:`workbench.derivations.lyapunov` — Eqs. 13-19;
+* :mod:`workbench.derivations.delay_stability` — the certified delay bounds' verdicts.
 
 :func:`all_checks` runs them all (``workbench derive``).
 """

@@ -215,5 +215,5 @@ def format_table(checks: list[Check], width: int = 100) -> str:
 
 
 def main(checks: list[Check]) -> None:
-    """Print a table of ``checks`` (the ``python -m derivations.<group>`` entry)."""
+    """Print a table of ``checks`` (the ``python -m workbench.derivations.<group>`` entry)."""
     print(format_table(checks))

@@ -1117,8 +1117,11 @@ def sweep(controllers, road: str = "bump", *, grid=None, plant: str = "quarter-c
 
     Parameters
     ----------
-    controllers : str or sequence of str
-        One controller name or several (a dimension ``controller``).
+    controllers : str, sequence of str, or SweepSpec
+        One controller name or several (a dimension ``controller``); or a whole
+        :class:`SweepSpec` (random axes, samples, a reference: what the keywords do not
+        cover), run as it is — the other keywords describing a sweep must then be left
+        at their defaults.
     road : str
         ``"bump"`` or ``"iso-a"`` … ``"iso-h"``.
     grid : mapping of str to sequence of float
@@ -1146,6 +1149,18 @@ def sweep(controllers, road: str = "bump", *, grid=None, plant: str = "quarter-c
     2
     """
     from collections.abc import Iterable, Mapping
+    if isinstance(controllers, SweepSpec):
+        given = [k for k, v in (("road", road != "bump"), ("grid", grid is not None),
+                                ("plant", plant != "quarter-car"), ("backend", backend != "c"),
+                                ("seeds", bool(seeds)), ("fixed", fixed is not None)) if v]
+        if given:
+            raise ValueError(f"sweep: a SweepSpec holds the sweep; {', '.join(given)} "
+                             "must not be given beside it")
+        return run_sweep(controllers, out, workers=workers, progress=progress)
+    if not isinstance(controllers, str) and not (
+            isinstance(controllers, Iterable) and all(isinstance(c, str) for c in controllers)):
+        raise ValueError(f"controllers must be a name, a sequence of names or a SweepSpec "
+                         f"(got {controllers!r})")
     names = (controllers,) if isinstance(controllers, str) else tuple(controllers)
     if grid is None:
         grid = {}

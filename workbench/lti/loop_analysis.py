@@ -262,6 +262,8 @@ def roots(loop, tau: float | None = None, count: int = 8) -> Roots:
     from workbench.lti.spectral_roots import characteristic_roots
     loop = _loop(loop)
     tau = _tau(loop, tau)
+    if isinstance(count, bool):  # an int to Python, not a count
+        raise ValueError(f"count must be an integer in [1, 200] (got {count!r})")
     found = characteristic_roots(linearize(loop, tau), tau, count=count)
     abscissa = found.spectral_abscissa  # None when Newton converged from no eigenvalue
     return Roots(float(found.tau), tuple(complex(re, im) for re, im in found.roots),

@@ -23,7 +23,15 @@ def delay_mismatch_acceleration(result) -> np.ndarray:
     passive law. ``f`` is the quarter car's suspension force (below Eq. 2) with the
     run's vehicle numbers.
     """
-    if result.loop.is_passive:
+    from workbench.paper.published import PAPER_CONTROLLERS
+    loop = result.loop
+    # θ·[f(t) − f(t − τ)] is what the paper's law leaves on the paper's quarter car: for
+    # another law or plant the same arithmetic gives a number that means nothing.
+    if loop.plant.name != "quarter-car" or loop.controller.name not in PAPER_CONTROLLERS:
+        raise ValueError(f"the delay mismatch is defined for the paper's cases "
+                         f"({', '.join(PAPER_CONTROLLERS)}) on the quarter-car plant (got "
+                         f"{loop.controller.name!r} on {loop.plant.name!r})")
+    if loop.is_passive:
         return np.zeros_like(result.t)
     import sympy as sp
 

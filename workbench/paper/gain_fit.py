@@ -69,6 +69,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench.core.deprecation import renamed_keyword
 from workbench.explore.sweep import MAX_WORKERS as SWEEP_MAX_WORKERS
 from workbench.paper.fit_diagnostics import delay_readings, ordering_and_ratios, passive_cells
 from workbench.paper.fit_findings import answer, findings, format_number
@@ -191,7 +192,7 @@ class _Settings:
 
 
 def _checked_settings(budget, seed, box, sampler, starts, local_evaluations, oat_points,
-                      backend, bump_duration, iso_duration, workers) -> _Settings:
+                      backend, bump_duration, iso_duration, threads) -> _Settings:
     """:func:`fit_gains`'s arguments checked before any run (``ValueError`` naming the
     first bad one) and completed with their defaults."""
     import os
@@ -203,7 +204,7 @@ def _checked_settings(budget, seed, box, sampler, starts, local_evaluations, oat
             not 4 <= budget <= MAX_BUDGET:
         raise ValueError(f"budget must be an integer in [4, {MAX_BUDGET}] (got {budget!r})")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0 (got {seed!r})")
+        raise ValueError(f"sample_seed must be an integer >= 0 (got {seed!r})")
     if sampler not in ("sobol", "lhs"):
         raise ValueError(f"sampler must be 'sobol' or 'lhs' (got {sampler!r})")
     if not isinstance(starts, int) or not 0 <= starts <= 64:
@@ -215,17 +216,17 @@ def _checked_settings(budget, seed, box, sampler, starts, local_evaluations, oat
                          f"(got {local_evaluations!r})")
     if not isinstance(oat_points, int) or not 0 <= oat_points <= 101:
         raise ValueError(f"oat_points must be an integer in [0, 101] (got {oat_points!r})")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(
-            workers, (int, np.integer)) or not 1 <= workers <= MAX_WORKERS):
-        raise ValueError(f"workers must be an integer in [1, {MAX_WORKERS}] (got "
-                         f"{workers!r}): threads beyond the cores gain nothing, and each "
+    if threads is not None and (isinstance(threads, bool) or not isinstance(
+            threads, (int, np.integer)) or not 1 <= threads <= MAX_WORKERS):
+        raise ValueError(f"threads must be an integer in [1, {MAX_WORKERS}] (got "
+                         f"{threads!r}): threads beyond the cores gain nothing, and each "
                          "holds its own run's arrays")
-    workers = int(workers or min(os.cpu_count() or 1, MAX_WORKERS))
+    threads = int(threads or min(os.cpu_count() or 1, MAX_WORKERS))
     return _Settings(box=box, budget=int(budget), seed=int(seed), sampler=sampler,
                      starts=starts, local_evaluations=local_evaluations,
                      oat_points=oat_points,
                      runs=RunSettings(backend=backend, bump_duration=bump_duration,
-                                      iso_duration=iso_duration, workers=workers))
+                                      iso_duration=iso_duration, workers=threads))
 
 
 class _Progress:
@@ -254,11 +255,12 @@ class _Progress:
             self._bar.close()
 
 
-def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None = None,
-              sampler: str = "sobol", starts: int = 2, local_evaluations: int | None = None,
-              oat_points: int = 9, backend: str = "c", bump_duration: float = BUMP_DURATION,
-              iso_duration: float | None = None, workers: int | None = None,
-              progress: bool = False) -> GainFit:
+def fit_gains(budget: int = DEFAULT_BUDGET, sample_seed: int | None = None, *,
+              box: FitBox | None = None, sampler: str = "sobol", starts: int = 2,
+              local_evaluations: int | None = None, oat_points: int = 9, backend: str = "c",
+              bump_duration: float = BUMP_DURATION, iso_duration: float | None = None,
+              threads: int | None = None, progress: bool = False, seed: int | None = None,
+              workers: int | None = None) -> GainFit:
     """Search the box for the parameters that reproduce Table 3's controlled cells.
 
     Parameters
@@ -266,8 +268,9 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
     budget : int
         Points of the global stage (each: 3 runs per road; a power of 2 keeps Sobol
         balanced), 4 to :data:`MAX_BUDGET`.
-    seed : int
-        Seed of the sampler (scrambling): the whole fit is deterministic for it.
+    sample_seed : int
+        Seed of the sampler (scrambling), default 0: the whole fit is deterministic for
+        it.
     box : FitBox, optional
         The parameters searched (default :class:`FitBox`).
     sampler : {"sobol", "lhs"}
@@ -284,12 +287,14 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
         Simulation backend (c: compiled; the search runs ~6·budget simulations).
     bump_duration, iso_duration : float
         Durations [s] (Table 3's unless given: for tests).
-    workers : int, optional
+    threads : int, optional
         Threads (default: the number of cores), 1 to :data:`MAX_WORKERS`: the runs
         release the GIL, so more threads than cores gain nothing, and each holds its own
         run's arrays.
     progress : bool
         Progress bars on stderr.
+    seed, workers
+        The former names of ``sample_seed`` and ``threads`` (deprecated until 0.3.0).
 
     Returns
     -------
@@ -304,8 +309,11 @@ def fit_gains(budget: int = DEFAULT_BUDGET, seed: int = 0, *, box: FitBox | None
     other delays; the answer and findings.
     """
     started = time.perf_counter()
-    plan = _checked_settings(budget, seed, box, sampler, starts, local_evaluations, oat_points,
-                             backend, bump_duration, iso_duration, workers)
+    sample_seed = renamed_keyword("fit_gains", "seed", seed, "sample_seed", sample_seed)
+    threads = renamed_keyword("fit_gains", "workers", workers, "threads", threads)
+    plan = _checked_settings(budget, 0 if sample_seed is None else sample_seed, box, sampler,
+                             starts, local_evaluations, oat_points, backend, bump_duration,
+                             iso_duration, threads)
     sources = source_provenance()  # of the code that runs now, not at the end
     report = _Progress(progress)
     box, runs = plan.box, plan.runs
@@ -394,7 +402,9 @@ def _document(plan: _Settings, *, best: BestPoint, stand_ins: StandIns, floor: F
         "delay_readings": delays,
         "findings": findings,
         "bounds": plan.box.as_dict(),
-        "budget": plan.budget, "seed": plan.seed, "sampler": plan.sampler,
+        # "seed": the former key of "sample_seed", kept until 0.3.0 (the changelog).
+        "budget": plan.budget, "sample_seed": plan.seed, "seed": plan.seed,
+        "sampler": plan.sampler,
         "starts": plan.starts, "local_evaluations": plan.local_evaluations,
         "durations": plan.runs.durations, "backend": plan.runs.backend,
         "evaluations": evaluations, "simulations": simulations,

@@ -8,6 +8,8 @@ from __future__ import annotations
 import html
 import re
 
+__all__ = ["plain_math", "plain_reason"]
+
 _GREEK = {"theta": "θ", "lam": "λ", "lambda": "λ", "tau": "τ", "alpha": "α", "zeta": "ζ",
           "omega": "ω", "delta": "δ", "Delta": "Δ", "pi": "π"}
 #: Suffixes of sympy names that are accents: ``thetadot`` θ̇, ``thetatilde`` θ̃, ``thetahat``

@@ -19,6 +19,21 @@ import time
 from importlib import resources
 from pathlib import Path
 
+__all__ = [
+    "AFTER_DERIVATIONS",
+    "NOTEBOOKS",
+    "NOTEBOOKS_AT_ONCE",
+    "SHORT_ENV",
+    "START_ORDER",
+    "STOP_GRACE",
+    "NotebookRun",
+    "execute_notebook",
+    "kernel_environment",
+    "kill_running_kernels",
+    "notebook_path",
+    "run_notebook",
+]
+
 #: Notebooks of the report, in order, with their titles.
 NOTEBOOKS = {"01_time_domain.ipynb": "Time domain: Table 3 and Fig. 4",
              "02_derivations.ipynb": "Symbolic verification of Eqs. 1-19",

@@ -12,6 +12,8 @@ from pathlib import Path
 
 from workbench.report.math_text import plain_math, plain_reason
 
+__all__ = ["FIT_LABEL", "compare_html", "index_html", "notebook_html", "shipped_fit", "table3_html"]
+
 #: Badge class of each verdict word: derivations (holds, holds-if, fails, not-established),
 #: claims checked on numbers (true, FALSE), constraints (ok, VIOLATED). Others are grey.
 _BADGES = {"holds": "pass", "true": "pass", "ok": "pass", "holds-if": "cond",

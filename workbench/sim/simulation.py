@@ -58,7 +58,7 @@ import numpy as np
 
 from workbench.closed_loop import ClosedLoop
 from workbench.controllers.controller import Controller
-from workbench.core.deprecation import renamed_keyword
+from workbench.core.deprecation import deprecated_name, renamed_keyword
 from workbench.core.memory import BYTES_PER_DELAY_PERIOD, BYTES_PER_STEP, require_fits
 from workbench.core.params import DIVERGENCE_BOUND, Parameters, SimulationSettings
 from workbench.models.plant import Plant
@@ -210,7 +210,7 @@ class RoadSamples:
                           self.q_end, self.qdot_end])
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)  # arrays: identity, not an ambiguous elementwise ==
 class SimulationResult:
     """One simulation: named sample arrays at ``t = 0, dt, …`` and what produced them.
 
@@ -279,10 +279,17 @@ class SimulationResult:
         """The controller's parameters."""
         return self.loop.controller_params
 
-    #: :attr:`plant_params` and :attr:`controller_params` under their former names
-    #: (removed in 0.3.0).
-    vehicle = plant_params
-    gains = controller_params
+    @property
+    def vehicle(self):
+        """The former name of :attr:`plant_params` (deprecated, removed in 0.3.0)."""
+        deprecated_name("SimulationResult", "vehicle", "plant_params")
+        return self.loop.plant_params
+
+    @property
+    def gains(self):
+        """The former name of :attr:`controller_params` (deprecated, removed in 0.3.0)."""
+        deprecated_name("SimulationResult", "gains", "controller_params")
+        return self.loop.controller_params
 
     @property
     def settings(self) -> SimulationSettings:
