@@ -104,7 +104,7 @@ class _Stub:
     def to_markdown(self):
         return "| a |\n"
 
-    def as_dict(self):
+    def to_dict(self):
         return {"a": 1}
 
     def to_json(self):

@@ -214,7 +214,7 @@ def test_table3_and_compare_tables_carry_the_comfort_metrics():
     assert rows[0][4] == repr(cells[0].gap_percent)
     assert "| Passive | Bump road | 0.55 | 1.5 | 0.9 | 4 | a little uncomfortable / fairly" \
         in table.to_markdown()
-    assert table.as_dict()["cells"][0]["vdv_sprung_acc"] == 1.5
+    assert table.to_dict()["cells"][0]["vdv_sprung_acc"] == 1.5
     row = {"metrics": {"rms_sprung_acc": 0.5, **{k: comfort[k] for k in COMFORT_KEYS}},
            "comfort": comfort["comfort"],
            "constraints": {"tire_load": True, "suspension_travel": False},

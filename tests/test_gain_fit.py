@@ -131,7 +131,7 @@ def test_first_order_indices_on_a_closed_form():
 def test_tiny_fit_is_deterministic_and_its_samples_are_simulate(tmp_path):
     a = fit_gains(8, 5, **TINY)
     b = fit_gains(8, 5, **TINY)
-    da, db = a.as_dict(samples=True), b.as_dict(samples=True)
+    da, db = a.to_dict(samples=True), b.to_dict(samples=True)
     da.pop("seconds"), db.pop("seconds")
     assert json.dumps(da, sort_keys=True) == json.dumps(db, sort_keys=True)
     other = fit_gains(8, 6, **TINY).samples["unit"]
@@ -583,7 +583,7 @@ def test_a_fit_whose_best_point_has_no_margin_keeps_its_result(monkeypatch):
                          "dynamic state of the loop")
     monkeypatch.setattr(margins_module, "margin_summary", refuse)
     fit = fit_gains(4, 0, **TINY)
-    doc = fit.as_dict()
+    doc = fit.to_dict()
     for block in (doc["best"]["delay_margin"], doc["floor_point"]["delay_margin"]):
         assert all(m["delay_margin"] is None and m["computed"] is False
                    and "dynamic state" in m["reason"] for m in block.values())

@@ -176,3 +176,12 @@ def test_valid_parameters_run_or_report_divergence(data):
         assert result.metrics()["rms_sprung_acc"] is None or not result.diverged
     else:
         assert np.all(np.isfinite(result.sprung_acc)) and result.t.size == run.steps
+
+
+def test_as_dict_is_the_former_name_of_to_dict():
+    # One name for one conversion (to_dict, as the analysis results); the old one warns.
+    from workbench.core.params import SimulationSettings
+    settings = SimulationSettings(duration=2.0)
+    with pytest.warns(DeprecationWarning, match=r"as_dict\(\) is deprecated, use to_dict\(\)"):
+        assert settings.as_dict() == settings.to_dict()
+    assert settings.to_dict()["duration"] == 2.0

@@ -8,7 +8,7 @@ import re
 from workbench.paper import gain_fit
 from workbench.report import pages
 
-#: Table3.as_dict()'s cells, as the report gets them (values: made up).
+#: Table3.to_dict()'s cells, as the report gets them (values: made up).
 DOC = {"cells": [
     {"road": "bump", "controller": "passive", "paper": 0.7868, "workbench": 0.7888,
      "gap_percent": 0.254},

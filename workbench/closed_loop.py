@@ -267,8 +267,8 @@ class ClosedLoop:
         """Every number of the plant, the settings and the controller, flat, with the
         plant's name and what the law reports (an LQR gain, …): the ``parameters`` of the
         JSON."""
-        return {**self.plant_params.as_dict(), **self.settings.as_dict(),
-                **self.controller_params.as_dict(), **self.numbers.reported}
+        return {**self.plant_params.to_dict(), **self.settings.to_dict(),
+                **self.controller_params.to_dict(), **self.numbers.reported}
 
     @property
     def label(self) -> str:

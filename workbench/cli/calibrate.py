@@ -87,7 +87,7 @@ def run(args) -> int:
         write_fit(fit, args.out, args.samples_out,
                   command="workbench " + " ".join(args.argv))
     if args.json:
-        print(dumps(fit.as_dict(), indent=2))
+        print(dumps(fit.to_dict(), indent=2))
         return 0
     print(fit.to_markdown(), end="")
     return 0

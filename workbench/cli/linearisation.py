@@ -13,6 +13,6 @@ LINEARISATION = ("at rest: x = 0, road = 0, x1r = 0, the law's memory frozen at 
 def linear_parameters(loop, tau: float) -> dict:
     """The ``parameters`` of the JSON: the plant's and controller's numbers, what the law
     reports, ``tau``, the plant's name and :data:`LINEARISATION`."""
-    return {**loop.plant_params.as_dict(), **loop.controller_params.as_dict(),
+    return {**loop.plant_params.to_dict(), **loop.controller_params.to_dict(),
             **loop.law.reported, "tau": tau, "plant": loop.plant.name,
             "linearisation": LINEARISATION}

@@ -66,7 +66,7 @@ def run(args) -> int:
         "diverged": result.diverged, "diverged_at": result.diverged_at,
         "wall_seconds_per_run": statistics.median(walls),
         "repeat": args.repeat,
-        "road_details": road.as_dict(),
+        "road_details": road.to_dict(),
         "reference": args.reference or "0",
         "steps": int(result.t.size),
     }

@@ -38,6 +38,6 @@ def run(args) -> int:
         from workbench.core.output_file import write_file
         write_file(args.csv, lambda handle: handle.write(table.to_csv()), name="csv")
         print(f"wrote {args.csv}", file=sys.stderr)
-    print(dumps(table.as_dict(), indent=2) if args.json else table.to_markdown(),
+    print(dumps(table.to_dict(), indent=2) if args.json else table.to_markdown(),
           end="" if not args.json else "\n")
     return 0

@@ -327,7 +327,7 @@ def _parameter_rows(loop) -> str:
               ("controller", loop.controller_params)]
     rows = []
     for group, params in groups:
-        for name, value in params.as_dict().items():
+        for name, value in params.to_dict().items():
             unit = type(params).unit(name) if hasattr(type(params), "unit") else ""
             rows.append(f"| {group} | `{_cell(name)}` | {_cell(_value_text(value))} | "
                         f"{_cell(unit)} |")

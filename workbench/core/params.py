@@ -129,9 +129,15 @@ class Parameters:
             object.__setattr__(self, name, float(value))
             self.ranges[name].check(name, float(value))
 
-    def as_dict(self) -> dict[str, float | str]:
+    def to_dict(self) -> dict[str, float | str]:
         """The fields as a plain ``dict`` (for JSON)."""
         return asdict(self)
+
+    def as_dict(self) -> dict[str, float | str]:
+        """The former name of :meth:`to_dict` (deprecated, removed in 0.3.0)."""
+        from workbench.core.deprecation import deprecated_name
+        deprecated_name(type(self).__name__, "as_dict()", "to_dict()")
+        return self.to_dict()
 
     def replace(self, **changes):
         """A copy with some fields changed (validated again)."""

@@ -35,5 +35,5 @@ def run() -> dict:
     """The JSON document of ``workbench derive --json``: checks and the time taken."""
     start = time.perf_counter()
     checks = all_checks()
-    return {"checks": [c.as_dict() for c in checks],
+    return {"checks": [c.to_dict() for c in checks],
             "seconds": time.perf_counter() - start}

@@ -75,7 +75,7 @@ class Check:
         if self.condition is not None:
             _check_condition_syntax(self.condition)
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         return asdict(self)
 
 

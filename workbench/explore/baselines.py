@@ -255,10 +255,10 @@ class BaselineDefault:
     travel_binding: bool
     extra: dict = field(default_factory=dict)
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         """Plain numbers for JSON."""
         out = asdict(self)
-        out["params"] = self.params.as_dict()
+        out["params"] = self.params.to_dict()
         return out
 
 
@@ -386,6 +386,6 @@ def baseline_margins(controllers=("skyhook", "lqr"), plant: str = "quarter-car")
 def baseline_study(*, backend: str = "python") -> dict:
     """The whole study: both searches, the table at the defaults and the margins
     (several minutes). JSON-safe through :func:`workbench.core.json_output.dumps`."""
-    return {"criterion": CRITERION, "skyhook": skyhook_default(backend=backend).as_dict(),
-            "lqr": lqr_default(backend=backend).as_dict(),
+    return {"criterion": CRITERION, "skyhook": skyhook_default(backend=backend).to_dict(),
+            "lqr": lqr_default(backend=backend).to_dict(),
             "table": baseline_table(backend=backend), "margins": baseline_margins()}

@@ -146,7 +146,7 @@ class Comparison:
     tau: float = 0.01
     results: dict = field(default_factory=dict, repr=False)
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         return {"plant": self.plant, "backend": self.backend, "tau": self.tau,
                 "roads": self.roads,
                 "controllers": [{"controller": c, "label": self.labels[c],
@@ -155,7 +155,7 @@ class Comparison:
                                 for c in self.controllers]}
 
     def to_json(self) -> str:
-        return dumps(self.as_dict(), indent=2)
+        return dumps(self.to_dict(), indent=2)
 
     def to_csv(self) -> str:
         """One row per (controller, road): every metric, the constraints, the comfort band

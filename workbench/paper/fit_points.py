@@ -124,7 +124,7 @@ class BestPoint:
     mismatch: dict
     simulations: int
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         """The result's ``best``."""
         return {"parameters": asdict(self.gains), "table3": self.cells,
                 # "gaps" (the issue's key) and "gaps_percent": the same, in percent.
@@ -206,7 +206,7 @@ class FloorPoint:
     margins: dict
     simulations: int
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         """The result's ``floor_point``."""
         return {"parameters": asdict(self.gains), "table3": self.cells,
                 "gaps_percent": gaps_percent(self.cells), "constraints": self.constraints,

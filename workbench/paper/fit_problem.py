@@ -213,7 +213,7 @@ class FitBox:
             gains.e2_theta in self.e2_theta
         return np.clip(x, 0.0, 1.0) if inside else None
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         """The box for the JSON (``scale``: how the unit cube maps to each parameter)."""
         out = {name: {"low": getattr(self, name)[0], "high": getattr(self, name)[1],
                       "scale": "log" if name in ("k1", "k2", "r") else "linear"}

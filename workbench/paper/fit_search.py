@@ -351,7 +351,7 @@ class StandIns:
             return []
         return [Candidate(self.objective, self.unit, self.gains.e2_theta, "defaults")]
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         """The result's ``defaults``."""
         gaps = gaps_percent(self.cells)
         return {"parameters": asdict(self.gains), "table3": self.cells, "gaps": gaps,

@@ -133,14 +133,14 @@ CACHED_SAMPLES = "data/gain_fit_samples.npz"
 
 @dataclass
 class GainFit:
-    """The result of :func:`fit_gains` (:meth:`as_dict` is the ``calibrate --json``)."""
+    """The result of :func:`fit_gains` (:meth:`to_dict` is the ``calibrate --json``)."""
 
     document: dict
     samples: dict = field(repr=False)
     #: :func:`source_provenance` when the fit started (written into the provenance).
     sources: dict = field(default_factory=dict, repr=False)
 
-    def as_dict(self, samples: bool = False) -> dict:
+    def to_dict(self, samples: bool = False) -> dict:
         """The result; with ``samples`` also every global point (unit coordinates and
         parameters, its cells, objective), for the notebook's cloud."""
         out = dict(self.document)
@@ -386,11 +386,11 @@ def _document(plan: _Settings, *, best: BestPoint, stand_ins: StandIns, floor: F
     paper_floor = paper_value("adaptive/bump")
     return {
         "answer": answer,
-        "best": best.as_dict(),
-        "defaults": stand_ins.as_dict(),
+        "best": best.to_dict(),
+        "defaults": stand_ins.to_dict(),
         "paper": {c: paper_value(c) for c in CELLS},
         "floor": floor.value,
-        "floor_point": floor.as_dict(),
+        "floor_point": floor.to_dict(),
         "floor_is": "the lowest value found in the search: an upper bound of the box's "
                     "true floor",
         "paper_below_floor": bool(paper_floor < floor.value),
@@ -401,7 +401,7 @@ def _document(plan: _Settings, *, best: BestPoint, stand_ins: StandIns, floor: F
         "sensitivity": sensitivity,
         "delay_readings": delays,
         "findings": findings,
-        "bounds": plan.box.as_dict(),
+        "bounds": plan.box.to_dict(),
         # "seed": the former key of "sample_seed", kept until 0.3.0 (the changelog).
         "budget": plan.budget, "sample_seed": plan.seed, "seed": plan.seed,
         "sampler": plan.sampler,
@@ -567,7 +567,7 @@ def write_fit(fit: GainFit, out=None, samples=None, command: str = "") -> dict:
     provenance = _provenance(command, fit)
     writes = []
     if out is not None:
-        text = dumps({"provenance": provenance, **fit.as_dict()}, indent=1) + "\n"
+        text = dumps({"provenance": provenance, **fit.to_dict()}, indent=1) + "\n"
         writes.append((out, lambda handle: handle.write(text), False, "out"))
     if samples is not None:
         arrays = {"unit": np.asarray(fit.samples["unit"], dtype=float),

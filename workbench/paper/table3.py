@@ -108,7 +108,7 @@ class Table3:
 
     # --- output formats -------------------------------------------------------------------
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         return {
             "cells": [{"road": c.road, "controller": c.controller, "paper": c.paper,
                        "workbench": c.workbench, "gap_percent": c.gap_percent,
@@ -117,13 +117,13 @@ class Table3:
             "reductions": self.reductions(),
             "findings": self.findings(),
             "orderings": self.orderings(),
-            "scenarios": {road: {"road": res.road.as_dict(),
+            "scenarios": {road: {"road": res.road.to_dict(),
                                  "parameters": res.parameters()}
                           for (road, c), res in self.results.items() if c == "passive"},
         }
 
     def to_json(self) -> str:
-        return dumps(self.as_dict(), indent=2)
+        return dumps(self.to_dict(), indent=2)
 
     def to_csv(self) -> str:
         """One row per cell; headers ``name [unit]``

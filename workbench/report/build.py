@@ -130,7 +130,7 @@ def _baseline_outputs(tmp: Path, sections: dict, short: bool) -> None:
     fig = comparison.figure()
     fig.savefig(tmp / "compare.png", dpi=110)
     plt.close(fig)
-    sections["compare"] = comparison.as_dict()
+    sections["compare"] = comparison.to_dict()
     sections["compare_findings"] = comparison.findings()
     sections["figures"].append(
         ("compare.png", "Baselines.", "Every controller on the bump and the C road: RMS "
@@ -218,7 +218,7 @@ def _report_stages(tmp: Path, sections: dict, short: bool, bar, notebooks) -> No
     table = compute_table3(**kwargs, backend=default_backend())
     (tmp / "table3.md").write_text(table.to_markdown())
     (tmp / "table3.csv").write_text(table.to_csv())
-    (tmp / "table3.json").write_text(dumps(table.as_dict(), indent=2))
+    (tmp / "table3.json").write_text(dumps(table.to_dict(), indent=2))
     sections["table3"] = json.loads((tmp / "table3.json").read_text())
     sections["files"] += [("table3.md", "Table 3 (Markdown)"),
                           ("table3.csv", "Table 3 (CSV)"), ("table3.json", "Table 3 (JSON)")]

@@ -172,7 +172,7 @@ def _fit_note(fit: dict) -> str:
 
 
 def table3_html(doc: dict, fit: dict | bool | None = None) -> str:
-    """Table 3 (``Table3.as_dict()``) as HTML: the cells, the reductions, the findings.
+    """Table 3 (``Table3.to_dict()``) as HTML: the cells, the reductions, the findings.
 
     ``fit``: a ``calibrate`` result (default: the shipped one, :func:`shipped_fit`; False:
     none) — its best point's cells and gaps are two columns beside the stand-ins', labelled
@@ -237,7 +237,7 @@ def _comfort_check_cells(check: dict | None) -> dict:
 
 
 def compare_html(doc: dict) -> str:
-    """The comparison (``Comparison.as_dict()``) as HTML: every (controller, road) row with
+    """The comparison (``Comparison.to_dict()``) as HTML: every (controller, road) row with
     every metric it carries, the constraints of Eq. 4, and the delay margins."""
     from workbench.explore.compare import METRICS, UNIT_SCALE
     from workbench.sim.metrics import COMFORT_KEYS

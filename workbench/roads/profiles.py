@@ -91,7 +91,7 @@ class Road(ABC):
         """``(q, q̇)`` at ``t = j·step``, ``j = 0 … count − 1``."""
         return self.evaluate(np.arange(count) * step, side)
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         """Description for JSON output."""
         return {"name": self.name}
 
@@ -161,7 +161,7 @@ class Bump(Road):
         return (np.broadcast_to(q, t.shape).astype(float),
                 np.broadcast_to(rate, t.shape).astype(float))
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         return {"name": self.name, "height": self.height, "start": self.start,
                 "length": self.length}
 
@@ -294,7 +294,7 @@ class IsoRoad(Road):
             q, qdot = np.tile(q, reps), np.tile(qdot, reps)
         return q[:count], qdot[:count]
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         return {"name": self.name, "road_class": self.road_class, "speed": self.speed,
                 "seed": int(self.seed), "period": self.period, "n_min": self.n_min,
                 "n_max": self.n_max, "gd_n0": self.gd_n0}
