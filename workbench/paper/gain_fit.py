@@ -52,10 +52,8 @@ deterministic, and each run is.
 
 Examples
 --------
->>> box = FitBox()
->>> gains = box.parameters([0.5, 0.5, 0.5, 0.0, 1.0, 0.5], "estimate")
->>> round(gains.k1, 3), gains.r, round(1 / gains.theta_min), round(1 / gains.theta_max)
-(10.0, 1e-06, 600, 200)
+The box's points as parameters: :mod:`workbench.paper.fit_problem`'s example.
+
 >>> objective({"adaptive/bump": 0.0854, "adaptive-nocomp/bump": 0.1688,
 ...            "adaptive/iso-c": 0.3446, "adaptive-nocomp/iso-c": 2 * 0.512})
 1.0
