@@ -1321,9 +1321,12 @@ def _compute(spec, table, size, count, todo, finished, results, partial, schedul
     except BaseException:
         # Interrupted (or failed): closing the cluster now may leave distributed a future
         # whose timeout nobody retrieves, which asyncio would log as a traceback after the
-        # command's one line (seen under load). The command has said what happened.
+        # command's one line (seen under load); and distributed logs each comm the
+        # closing cuts ("Batched Comm Closed", with a traceback) once the cluster's close
+        # has put its log handlers back (seen in CI). The command has said what happened.
         import logging
-        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
+        for name in ("asyncio", "distributed"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
         raise
     finally:
         bar.close()
