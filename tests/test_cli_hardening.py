@@ -205,7 +205,7 @@ def test_codegen_without_a_usable_tmpdir(tmp_path, monkeypatch, capsys, option):
     argv += ["--verify"] if option == "verify" else ["--target", "cortex-m4f"]
     code, _, err = run(capsys, *argv)
     assert one_error_line(code, err, f"{option}: no scratch directory"), err
-    assert (tmp_path / "pkg" / "wb_controller.c").is_file()  # the package itself: complete
+    assert (tmp_path / "pkg" / "adaptive_controller.c").is_file()  # the package itself: complete
 
 
 def test_codegen_verify_with_a_full_tmpdir(tmp_path, monkeypatch, capsys):

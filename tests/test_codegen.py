@@ -22,16 +22,17 @@ from workbench.codegen.compiler import (
 from workbench.codegen.lowering import control_function
 from workbench.codegen.package import (
     MAX_PACKAGE_DELAY_STEPS,
-    PACKAGE_FILES,
     build_demo,
     c_identifier,
+    package_files,
     packaged_delay_line,
     run_demo,
-    write_package,
 )
+from workbench.codegen.package import write_package as package_of_prefix
 from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.controllers.controller import Controller, Law
 from workbench.core.params import SimulationSettings
+from workbench.models.actuator_lag import QuarterCarActuatorParameters
 from workbench.sim.delay_line import DelayLine
 from workbench.sim.package_verification import verify_generated_c
 from workbench.sim.simulation import simulate
@@ -51,6 +52,13 @@ DOUBLE_RTOL = 1e-9
 #: θ̂ is accumulated compensated; 2.4e-6 before).
 FLOAT_RTOL = 1e-4
 STRICT = list(STRICT_FLAGS)
+
+
+def write_package(out, loop, precision="double", name="out", prefix="wb"):
+    """The package under the templates' own prefix ``wb`` (these tests read its files by
+    those names); the default prefix, the controller's name, has its own tests."""
+    return package_of_prefix(out, loop, precision, name, prefix=prefix)
+
 
 
 @pytest.mark.parametrize(("controller", "plant"), CASES, ids=IDS)
@@ -144,7 +152,7 @@ def test_package_is_complete_and_demo_matches_python(packages, controller, plant
     package = packages(controller, plant)
     # (a hidden file next to them is the output directory's bookkeeping, not the package's)
     assert sorted(p.name for p in package.iterdir() if not p.name.startswith(".")) \
-        == sorted(PACKAGE_FILES)
+        == sorted(package_files("wb", vectors=False))
     # The one C delay line, as the c backend's loop uses it: the same code, the real type
     # fixed to the package's (no double default an earlier #include could pick).
     packaged = (package / "wb_delay_line.h").read_text()
@@ -185,8 +193,9 @@ APPLICATION_STATICS = {"demo.c": {"demo_ring", "demo_road"},
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_package_sources_are_clean(packages, controller, plant, precision, tmp_path):
     package = packages(controller, plant, precision)
-    sources = [package / n for n in PACKAGE_FILES if n.endswith(".c")]
-    text = "\n".join(p.read_text() for p in sources + [package / n for n in PACKAGE_FILES
+    files = package_files("wb", vectors=False)
+    sources = [package / n for n in files if n.endswith(".c")]
+    text = "\n".join(p.read_text() for p in sources + [package / n for n in files
                                                        if n.endswith(".h")])
     for word in ("malloc", "calloc", "realloc", "free("):
         assert word not in text
@@ -317,13 +326,16 @@ def test_names_are_sanitised_for_c_and_markdown(tmp_path):
 def test_codegen_command(tmp_path, capsys):
     from workbench.cli import main
     assert main(["codegen", "--out", str(tmp_path / "pkg"), "--tau", "0.005"]) == 0
-    header = (tmp_path / "pkg" / "wb_controller.h").read_text()
-    assert "#define WB_DELAY_STEPS 50 " in header
-    assert "typedef double wb_ctrl_real;" in (tmp_path / "pkg" / "wb_precision.h").read_text()
+    header = (tmp_path / "pkg" / "adaptive_controller.h").read_text()
+    assert "#define ADAPTIVE_DELAY_STEPS 50 " in header
+    assert "typedef double adaptive_ctrl_real;" in \
+        (tmp_path / "pkg" / "adaptive_precision.h").read_text()
     assert main(["codegen", "--out", str(tmp_path / "f"), "--precision", "float"]) == 0
-    assert "typedef float wb_ctrl_real;" in (tmp_path / "f" / "wb_precision.h").read_text()
-    assert "#define wb_controller_step wb_controller_step_f32" in \
-        (tmp_path / "f" / "wb_controller.h").read_text()
+    # the default prefix: the controller's name, on every name and file
+    assert "typedef float adaptive_ctrl_real;" in \
+        (tmp_path / "f" / "adaptive_precision.h").read_text()
+    assert "#define adaptive_controller_step adaptive_controller_step_f32" in \
+        (tmp_path / "f" / "adaptive_controller.h").read_text()
     assert main(["codegen", "--out", str(tmp_path / "x"), "--controller", "passive"]) == 2
 
 
@@ -356,9 +368,15 @@ def _check_source() -> str:
     """A C program exercising wb_controller_init's storage checks and stepping the law
     on a fixed sequence of states and references (prints key=value)."""
     return r"""
+#include <float.h>
 #include <stdio.h>
 #include "wb_controller.h"
 
+#if WB_PRECISION_BYTES == 4
+#define WB_TEST_BIG FLT_MAX
+#else
+#define WB_TEST_BIG DBL_MAX
+#endif
 #define STEPS (3L * WB_RING_SIZE + 7)
 static wb_ctrl_real guarded[WB_RING_SIZE + 2]; /* the ring with a guard on each side */
 static wb_ctrl_real exact[WB_RING_SIZE];       /* exactly WB_RING_SIZE (for sanitizers) */
@@ -373,24 +391,28 @@ static void inputs(long k, wb_ctrl_real* x, wb_ctrl_real* ref) {
 }
 
 int main(void) {
+  /* limits that never bind: the commands are the law's own (the rated defaults would
+   * rate-limit the first ones) */
+  wb_controller_limits wide = wb_controller_default_limits();
   wb_controller c;
   wb_ctrl_real x[WB_NX], ref[3] = {0, 0, 0}, arriving = 1, u;
   long k, late = 0;
   int i;
+  wide.u_min = -WB_TEST_BIG; wide.u_max = WB_TEST_BIG; wide.rate_max = WB_TEST_BIG;
   for (i = 0; i < WB_NX; ++i) x[i] = (wb_ctrl_real)(1e-3 * (i + 1));
   printf("ring_size=%d\n", WB_RING_SIZE);
   printf("ring_bytes=%d\n", (int)WB_RING_BYTES);
   printf("err_storage=%d\nerr_controller=%d\nok=%d\n", WB_ERR_STORAGE,
          WB_ERR_CONTROLLER, WB_OK);
-  printf("null_storage=%d\n", wb_controller_init(&c, NULL, WB_RING_SIZE, NULL));
+  printf("null_storage=%d\n", wb_controller_init(&c, NULL, WB_RING_SIZE, &wide));
   u = 1;
   printf("not_ready_status=%d\n", wb_controller_step(&c, x, ref, &u, &arriving));
   printf("not_ready_u=%g\nnot_ready_arriving=%g\n", (double)u, (double)arriving);
-  printf("short_storage=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE - 1, NULL));
-  printf("zero_length=%d\n", wb_controller_init(&c, exact, 0, NULL));
-  printf("null_controller=%d\n", wb_controller_init(NULL, exact, WB_RING_SIZE, NULL));
-  printf("longer=%d\n", wb_controller_init(&c, guarded, WB_RING_SIZE + 2, NULL));
-  printf("exact=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE, NULL));
+  printf("short_storage=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE - 1, &wide));
+  printf("zero_length=%d\n", wb_controller_init(&c, exact, 0, &wide));
+  printf("null_controller=%d\n", wb_controller_init(NULL, exact, WB_RING_SIZE, &wide));
+  printf("longer=%d\n", wb_controller_init(&c, guarded, WB_RING_SIZE + 2, &wide));
+  printf("exact=%d\n", wb_controller_init(&c, exact, WB_RING_SIZE, &wide));
   for (i = 0; i < WB_NM; ++i) printf("memory0_%d=%.17g\n", i, (double)c.memory[i]);
   for (k = 0; k < STEPS; ++k) { /* every arriving command is the one sent d periods ago */
     inputs(k, x, ref);
@@ -402,7 +424,7 @@ int main(void) {
   for (i = 0; i < WB_NS; ++i) printf("signal_%d=%.17g\n", i, (double)c.signals[i]);
   printf("wrong_arrivals=%ld\nnonzero_command=%d\n", late, sent[STEPS - 1] != 0);
   guarded[0] = 12345; guarded[WB_RING_SIZE + 1] = 54321;
-  printf("guarded=%d\n", wb_controller_init(&c, guarded + 1, WB_RING_SIZE, NULL));
+  printf("guarded=%d\n", wb_controller_init(&c, guarded + 1, WB_RING_SIZE, &wide));
   for (k = 0; k < STEPS; ++k) wb_controller_step(&c, x, ref, &u, NULL);
   printf("guards_intact=%d\n", guarded[0] == 12345 && guarded[WB_RING_SIZE + 1] == 54321);
   return 0;
@@ -544,7 +566,10 @@ def test_package_at_the_cap_runs(tmp_path):
 
 def test_demo_reports_a_divergence_like_the_python_backend(tmp_path):
     # LQR designed without the actuator's lag diverges behind it (the python backend too).
+    # (an actuator rated far above the diverging force: the demo's default limits do not
+    # bind, and it runs the python backend's ideal actuator)
     loop = ClosedLoop.build("lqr", "quarter-car-actuator",
+                            QuarterCarActuatorParameters(u_max=1e10, u_rate_max=1e14),
                             settings=SimulationSettings(duration=2.0))
     reference = simulate(loop, "bump")
     assert reference.diverged

@@ -26,6 +26,7 @@ from workbench.codegen.firmware_build import (
 )
 from workbench.codegen.firmware_source import (
     CASADI_OPTIONS,
+    FP_PRAGMAS,
     firmware_source,
     single_precision_literals,
     unused_parameters_cast,
@@ -34,10 +35,19 @@ from workbench.codegen.package import (
     build_demo,
     package_control_function,
     run_demo,
-    write_package,
 )
+from workbench.codegen.package import write_package as package_of_prefix
+from workbench.controllers.adaptive import AdaptiveParameters
 from workbench.core.params import SimulationSettings
 from workbench.roads.profiles import make_road
+from workbench.sim.simulation import simulate
+
+
+def write_package(out, loop, precision="double", name="out", prefix="wb"):
+    """The package under the templates' own prefix ``wb`` (these tests read its files by
+    those names); the default prefix, the controller's name, has its own tests."""
+    return package_of_prefix(out, loop, precision, name, prefix=prefix)
+
 
 
 def needs_tools(missing: bool, reason: str, required: bool | None = None):
@@ -110,11 +120,13 @@ def test_float_source_has_no_double_left():
     assert "fmax(" in raw_c and "casadi_int int" in raw_h  # what casadi writes (its option)
     c, h = firmware_source(raw_c, raw_h, "g", "wb_ctrl_real", "float", "wb_precision.h")
     code = re.sub(r"/\*.*?\*/", "", c, flags=re.S)
-    assert not re.search(r"\bfm(ax|in)\(", code) and "fmaxf(" in code
+    # no fmax/fmin call of either precision: compared inline, as newlib's fmaxf does
+    assert not re.search(r"\bfm(ax|in)f?\(", code) and "(isnan(y) || x > y) ? x : y" in code
     literals = re.findall(r"(?<![\w.])\d+\.\d*(?:[eE][+-]?\d+)?f?", code)
     assert literals and all(v.endswith("f") for v in literals), literals
     assert not re.search(r"\bcasadi_(real|int)\b|\blong\b", c + h)
-    assert h.startswith("#ifndef G_H\n#define G_H\n") and c.startswith('#include "g.h"')
+    assert h.startswith("#ifndef G_H\n#define G_H\n")
+    assert c.startswith(FP_PRAGMAS + '#include "g.h"')  # contraction off, then its header
     assert "CASADI_PREFIX" not in c and "__casadi" not in c + h
 
 
@@ -214,7 +226,7 @@ def test_cli_target_cortex_m4f_with_a_libm_plugin(tmp_path, capsys):
                  "--out", str(out), "--target", "cortex-m4f"]) == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
     assert "double-precision helpers: none" in printed
-    assert re.search(r"stack per step \d+ B \(wb_controller_step_f32_[0-9a-f]{8} > ", printed)
+    assert re.search(r"stack per step \d+ B \(libm_controller_step_f32_[0-9a-f]{8} > ", printed)
     assert not (out / "firmware").exists()  # built in a copy
     # the package's own Makefile agrees (its grep is the same pattern)
     done = subprocess.run(["make", "-s", "-C", str(out), "firmware"], capture_output=True,
@@ -247,7 +259,7 @@ def test_float_firmware_links_no_double_helper(packages, controller, capsys):
 def test_double_firmware_shows_its_helpers(packages):
     # The check can fail: the same controller in double calls the EABI double helpers.
     built = build_firmware(packages("adaptive", "double"))
-    assert "__aeabi_dmul" in built["double_symbols"] and "fmax" in built["double_symbols"]
+    assert "__aeabi_dmul" in built["double_symbols"]
     assert built["make_returncode"] == 0  # double is allowed, only reported
     assert all(DOUBLE_HELPER.match(s) for s in built["double_symbols"])
 
@@ -255,9 +267,10 @@ def test_double_firmware_shows_its_helpers(packages):
 @needs_arm
 def test_ram_is_the_struct_and_the_ring(packages):
     built = build_firmware(packages("adaptive", "float"))
-    # struct: the line (ring pointer, size, head: 3 words; 4 floats), capacity, limits (4
-    # words), memory, memory error, 3 signals, last command, 2 counters = 20 words
-    assert built["ram_bytes"] == 4 * 20 + 4 * 100
+    # struct: the line (ring pointer, size, head: 3 words; 4 floats), limits (4 words and
+    # 2 x 4 plausibility bounds), the last plausible state (4) and its age, memory, memory
+    # error, 3 signals, last command, 2 counters = 32 words
+    assert built["ram_bytes"] == 4 * 32 + 4 * 100
 
 
 @needs_qemu
@@ -293,7 +306,8 @@ int main() {
   wb_controller c;
   const wb_ctrl_real low[WB_MEMORY_SIZE] = WB_MEMORY_MIN, high[WB_MEMORY_SIZE] = WB_MEMORY_MAX;
   wb_ctrl_real x[WB_NX] = {0.01f}, ref[3] = {0, 0, 0}, u = 0;
-  if (wb_controller_init(&c, ring, WB_RING_SIZE, nullptr) != WB_OK) return 1;
+  const wb_controller_limits limits = wb_controller_default_limits();
+  if (wb_controller_init(&c, ring, WB_RING_SIZE, &limits) != WB_OK) return 1;
   int status = wb_controller_step(&c, x, ref, &u, nullptr);
   std::printf("status=%d\nu=%.9g\n", status, static_cast<double>(u));
   std::printf("ring_bytes=%zu\noldest=%g\nbounds_ordered=%d\n", WB_RING_BYTES,
@@ -309,7 +323,8 @@ int main() {
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     out = run_demo(exe)
-    assert out["status"] == 0 and out["u"] != 0 and math.isfinite(out["u"])
+    # (the first command from rest is rate-limited to the rating's 50 N a period: 16)
+    assert out["status"] in (0, 16) and out["u"] != 0 and math.isfinite(out["u"])
     assert out["ring_bytes"] == 4 * 100 and out["bounds_ordered"] == 1
 
 
@@ -325,7 +340,8 @@ def test_a_header_links_only_with_its_own_package(packages, tmp_path):
     app = tmp_path / "app.c"
     app.write_text('#include "wb_controller.h"\nstatic wb_ctrl_real ring[WB_RING_SIZE];\n'
                    "int main(void) { wb_controller c; wb_ctrl_real x[WB_NX] = {0}, r[3] = {0},"
-                   " u;\n  if (wb_controller_init(&c, ring, WB_RING_SIZE, 0)) return 1;\n"
+                   " u;\n  wb_controller_limits l = wb_controller_default_limits();\n"
+                   "  if (wb_controller_init(&c, ring, WB_RING_SIZE, &l)) return 1;\n"
                    "  return wb_controller_step(&c, x, r, &u, 0) < 0; }\n")
     adaptive, lqr = packages("adaptive", "float"), packages("lqr", "float")
     other_tau = write_package(tmp_path / "tau5", ClosedLoop.build(
@@ -420,7 +436,8 @@ def test_headers_guarded_and_only_the_api_exported(packages, precision, tmp_path
     assert suffix.startswith("f32_" if precision == "float" else "f64_")
     for name, allowed in (
             ("wb_controller.c", {f"wb_controller_{f}_{suffix}" for f in
-                                 ("init", "reset", "step", "missed", "default_limits")}),
+                                 ("init", "reset", "step", "missed", "default_limits",
+                                  "set_limits")}),
             ("wb_control_gen.c", None)):
         obj = tmp_path / f"{name}.o"
         subprocess.run([*compiler_command(), *STRICT, "-c", str(package / name), "-o", str(obj)],
@@ -430,10 +447,9 @@ def test_headers_guarded_and_only_the_api_exported(packages, precision, tmp_path
             text=True).stdout.splitlines()}
         if allowed is not None:
             assert exported == allowed
-        else:  # casadi's API of the one function; its helpers are static
-            assert exported and all(s.startswith((f"wb_control_{suffix}", "wb_control_gen_"))
-                                    for s in exported), exported
-            assert not {"casadi_sq", "casadi_fmax", "casadi_fmin", "casadi_f0"} & exported
+        else:  # the one function: casadi's introspection functions are not shipped, its
+            # helpers are static
+            assert exported == {f"wb_control_{suffix}"}, exported
 
 
 # ---------------------------------------------------------------- robust state and the API
@@ -462,14 +478,15 @@ static void inputs(long k, wb_ctrl_real* x, wb_ctrl_real* ref) {
 
 int main(void) {
   wb_controller a, b;
+  const wb_controller_limits rated = wb_controller_default_limits();
   wb_controller_limits limits = wb_controller_default_limits();
   wb_ctrl_real x[WB_NX], ref[3], u, arriving, before[WB_MEMORY_SIZE], mem[WB_MEMORY_SIZE];
   long k, k0 = WB_RING_SIZE / 2 + 3, bad = 0, nonfinite = 0, late = 0;
   int i, status, flags_or = 0;
   double max_u = 0, max_du = 0, previous = 0;
   /* A: a NaN measurement at k0; B: the same, the period reported as missed instead. */
-  wb_controller_init(&a, ring_a, WB_RING_SIZE, NULL);
-  wb_controller_init(&b, ring_b, WB_RING_SIZE, NULL);
+  wb_controller_init(&a, ring_a, WB_RING_SIZE, &rated);
+  wb_controller_init(&b, ring_b, WB_RING_SIZE, &rated);
   for (k = 0; k < STEPS; ++k) {
     inputs(k, x, ref);
     if (k == k0) {
@@ -497,10 +514,10 @@ int main(void) {
   x[1] = (wb_ctrl_real)INFINITY;
   for (k = 0; k < (long)WB_DEFAULT_HOLD_PERIODS + 3; ++k) {
     status = wb_controller_step(&a, x, ref, &u, NULL);
-    if (k == 0) printf("hold_first_status=%d\nhold_first_u_is_last=%d\n", status,
-                       u == u_a[STEPS - 1]);
+    if (k == 0) printf("hold_first_status=%d\nhold_first_u_is_last=%d\nhold_first_u=%.9g\n",
+                       status, u == u_a[STEPS - 1], (double)u);
   }
-  printf("hold_last_status=%d\nhold_last_u=%g\n", status, (double)u);
+  printf("hold_last_status=%d\nhold_last_u=%.9g\n", status, (double)u);
   inputs(1, x, ref);
   printf("recovered_status=%d\n", wb_controller_step(&a, x, ref, &u, NULL));
   /* limits */
@@ -529,7 +546,7 @@ int main(void) {
   limits.u_min = limits.u_max = -(wb_ctrl_real)INFINITY;
   printf("limits_minus_inf=%d\n", wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits));
   /* limits corrupted in the struct after init: still no non-finite command */
-  wb_controller_init(&a, ring_a, WB_RING_SIZE, NULL);
+  wb_controller_init(&a, ring_a, WB_RING_SIZE, &rated);
   a.limits.u_min = a.limits.u_max = (wb_ctrl_real)INFINITY;
   inputs(3, x, ref);
   status = wb_controller_step(&a, x, ref, &u, NULL);
@@ -556,7 +573,7 @@ int main(void) {
   wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits);
   printf("reset_outside_limits=%d\n", wb_controller_reset(&a, NULL, 100));
   printf("reset_at_limit=%d\n", wb_controller_reset(&a, NULL, 50));
-  wb_controller_init(&a, ring_a, WB_RING_SIZE, NULL);
+  wb_controller_init(&a, ring_a, WB_RING_SIZE, &rated);
   printf("reset_overflow=%d\n", wb_controller_reset(&a, NULL, NO_BOUND / 2));
   printf("reset_overflow_in_flight_finite=%d\n", (int)isfinite(a.line.in_flight));
   /* reset: memory outside the law's bounds (theta_hat 0, -1, above theta_max) */
@@ -580,7 +597,7 @@ int main(void) {
            bounded, refused, accepted);
   }
   /* reset with a memory and a warm start of the delay line */
-  wb_controller_init(&a, ring_a, WB_RING_SIZE, NULL);
+  wb_controller_init(&a, ring_a, WB_RING_SIZE, &rated);
   for (i = 0; i < WB_MEMORY_SIZE; ++i) mem[i] = (wb_ctrl_real)(0.003 + 0.001 * i);
   printf("reset=%d\n", wb_controller_reset(&a, mem, 100));
   for (i = 0, bad = 0; i < WB_NM; ++i) bad += a.memory[i] != mem[i];
@@ -603,7 +620,54 @@ int main(void) {
   status = wb_controller_step(&a, x, ref, &u, NULL);
   printf("corrupt_status=%d\ncorrupt_u=%g\n", status, (double)u);
   printf("null_x=%d\n", wb_controller_step(&b, NULL, ref, &u, NULL));
-  printf("int_size=%d\n", wb_control_gen_casadi_int_size());
+  /* limits are required and finite; hold_periods has a ceiling */
+  printf("null_limits=%d\n", wb_controller_init(&a, ring_a, WB_RING_SIZE, NULL));
+  limits = rated; limits.hold_periods = WB_MAX_HOLD_PERIODS + 1u;
+  printf("hold_above_max=%d\n", wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits));
+  limits = rated; limits.hold_periods = WB_MAX_HOLD_PERIODS;
+  printf("hold_at_max=%d\n", wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits));
+  limits = rated; limits.u_max = (wb_ctrl_real)INFINITY;
+  printf("infinite_u_max=%d\n", wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits));
+  limits = rated; limits.x_abs_max[0] = (wb_ctrl_real)INFINITY;
+  printf("infinite_x_abs_max=%d\n", wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits));
+  limits = rated; limits.x_step_max[0] = 0;
+  printf("zero_x_step_max=%d\n", wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits));
+  printf("rated_u_max=%.9g\nrated_rate_max=%.9g\n", (double)rated.u_max,
+         (double)rated.rate_max);
+  /* plausibility: a measurement outside its range, then one too far from the last */
+  limits = rated;
+  for (i = 0; i < WB_NX; ++i) {
+    limits.x_abs_max[i] = 1;
+    limits.x_step_max[i] = (wb_ctrl_real)0.01;
+  }
+  wb_controller_init(&a, ring_a, WB_RING_SIZE, &limits);
+  inputs(1, x, ref);
+  printf("plausible_status=%d\n", wb_controller_step(&a, x, ref, &u, NULL));
+  for (i = 0; i < WB_MEMORY_SIZE; ++i) before[i] = a.memory[i];
+  previous = (double)u;
+  x[0] = 2;
+  status = wb_controller_step(&a, x, ref, &u, NULL);
+  printf("range_status=%d\nrange_held=%d\n", status, (double)u == previous);
+  inputs(1, x, ref);
+  /* 0.05 from the last plausible, 2 periods ago */
+  x[0] = (wb_ctrl_real)(x[0] + (wb_ctrl_real)0.05);
+  printf("rate_status=%d\n", wb_controller_step(&a, x, ref, &u, NULL));
+  for (i = 0, bad = 0; i < WB_NM; ++i) bad += a.memory[i] != before[i];
+  printf("implausible_memory_changed=%ld\n", bad);
+  inputs(1, x, ref);
+  x[0] = (wb_ctrl_real)(x[0] + (wb_ctrl_real)0.015);  /* within 0.01 per period over 3 periods */
+  printf("rate_recovered_status=%d\n", wb_controller_step(&a, x, ref, &u, NULL));
+  /* set_limits: checked like init; the next command obeys the new ones */
+  limits = rated; limits.u_max = 1; limits.u_min = -1;
+  printf("set_limits=%d\n", wb_controller_set_limits(&a, &limits));
+  limits.rate_max = (wb_ctrl_real)NAN;
+  printf("set_bad_limits=%d\nset_bad_kept=%d\n", wb_controller_set_limits(&a, &limits),
+         a.limits.rate_max == rated.rate_max);
+  printf("set_null=%d\n", wb_controller_set_limits(&a, NULL));
+  inputs(5, x, ref);
+  for (i = 0; i < WB_NX; ++i) x[i] = (wb_ctrl_real)(x[i] * 10);
+  wb_controller_step(&a, x, ref, &u, NULL);
+  printf("after_set_u_abs=%.9g\n", fabs((double)u));
   return 0;
 }
 """
@@ -636,8 +700,10 @@ def test_robust_state_and_statuses(packages, controller, precision, tmp_path):
     assert out["in_flight_finite"] == 1
     # Hold for hold_periods, then the safe command 0 (flag 4); the next good sample resumes.
     assert out["hold_first_status"] == 1 and out["hold_first_u_is_last"] == 1
-    assert out["hold_last_status"] == 1 | 4 and out["hold_last_u"] == 0
-    assert out["recovered_status"] == 0
+    # (towards 0 through the default rate limit, 50 N a period, for 3 periods)
+    assert int(out["hold_last_status"]) & (1 | 4) == 1 | 4
+    assert abs(out["hold_last_u"]) <= max(abs(out["hold_first_u"]) - 3 * 50 * (1 - 1e-6), 0)
+    assert int(out["recovered_status"]) & (1 | 2 | 4 | 32) == 0  # (maybe rate-limited)
     # Saturation and rate limit.
     assert out["limits_init"] == 0
     assert out["limited_max_u"] <= 50 and out["limited_max_du"] <= 10 * (1 + 1e-6)
@@ -669,7 +735,22 @@ def test_robust_state_and_statuses(packages, controller, precision, tmp_path):
     assert out["reset_nan"] == -5 and out["reset_nan_changed"] == 0
     assert out["corrupt_status"] == -4 and out["corrupt_u"] == 0
     assert out["null_x"] == -5
-    assert out["int_size"] == 4  # casadi_int is int (casadi's option)
+    # Limits are required, finite, with a ceiling on the hold; the defaults are the
+    # plant's actuator rating (3 kN, 500 kN/s over a period of 1e-4 s: 50 N).
+    assert out["null_limits"] == -3 and out["hold_above_max"] == -3
+    assert out["hold_at_max"] == 0
+    assert out["infinite_u_max"] == -3 and out["infinite_x_abs_max"] == -3
+    assert out["zero_x_step_max"] == -3
+    assert out["rated_u_max"] == 3000 and out["rated_rate_max"] == pytest.approx(50, rel=1e-6)
+    # Implausible measurements: out of range or too fast, flagged 32, the command held and
+    # the memory kept; the rate allows x_step_max per period since the last plausible one.
+    inputs = 1 | 2 | 32  # the flags of the input and the law (not of the limits)
+    assert int(out["plausible_status"]) & inputs == 0
+    assert int(out["range_status"]) & inputs == 32 and out["range_held"] == 1
+    assert int(out["rate_status"]) & inputs == 32 and out["implausible_memory_changed"] == 0
+    assert int(out["rate_recovered_status"]) & inputs == 0
+    assert out["set_limits"] == 0 and out["set_bad_limits"] == -3 and out["set_null"] == -3
+    assert out["set_bad_kept"] == 1 and out["after_set_u_abs"] <= 1
 
 
 _DELAY_LINE = r"""
@@ -784,3 +865,260 @@ def _run(executable, road=None):
     done = subprocess.run([str(executable), *([str(road)] if road else [])],
                           capture_output=True, text=True, check=True)
     return {k: float(v) for k, v in (line.split("=", 1) for line in done.stdout.split())}
+
+
+# ---------------------------------------------------------------- side by side, limits, flags
+
+_SIDE_BY_SIDE = r"""
+#include <stdio.h>
+@HEADERS@
+#define STEPS 300L
+static void inputs(long k, double* x) {
+  int i;
+  for (i = 0; i < 8; ++i) x[i] = 1e-3 * (double)((k * 7 + 3 * i) % 17);
+}
+@BODY@
+int main(void) {
+  double x[8];
+  long k;
+  @INIT@
+  for (k = 0; k < STEPS; ++k) {
+    inputs(k, x);
+    @STEP@
+  }
+  return 0;
+}
+"""
+
+
+def _side_by_side_source(prefixes) -> str:
+    """A C program stepping the packages of ``prefixes`` on the same inputs, printing
+    every command as ``<prefix>_u_<k>``."""
+    headers = "".join(f'#include "{p}_controller.h"\n' for p in prefixes)
+    body = "".join(f"static {p}_ctrl_real {p}_ring[{p.upper()}_RING_SIZE];\n"
+                   f"static {p}_controller {p}_c;\n" for p in prefixes)
+    init = "".join(f"  {p}_controller_limits {p}_l = {p}_controller_default_limits();\n"
+                   for p in prefixes) + "".join(
+        f"  if ({p}_controller_init(&{p}_c, {p}_ring, {p.upper()}_RING_SIZE, &{p}_l)) "
+        "return 1;\n" for p in prefixes)
+    step = "".join(
+        f"    {{ {p}_ctrl_real xc[{p.upper()}_NX], r[3] = {{0, 0, 0}}, u; int i;\n"
+        f"      for (i = 0; i < {p.upper()}_NX; ++i) xc[i] = ({p}_ctrl_real)x[i];\n"
+        f"      if ({p}_controller_step(&{p}_c, xc, r, &u, NULL) < 0) return 2;\n"
+        f'      printf("{p}_u_%ld=%.17g\\n", k, (double)u); }}\n' for p in prefixes)
+    return (_SIDE_BY_SIDE.replace("@HEADERS@", headers).replace("@BODY@", body)
+            .replace("@INIT@", init).replace("@STEP@", step))
+
+
+@needs_compiler
+def test_two_controllers_and_both_precisions_in_one_program(tmp_path):
+    # adaptive and lqr under their default prefixes (the controllers' names) and adaptive
+    # in float beside its double: one source includes the three headers, one program
+    # links the three packages, and each computes what it computes alone.
+    packages = {"adaptive": package_of_prefix(tmp_path / "a", ClosedLoop.build("adaptive")),
+                "lqr": package_of_prefix(tmp_path / "l", ClosedLoop.build("lqr")),
+                "adaptive_f": package_of_prefix(tmp_path / "af", ClosedLoop.build("adaptive"),
+                                                "float", prefix="adaptive_f")}
+    assert (packages["adaptive"] / "adaptive_controller.h").is_file()
+    assert (packages["lqr"] / "lqr_controller.h").is_file()
+
+    def build(prefixes, name):
+        source = tmp_path / f"{name}.c"
+        source.write_text(_side_by_side_source(prefixes))
+        sources = [source]
+        for p in prefixes:
+            sources += [packages[p] / f"{p}_controller.c", packages[p] / f"{p}_control_gen.c"]
+        exe = tmp_path / name
+        includes = [a for p in prefixes for a in ("-I", str(packages[p]))]
+        done = subprocess.run([*compiler_command(), *STRICT, "-O2", *includes, "-o", str(exe),
+                               *map(str, sources), "-lm"], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        return run_demo(exe)
+    together = build(list(packages), "together")
+    for prefix in packages:
+        alone = build([prefix], f"alone_{prefix}")
+        mine = {k: v for k, v in together.items() if k.startswith(f"{prefix}_u_")}
+        assert mine == alone and len(alone) == 300
+    # the laws differ, and float is not double: nothing was routed to another package
+    assert together["adaptive_u_299"] != together["lqr_u_299"]
+    assert together["adaptive_u_299"] != together["adaptive_f_u_299"]
+    assert together["adaptive_f_u_299"] == pytest.approx(together["adaptive_u_299"], rel=1e-4)
+
+
+def test_prefix_is_checked():
+    from workbench.codegen.package_prefix import check_prefix
+    for bad in ("", "Adaptive", "9x", "a__b", "a_", "x" * 17, "int", "sig_a", "e2", "lc"):
+        with pytest.raises(ValueError, match="prefix"):
+            check_prefix(bad)
+    assert check_prefix("adaptive_f") == "adaptive_f" and check_prefix("e") == "e"
+
+
+#: The demo with the command limited to +-300 N (the bump asks for 1.8 kN).
+_LIMITED = ("  const wb_controller_limits limits = wb_controller_default_limits();\n",
+            "  wb_controller_limits limits = wb_controller_default_limits();\n"
+            "  limits.u_min = -300; limits.u_max = 300;\n")
+#: The wrapper's memory update as it was without anti-windup: also while clipped.
+_NO_FREEZE = ("  if (!status) {\n    /* m += increment",
+              "  if (!(status & ~(WB_STATUS_SATURATED | WB_STATUS_RATE_LIMITED))) {\n"
+              "    /* m += increment")
+
+
+@needs_compiler
+def test_adaptation_frozen_while_the_command_is_clipped(packages, tmp_path):
+    package = packages("adaptive", "double")
+    theta_min = ClosedLoop.build("adaptive").controller_params.theta_min
+    free = run_demo(build_demo(package, "demo"))
+    variants = {}
+    for name, edits in (("frozen", [_LIMITED]), ("winding", [_LIMITED, _NO_FREEZE])):
+        copy = tmp_path / name
+        shutil.copytree(package, copy)
+        for old, new in edits:
+            path = copy / ("demo.c" if old is _LIMITED[0] else "wb_controller.c")
+            text = path.read_text()
+            assert text.count(old) == 1, old
+            path.write_text(text.replace(old, new))
+        variants[name] = run_demo(build_demo(copy, "demo"))
+    theta = {k: v["memory_final_0"] for k, v in {"free": free, **variants}.items()}
+    assert variants["frozen"]["flagged_steps"] > 100  # the limit binds
+    # Without the freeze the adaptation winds up to its bound theta_min (the law adapts to
+    # forces the actuator never delivered); with it theta_hat stays well inside.
+    assert theta["winding"] - theta_min < 0.01 * (theta["free"] - theta_min)
+    assert theta["frozen"] - theta_min > 0.5 * (theta["free"] - theta_min)
+
+
+_ABSURD = r"""
+#include <stdio.h>
+#include "wb_controller.h"
+static wb_ctrl_real ring[WB_RING_SIZE];
+int main(void) {
+  wb_controller c;
+  const wb_controller_limits limits = wb_controller_default_limits();
+  wb_ctrl_real x[WB_NX], ref[3] = {0, 0, 0}, u, m0 = 0;
+  long k, above = 0, k0 = 200;
+  int i, status, flagged_or = 0;
+  if (wb_controller_init(&c, ring, WB_RING_SIZE, &limits)) return 1;
+  for (k = 0; k < 3000; ++k) {
+    for (i = 0; i < WB_NX; ++i) x[i] = (wb_ctrl_real)(1e-3 * (double)((k * 7 + 3 * i) % 17));
+    if (k == k0) { x[WB_STATE_Z_S] = (wb_ctrl_real)5e11; m0 = c.memory[0]; }
+    status = wb_controller_step(&c, x, ref, &u, NULL);
+    if (k == k0) {
+      printf("absurd_status=%d\nabsurd_memory_kept=%d\n", status, c.memory[0] == m0);
+    }
+    if (k >= k0) flagged_or |= status;
+    above += u > limits.u_max || u < limits.u_min;
+  }
+  printf("above_rating=%ld\nflags=%d\n", above, flagged_or);
+  return 0;
+}
+"""
+
+
+@needs_compiler
+def test_an_absurd_sample_is_bounded_and_flagged(packages, tmp_path):
+    # One finite but absurd sample (z_s = 5e11 m) used to give u = 2e36 N, status OK.
+    out = run_demo(_build(packages("adaptive", "float"), _ABSURD, tmp_path, "absurd"))
+    assert out["above_rating"] == 0
+    assert int(out["absurd_status"]) & (8 | 16)  # clipped, and said so
+    assert out["absurd_memory_kept"] == 1  # no adaptation to a force never delivered
+
+
+#: Flag sets under which the numbers must not change: GCC's defaults (gnu17, which
+#: contracts a*b+c into fused multiply-adds where the target has them), the host's own
+#: instruction set, and contraction asked for outright.
+_FLAG_SETS = ["-O2", "-O2 -march=native", "-O3 -ffp-contract=fast -march=native"]
+
+
+@needs_compiler
+@pytest.mark.parametrize("precision", ["float", "double"])
+def test_numbers_do_not_depend_on_compiler_flags(packages, precision, tmp_path):
+    package = packages("adaptive", precision)
+    strict = run_demo(build_demo(package, "demo"))
+    for flags in _FLAG_SETS:
+        copy = tmp_path / re.sub(r"\W+", "_", flags)
+        shutil.copytree(package, copy)
+        exe = copy / "demo"
+        done = subprocess.run([*compiler_command(), *flags.split(), "-o", str(exe),
+                               *(str(copy / f) for f in ("demo.c", "wb_model.c",
+                                                         "wb_controller.c",
+                                                         "wb_control_gen.c")), "-lm"],
+                              capture_output=True, text=True)
+        if done.returncode != 0 and "march" in flags:
+            continue  # a compiler without -march=native
+        assert done.returncode == 0, done.stderr
+        assert run_demo(exe) == strict, flags  # every digit
+
+
+@needs_arm
+def test_no_fused_multiply_add_on_the_target_with_default_flags(packages, tmp_path):
+    # GCC's default for the M4F (-O2, no -std: gnu17) contracts; the sources pin it off.
+    package = packages("adaptive", "float")
+    compiler = cross_compiler()
+    objdump = re.sub(r"gcc(-[\d.]+)?$", "objdump", compiler)
+    fused = {}
+    for pragmas in (True, False):
+        source = package / "wb_control_gen.c"
+        text = source.read_text()
+        if not pragmas:
+            assert text.startswith(FP_PRAGMAS)
+            source = tmp_path / "wb_control_gen.c"
+            source.write_text(text[len(FP_PRAGMAS):])
+        obj = tmp_path / f"law_{pragmas}.o"
+        subprocess.run([compiler, "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
+                        "-mfloat-abi=hard", "-O2", "-I", str(package), "-c", str(source),
+                        "-o", str(obj)], check=True)
+        listing = subprocess.run([objdump, "-d", str(obj)], capture_output=True,
+                                 text=True, check=True).stdout
+        fused[pragmas] = len(re.findall(r"\bvf?n?m[la]s\.f32|\bvfn?m[as]\.f32", listing))
+    assert fused[True] == 0
+    assert fused[False] > 0  # the test can fail: without the pragmas GCC fuses here
+
+
+# ---------------------------------------------------------------- test vectors
+
+@pytest.fixture(scope="module")
+def adaptive_vectors():
+    from workbench.sim.sil_reference import sil_vectors
+    return sil_vectors(ClosedLoop.build("adaptive"), "float")
+
+
+def test_vectors_are_the_reference_run(adaptive_vectors):
+    # The python backend's own run on the vectors' road: the same commands, sampled at
+    # every control period; the actuator rating is not reached (default limits apply).
+    from workbench.codegen.vector_files import VECTOR_BUMP_START, VECTOR_DURATION
+    from workbench.roads.profiles import Bump
+    loop = ClosedLoop.build("adaptive", settings=SimulationSettings(duration=VECTOR_DURATION))
+    run = simulate(loop, Bump(start=VECTOR_BUMP_START), backend="python")
+    assert np.array_equal(adaptive_vectors["u"], run.series["u"])
+    assert np.array_equal(adaptive_vectors["x"][:, 0], run.series["z_s"])
+    assert adaptive_vectors["rated"] and np.max(np.abs(adaptive_vectors["u"])) > 100
+
+
+@needs_compiler
+def test_vectors_pass_and_can_fail(adaptive_vectors, tmp_path):
+    from workbench.codegen.package import run_vectors
+    loop = ClosedLoop.build("adaptive")
+    ok = run_vectors(package_of_prefix(tmp_path / "ok", loop, "float",
+                                       vectors=adaptive_vectors))
+    assert ok["failed"] == 0 and ok["first_failure"] == -1 and 0 <= ok["worst"] < 1
+    # One expected command moved by three tolerances: that step, and only it, fails.
+    moved = {**adaptive_vectors, "u": adaptive_vectors["u"].copy()}
+    moved["u"][2000] += 3 * moved["tolerance"][2000]
+    out = run_vectors(package_of_prefix(tmp_path / "moved", loop, "float", vectors=moved))
+    assert out["failed"] == 1 and out["first_failure"] == 2000
+    # The vectors of these gains against a package of other gains: it fails.
+    other = ClosedLoop.build("adaptive", controller_params=AdaptiveParameters(k1=12.0))
+    out = run_vectors(package_of_prefix(tmp_path / "other", other, "float",
+                                        vectors=adaptive_vectors))
+    assert out["failed"] > 100
+
+
+@needs_qemu
+def test_vectors_pass_on_the_cortex_m4f(adaptive_vectors, tmp_path):
+    from workbench.codegen.package import run_vectors
+    loop = ClosedLoop.build("adaptive")
+    package = package_of_prefix(tmp_path / "ok", loop, "float", vectors=adaptive_vectors)
+    assert run_vectors(package, "qemu") == {"failed": 0}
+    moved = {**adaptive_vectors, "u": adaptive_vectors["u"].copy()}
+    moved["u"][10] += 3 * moved["tolerance"][10]
+    package = package_of_prefix(tmp_path / "moved", loop, "float", vectors=moved)
+    assert run_vectors(package, "qemu") == {"failed": 1}  # the exit status counts it

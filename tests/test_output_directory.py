@@ -153,7 +153,7 @@ def test_codegen_keeps_the_files_of_the_defect_report(tmp_path, capsys):
     assert main(["codegen", "--out", str(out), "--k1", "12"]) == 0  # a rerun
     for name, text in user.items():
         assert (out / name).read_text() == text
-    assert (out / "wb_controller.h").exists() and (out / MANIFEST).exists()
+    assert (out / "adaptive_controller.h").exists() and (out / MANIFEST).exists()
     # A file the user put under an output's name stops the command before any work.
     other = tmp_path / "other"
     other.mkdir()

@@ -188,10 +188,10 @@ def _controller_step_ns(loop, calls: int = 10_000_000) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         for real in ("double", "float"):
             # A package has one precision (mixing them is a build error): one per real.
-            package = write_package(Path(tmp) / f"pkg-{real}", loop, real)
+            package = write_package(Path(tmp) / f"pkg-{real}", loop, real, prefix="wb")
             bench = package / "bench.c"
             bench.write_text(string.Template(template("bench_controller.c"))
-                             .substitute(CALLS=str(calls)))
+                             .substitute(CALLS=str(calls)))  # (the package's prefix: wb)
             exe = package / f"bench_{real}"
             subprocess.run([*compiler, "-O3", "-march=native", "-std=c99",
                             "-o", str(exe), str(bench),

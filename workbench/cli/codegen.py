@@ -27,6 +27,11 @@ def configure(parser, plugins=()) -> None:
     parser.add_argument("--precision", default="double", choices=["double", "float"],
                         help="the controller's real type (default double; float on an MCU "
                         "with a single-precision FPU, e.g. Cortex-M4F)")
+    parser.add_argument("--prefix", default=None, help="start of every external name, "
+                        "type, macro and file of the package (lower-case letters, digits, "
+                        "inner underscores; at most 16; default: the controller's name, "
+                        "e.g. lqr_predictor): packages of different prefixes link into "
+                        "one firmware")
     parser.add_argument("--target", default="host", choices=["host", "cortex-m4f"],
                         help="cortex-m4f: also cross-compile the controller "
                         "(arm-none-eabi-gcc) and report its size, stack per step and any "
@@ -39,13 +44,17 @@ def configure(parser, plugins=()) -> None:
 def run(args) -> int:
     """Run ``codegen``; the exit status."""
     import workbench as wb
-    from workbench.codegen.package import PACKAGE_FILES
+    from workbench.codegen.package import default_prefix, package_files
     if not args.out.strip():  # Path("") is the working directory: never write there by accident
         raise ValueError("out: the package directory is empty (give --out DIR)")
     loop = closed_loop(args)
-    out = wb.codegen.write_package(Path(args.out), loop, args.precision, name="out")
-    print(f"wrote {len(PACKAGE_FILES)} files ({args.precision}) to {out}: "
-          f"{', '.join(PACKAGE_FILES)}")
+    from workbench.sim.sil_reference import sil_vectors
+    prefix = default_prefix(loop) if args.prefix is None else args.prefix
+    out = wb.codegen.write_package(Path(args.out), loop, args.precision, name="out",
+                                   prefix=prefix, vectors=sil_vectors(loop, args.precision))
+    files = package_files(prefix)
+    print(f"wrote {len(files)} files ({args.precision}, prefix {prefix}) to {out}: "
+          f"{', '.join(files)}")
     if args.verify:
         _verify(out, loop, args.precision)
     if args.target == "cortex-m4f":
@@ -57,10 +66,12 @@ def _verify(out: Path, loop, precision: str) -> None:
     """``--verify``: the demo's RMS sprung acceleration on the bump beside the python
     backend's."""
     import workbench as wb
-    from workbench.codegen.package import build_demo, run_demo
+
     # Built in a copy: the user's DIR gets no demo binaries or objects from us.
+    from workbench.codegen.package import build_demo, run_demo, run_vectors
     with _scratch_copy(out, "verify") as copy:
         demo = run_demo(build_demo(copy, "demo"))
+        vectors = run_vectors(copy, "host")
     reference = wb.simulate(loop, "bump").metrics()["rms_sprung_acc"]
 
     def gap(value):
@@ -71,14 +82,32 @@ def _verify(out: Path, loop, precision: str) -> None:
     print(f"python backend rms_sprung_acc = {shown}")
     print(f"{'demo (' + precision + ')':<15}rms_sprung_acc = "
           f"{demo['rms_sprung_acc']:.17g} ({gap(demo['rms_sprung_acc'])})")
+    _print_vectors(vectors, "on this machine")
+
+
+def _print_vectors(vectors: dict, where: str) -> None:
+    """The test vectors' result; failed steps are an error."""
+    failed = int(vectors["failed"])
+    detail = (f" (largest error {vectors['worst']:.3g} of its tolerance)"
+              if "worst" in vectors else "")
+    print(f"test vectors {where}: {failed} failed steps{detail}")
+    if failed:
+        first = (f", the first at step {int(vectors['first_failure'])}"
+                 if "first_failure" in vectors else "")
+        raise ValueError(f"the package fails {failed} of its test vectors {where}{first}")
 
 
 def _cross_compile(out: Path, precision: str) -> None:
     """``--target cortex-m4f``: the controller's sizes, RAM and stack on the MCU; a float
     build that links double-precision helpers is an error."""
-    from workbench.codegen.firmware_build import build_firmware
+    from workbench.codegen.firmware_build import build_firmware, instructions_per_step, qemu
+    from workbench.codegen.package import run_vectors
     with _scratch_copy(out, "target") as copy:  # the objects stay out of DIR
         built = build_firmware(copy)
+        emulated = qemu() is not None
+        if emulated:
+            counts = instructions_per_step(copy)
+            vectors = run_vectors(copy, "qemu")
     sizes = built["controller"]
     print(f"Cortex-M4F ({precision}, arm-none-eabi-gcc -O2): controller text "
           f"{sizes['text']} B, data {sizes['data']} B, bss {sizes['bss']} B; RAM per "
@@ -90,7 +119,17 @@ def _cross_compile(out: Path, precision: str) -> None:
     if precision == "float" and helpers:
         raise ValueError("the float build links double-precision helpers: "
                          + ", ".join(helpers))
-    print("(make firmware in the package builds the same objects)")
+    if emulated:
+        law = sum(v for k, v in counts.items() if k != "total" and "_control_" in k
+                  and "_controller_" not in k)
+        print(f"instructions per step (qemu-arm): {counts['total']:.0f} ({law:.0f} in the "
+              "law, the rest in the wrapper: checks, limits, delay line, status)")
+        _print_vectors(vectors, "on the Cortex-M4F (qemu-arm)")
+    else:
+        print("qemu-arm not installed: no instruction count and no test vectors on the "
+              "target (Debian: qemu-user)")
+    print("(make firmware in the package builds the same objects; make vectors-qemu runs "
+          "the vectors)")
 
 
 @contextlib.contextmanager

@@ -34,6 +34,7 @@ from pathlib import Path
 
 from workbench.codegen.compiler import CompilerError, first_error_line
 from workbench.codegen.firmware_source import MATH_FUNCTIONS
+from workbench.codegen.package_prefix import package_prefix, prefixed
 
 __all__ = ["DOUBLE_HELPER", "DOUBLE_HELPER_ERE", "build_firmware", "cross_compiler",
            "instructions_per_step", "qemu"]
@@ -197,18 +198,19 @@ def build_firmware(package: Path) -> dict:
     if shutil.which("make") is None:
         raise CompilerError("make not found: install make to build the firmware")
     package = Path(package)
-    precision = re.search(r'#define WB_PRECISION "(\w+)"',
-                          (package / "wb_precision.h").read_text()).group(1)
-    # the step's symbol: wb_controller_step_<f32|f64>_<configuration id>
-    step = re.search(r"#define wb_controller_step (\w+)",
-                     (package / "wb_controller.h").read_text()).group(1)
+    prefix = package_prefix(package)
+    precision = re.search(rf'#define {prefix.upper()}_PRECISION "(\w+)"',
+                          (package / f"{prefix}_precision.h").read_text()).group(1)
+    # the step's symbol: <prefix>_controller_step_<f32|f64>_<configuration id>
+    step = re.search(rf"#define {prefix}_controller_step (\w+)",
+                     (package / f"{prefix}_controller.h").read_text()).group(1)
     env = {**os.environ, "ARM_CC": compiler, "ARM_SIZE": _tool(compiler, "size"),
            "ARM_NM": _tool(compiler, "nm")}
     done = subprocess.run(["make", "-s", "-C", str(package), "firmware"], capture_output=True,
                           text=True, env=env)
     firmware = package / "firmware"
     elf = firmware / "firmware.elf"
-    objects = [firmware / "wb_controller.o", firmware / "wb_control_gen.o"]
+    objects = [firmware / f"{prefix}_controller.o", firmware / f"{prefix}_control_gen.o"]
     if not elf.is_file():  # (a float build with double helpers fails after linking)
         raise CompilerError(f"make firmware failed: {first_error_line(done.stderr)}\n"
                             f"{done.stdout}{done.stderr}")
@@ -265,7 +267,10 @@ void count_start(void) {
   wb_ctrl_real x[WB_NX], ref[3] = {0, 0, 0}, u = 0;
   long k;
   int i;
-  if (wb_controller_init(&count_controller, count_ring, WB_RING_SIZE, 0) != WB_OK) count_exit(1);
+  const wb_controller_limits limits = wb_controller_default_limits();
+  if (wb_controller_init(&count_controller, count_ring, WB_RING_SIZE, &limits) != WB_OK) {
+    count_exit(1);
+  }
   for (k = 0; k < STEPS; ++k) {
     for (i = 0; i < WB_NX; ++i) x[i] = count_inputs[(k * 7 + 3 * i) % 17];
     if (wb_controller_step(&count_controller, x, ref, &u, 0) < 0) count_exit(2);
@@ -286,17 +291,18 @@ def instructions_per_step(package: Path, steps: int = 200) -> dict[str, float]:
         raise CompilerError("instruction counts need arm-none-eabi-gcc and qemu-arm "
                             "(Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi, qemu-user)")
     package = Path(package)
+    prefix = package_prefix(package)
     counts = []
     with tempfile.TemporaryDirectory() as tmp:
         source = Path(tmp) / "count.c"
-        source.write_text(_COUNT_SOURCE)
+        source.write_text(prefixed(_COUNT_SOURCE, prefix))
         for n in (steps, 2 * steps):
             elf, log = Path(tmp) / f"count{n}.elf", Path(tmp) / f"count{n}.log"
             _run([compiler, "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
                   "-mfloat-abi=hard", "-O2", "-std=c99", f"-DSTEPS={n}", "-I", str(package),
                   "-nostartfiles", "-static", "-e", "count_start", "-o", str(elf),
-                  str(source), str(package / "wb_controller.c"),
-                  str(package / "wb_control_gen.c"), "-lm"])
+                  str(source), str(package / f"{prefix}_controller.c"),
+                  str(package / f"{prefix}_control_gen.c"), "-lm"])
             # one instruction per translation block: -singlestep (qemu 7), renamed later
             try:
                 _run([emulator, "-singlestep", "-d", "exec,nochain", "-D", str(log),

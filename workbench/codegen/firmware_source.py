@@ -14,6 +14,13 @@ whatever the real type. :func:`firmware_source` turns it into:
 * include guards and ``extern "C"`` (casadi's) in the header; the ``.c`` file includes its
   header first; every helper ``static`` (casadi's ``static_aux``); no reserved
   identifiers; every unused parameter cast to ``void`` in the generated code itself;
+* only the functions the package calls: casadi's introspection functions of every
+  Function (``_incref``, ``_n_in``, ``_name_in``, ``_sparsity_in``, ``_work``, …) and of the
+  file (``<stem>_casadi_version``, ``_int_size``, ``_real_size``, named by the file and not
+  by the package, so that two packages in one firmware would define them twice) dropped
+  with the constants only they read (:func:`entry_points_only`);
+* ``casadi_fmax``/``casadi_fmin`` compared inline, with ``fmax``'s value for every pair
+  of inputs (NaN included), instead of a library call (:func:`inline_min_max`);
 * for ``float``: every floating literal with the ``f`` suffix and every ``math.h`` call in
   its ``f`` form (``fmaxf``, ``sqrtf``, …), so that nothing is computed in double — checked
   here (a double call left is an error) and by the cross-compiled tests
@@ -32,11 +39,30 @@ from __future__ import annotations
 
 import re
 
-__all__ = ["CASADI_OPTIONS", "MATH_FUNCTIONS", "firmware_source", "single_precision_literals",
-           "unused_parameters_cast"]
+__all__ = ["CASADI_OPTIONS", "FP_PRAGMAS", "MATH_FUNCTIONS", "entry_points_only", "firmware_source",
+           "inline_min_max", "single_precision_literals", "unused_parameters_cast"]
 
 #: casadi ``CodeGenerator`` options of the package's generated files.
 CASADI_OPTIONS = {"casadi_int": "int", "static_aux": True, "with_export": False}
+
+#: The head of every C file of a package: no contraction of ``a*b + c`` into a fused
+#: multiply-add, whatever the flags (GCC contracts by default outside ``-std=c99``, e.g.
+#: under its default ``gnu17``, and with ``-march`` of a target that has FMA; GCC ignores
+#: the standard's pragma but honours its own ``optimize`` one; clang has its own), so that
+#: a package computes the same numbers with any flags and on every target as in its
+#: verified build; and no loop turned into a ``memset`` call (GCC's
+#: ``-ftree-loop-distribute-patterns``): the controller calls no C library function but
+#: ``math.h``'s.
+FP_PRAGMAS = """/* The same numbers with any compiler flags: no fused multiply-adds (contraction
+ * off), and no loop turned into a C library call. */
+#if defined(__clang__)
+#pragma clang fp contract(off)
+#elif defined(__GNUC__)
+#pragma GCC optimize ("fp-contract=off", "no-tree-loop-distribute-patterns")
+#else
+#pragma STDC FP_CONTRACT OFF
+#endif
+"""
 
 #: ``math.h`` functions casadi's C may call, each with a single-precision twin ``<name>f``.
 MATH_FUNCTIONS = ("acos", "acosh", "asin", "asinh", "atan", "atan2", "atanh", "ceil",
@@ -115,6 +141,81 @@ def unused_parameters_cast(code: str) -> str:
     return "".join(out)
 
 
+def entry_points_only(c_text: str, h_text: str, keep) -> tuple[str, str]:
+    r"""``(c, h)`` without every external function but those named in ``keep``, their
+    prototypes, and the ``static const`` arrays no code left reads (casadi's sparsity
+    patterns, read by ``_sparsity_in``/``_out`` only).
+
+    Examples
+    --------
+    >>> c = ("static const int casadi_s0[3] = {1, 1, 1};\nstatic int casadi_f0(int a) {"
+    ...      " return a; }\nint f(int a) { return casadi_f0(a); }\n"
+    ...      "const int* f_sparsity_in(int i) { (void)i; return casadi_s0; }\n")
+    >>> h = "int f(int a);\nconst int* f_sparsity_in(int i);\n#define f_SZ_ARG 1\n"
+    >>> c2, h2 = entry_points_only(c, h, {"f"})
+    >>> print(c2, h2, sep="--\n", end="")
+    static int casadi_f0(int a) { return a; }
+    int f(int a) { return casadi_f0(a); }
+    --
+    int f(int a);
+    #define f_SZ_ARG 1
+    """
+    keep = set(keep)
+    out, last, dropped = [], 0, []
+    for match in _DEFINITION.finditer(c_text):
+        if match.start() < last:
+            continue
+        end = _body_end(c_text, match.end() - 1)
+        head = match.group(0)
+        if not head.startswith("static") and match.group(1) not in keep:
+            out.append(c_text[last:match.start()])
+            dropped.append(match.group(1))
+            last = end + (c_text[end:end + 1] == "\n")
+    out.append(c_text[last:])
+    c_text = "".join(out).replace("/* Configuration this file was compiled with */\n", "")
+    missing = keep - set(_defined_names(c_text))
+    if missing:
+        raise ValueError(f"casadi's generated C defines no {sorted(missing)}")
+    for name in dropped:
+        h_text = re.sub(rf"^[^\n#]*\b{name}\([^;]*\);\n", "", h_text, flags=re.M)
+    for name in re.findall(r"^static const \w+ (\w+)\[", c_text, flags=re.M):
+        if len(re.findall(rf"\b{name}\b", _code_only(c_text))) == 1:  # its definition
+            c_text = re.sub(rf"^static const \w+ {name}\[[^;]*;\n", "", c_text, flags=re.M)
+    return re.sub(r"\n{3,}", "\n\n", c_text), h_text
+
+
+def _defined_names(text: str):
+    return [m.group(1) for m in _DEFINITION.finditer(text)]
+
+
+#: casadi's ``casadi_fmax``/``casadi_fmin`` (a call of ``fmax``/``fmin``, which newlib
+#: implements with two ``__fpclassify`` calls: 31 instructions a call on a Cortex-M4F)
+#: as the comparison newlib's makes, inline: the same value for every pair of inputs — a
+#: NaN operand gives the other one, equal operands give ``y`` — without a call.
+_MIN_MAX = {"casadi_fmax": ">", "casadi_fmin": "<"}
+
+
+def inline_min_max(code: str) -> str:
+    r"""casadi's ``casadi_fmax``/``casadi_fmin`` helpers of ``code`` with bodies that
+    compare inline (see :data:`_MIN_MAX`) instead of calling ``fmax``/``fmin``.
+
+    Examples
+    --------
+    >>> print(inline_min_max("static double casadi_fmax(double x, double y) {\n"
+    ...                      "#if A\n  return x>y ? x : y;\n#else\n  return fmax(x, y);"
+    ...                      "\n#endif\n}\n"))
+    static double casadi_fmax(double x, double y) {
+      return (isnan(y) || x > y) ? x : y;
+    }
+    <BLANKLINE>
+    """
+    for name, relation in _MIN_MAX.items():
+        code = re.sub(rf"(static \w+ {name}\(\w+ x, \w+ y\) \{{)\n.*?\n\}}\n",
+                      rf"\1\n  return (isnan(y) || x {relation} y) ? x : y;\n}}\n", code,
+                      flags=re.S)
+    return code
+
+
 def _drop_block(text: str, macro: str) -> str:
     """``text`` without casadi's ``#ifndef <macro> / #define <macro> … / #endif``."""
     pattern = re.compile(rf"#ifndef {macro}\n#define {macro} [^\n]*\n#endif\n")
@@ -138,7 +239,7 @@ def _drop_prefix_machinery(text: str) -> str:
 
 
 def firmware_source(c_text: str, h_text: str, stem: str, real: str, precision: str,
-                    real_header: str | None = None) -> tuple[str, str]:
+                    real_header: str | None = None, keep=None) -> tuple[str, str]:
     """``(c, h)``: casadi's generated ``stem.c``/``stem.h`` in the package's form.
 
     Parameters
@@ -154,6 +255,9 @@ def firmware_source(c_text: str, h_text: str, stem: str, real: str, precision: s
         double one is left).
     real_header : str, optional
         A header that defines ``real`` (``#include``d by the generated header).
+    keep : iterable of str, optional
+        The functions the package calls (the generated Functions' names): every other
+        external function is dropped (:func:`entry_points_only`). ``None``: all kept.
 
     Raises
     ------
@@ -170,6 +274,7 @@ def firmware_source(c_text: str, h_text: str, stem: str, real: str, precision: s
         text = re.sub(r"\bcasadi_int\b", "int", text)
         # casadi's version functions are named <prefix>_casadi_version: no double "_".
         text = re.sub(rf"\b{stem}_+casadi_", f"{stem}_casadi_", text)
+        text = inline_min_max(text)
         if precision == "float":
             text = _single_precision_calls(single_precision_literals(text))
             left = [m for m in re.findall(r"\b(\w+)\s*\(", _code_only(text))
@@ -178,12 +283,14 @@ def firmware_source(c_text: str, h_text: str, stem: str, real: str, precision: s
                 raise ValueError(f"double-precision calls left in {stem}: {sorted(set(left))}")
         texts.append(text)
     c_out, h_out = (re.sub(r"\n{3,}", "\n\n", t) for t in texts)
+    if keep is not None:
+        c_out, h_out = entry_points_only(c_out, h_out, keep)
     c_out = unused_parameters_cast(c_out)
     guard = f"{stem.upper()}_H"
     include = f'#include "{real_header}"\n' if real_header else ""
     h_out = (f"#ifndef {guard}\n#define {guard}\n{include}{h_out.rstrip()}\n"
              f"#endif /* {guard} */\n")
-    c_out = f'#include "{stem}.h"\n' + c_out
+    c_out = FP_PRAGMAS + f'#include "{stem}.h"\n' + c_out
     reserved = sorted(set(_RESERVED.findall(_code_only(c_out + h_out))))
     if reserved:  # C's (_X…, __…) and C++'s (any "__", the header is included from C++)
         raise ValueError(f"reserved identifiers in {stem}: {reserved}")
@@ -192,6 +299,7 @@ def firmware_source(c_text: str, h_text: str, stem: str, real: str, precision: s
 
 def _code_only(text: str) -> str:
     """``text`` without comments, string literals and preprocessor tests of the standard
-    (``__cplusplus``, ``__STDC_VERSION__``, which the standard itself defines)."""
+    (``__cplusplus``, ``__STDC_VERSION__``, which the standard itself defines, and the
+    compilers' own ``__GNUC__``, ``__clang__``)."""
     code = _COMMENT.sub(" ", text)
-    return re.sub(r"\b__(cplusplus|STDC_VERSION__)\b", " ", code)
+    return re.sub(r"\b__(cplusplus|STDC_VERSION__|clang__|GNUC__)\b", " ", code)

@@ -59,7 +59,6 @@ import errno
 import hashlib
 import math
 import os
-import re
 import shutil
 import string
 import subprocess
@@ -74,12 +73,20 @@ from workbench.codegen.compiler import (
     template,
 )
 from workbench.codegen.firmware_build import DOUBLE_HELPER_ERE
-from workbench.codegen.firmware_source import CASADI_OPTIONS, firmware_source
+from workbench.codegen.firmware_source import CASADI_OPTIONS, FP_PRAGMAS, firmware_source
+from workbench.codegen.package_prefix import (
+    c_identifier,
+    check_prefix,
+    default_prefix,
+    prefixed,
+)
+from workbench.codegen.vector_files import vector_fields, vectors_csv
 from workbench.core.output_directory import building
 
 __all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "PRECISIONS", "build_demo",
-           "c_identifier", "configuration_id", "memory_bounds", "memory_increment",
-           "package_control_function", "packaged_delay_line", "run_demo", "write_package"]
+           "configuration_id", "memory_bounds", "memory_increment", "package_control_function",
+           "package_files", "packaged_delay_line", "run_demo", "run_vectors",
+           "write_package"]
 
 #: Longest delay line the C package accepts, in control periods (``WB_MAX_DELAY_STEPS``).
 #: 100 000 periods are 10 s of delay at the default 0.1 ms period, 1000 times the paper's
@@ -89,10 +96,15 @@ __all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "PRECISIONS", "build_demo
 #: the ring does not sit in the struct, so the cap is about memory, not the stack.
 MAX_PACKAGE_DELAY_STEPS = 100_000
 
-#: Every file of a package.
+#: Every file of a package, as the templates name them: in a package every ``wb_`` is its
+#: prefix (:func:`package_files`).
 PACKAGE_FILES = ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h",
                  "wb_precision.h", "wb_delay_line.h", "wb_controller.c", "wb_controller.h",
-                 "demo.c", "firmware_main.c", "Makefile", "README.md")
+                 "wb_vectors.c", "wb_vectors.h", "vectors.csv", "demo.c", "firmware_main.c",
+                 "vectors_main.c", "Makefile", "README.md")
+
+#: The files of the test vectors (:mod:`workbench.codegen.vector_files`).
+_VECTOR_FILES = ("wb_vectors.c", "wb_vectors.h", "vectors.csv", "vectors_main.c")
 
 #: The precisions of a package: (C type, symbol suffix, bytes).
 PRECISIONS = {"float": ("float", "f32", 4), "double": ("double", "f64", 8)}
@@ -126,15 +138,16 @@ _DELAY_LINE_PACKAGED = """/* This copy belongs to a controller package: its real
 _TEMPLATES = (("wb_precision.h", "wb_precision.h"), ("wb_controller.h", "wb_controller.h"),
               ("wb_controller.c", "wb_controller.c"), ("demo.c", "demo.c"),
               ("firmware_main.c", "firmware_main.c"), ("Makefile.in", "Makefile"),
+              ("wb_vectors.c", "wb_vectors.c"), ("wb_vectors.h", "wb_vectors.h"),
+              ("vectors_main.c", "vectors_main.c"),
               ("package_README.md", "README.md"))
 
 
-def c_identifier(name: str) -> str:
-    """``name`` as the tail of a C macro: upper case, every run of other characters than
-    ASCII letters and digits one ``_`` (``"theta_hat"`` → ``"THETA_HAT"``, ``"ż"`` → ``"X"``
-    for a name with none left)."""
-    tail = re.sub(r"[^0-9A-Za-z]+", "_", name).strip("_").upper()
-    return tail or "X"
+def package_files(prefix: str = "wb", vectors: bool = True) -> tuple[str, ...]:
+    """The files of a package of ``prefix`` (:data:`PACKAGE_FILES` renamed; without the
+    test vectors' files unless ``vectors``)."""
+    return tuple(prefixed(name, prefix) for name in PACKAGE_FILES
+                 if vectors or name not in _VECTOR_FILES)
 
 
 def _index_macros(prefix: str, names, what: str) -> str:
@@ -296,7 +309,8 @@ def _generate(functions, stem: str, directory: Path, real: str, precision: str,
         if not text.rstrip().endswith(_CASADI_END):
             raise OSError(errno.EIO, f"casadi's code generator wrote an incomplete "
                           f"{path.name} (a full disk?)", str(path))
-    c_text, h_text = firmware_source(*texts, stem, real, precision, real_header)
+    c_text, h_text = firmware_source(*texts, stem, real, precision, real_header,
+                                     keep=[f.name() for f in functions])
     c_path.write_text(c_text)
     h_path.write_text(h_text)
 
@@ -381,7 +395,13 @@ def _fields(loop, precision: str) -> dict[str, str]:
                      f"{plant.name} ({plant.label}), tau {settings.tau:g} s, control period "
                      f"{settings.control_period:g} s, dt {settings.dt:g} s")
     bounded = [int(s in plant.bounded) for s in plant.states]
+    rating = _actuator_rating(loop)
     return {
+        "RATED_FORCE": _c_real(rating[0], "the actuator rating u_max", precision),
+        "RATED_FORCE_RATE": _c_real(rating[1], "the actuator rating u_rate_max", precision),
+        "MD_RATED_FORCE": f"{rating[0]:g}", "MD_RATED_FORCE_RATE": f"{rating[1]:g}",
+        "MAX_HOLD_PERIODS": str(max(1, round(1.0 / settings.control_period))),
+        "FP_PRAGMAS": FP_PRAGMAS.rstrip(),
         "CONFIGURATION": _comment(configuration),
         "CONTROLLER_NAME": _comment(loop.controller.name),
         "CONTROLLER_LABEL": _comment(loop.controller.label),
@@ -436,7 +456,23 @@ def _fields(loop, precision: str) -> dict[str, str]:
     }
 
 
-def write_package(out: Path, loop, precision: str = "double", name: str = "out") -> Path:
+def _actuator_rating(loop) -> tuple[float, float]:
+    """``(u_max [N], u_rate_max [N/s])`` the plant declares, checked: the default limits
+    of the package's command."""
+    rate = loop.plant.actuator_rating
+    if rate is None:
+        raise ValueError(f"plant {loop.plant.name} declares no actuator rating (Plant."
+                         "actuator_rating): the embedded controller's command needs limits")
+    u_max, u_rate_max = (float(v) for v in rate(loop.plant_params))
+    for what, value in (("u_max", u_max), ("u_rate_max", u_rate_max)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{what}: the actuator rating must be finite and > 0 (got "
+                             f"{value!r})")
+    return u_max, u_rate_max
+
+
+def write_package(out: Path, loop, precision: str = "double", name: str = "out",
+                  prefix: str | None = None, vectors: dict | None = None) -> Path:
     """Write the embedded package of ``loop`` to ``out`` (replaced as a whole); return it.
 
     Parameters
@@ -454,11 +490,22 @@ def write_package(out: Path, loop, precision: str = "double", name: str = "out")
         in double then.
     name : str
         The option that named ``out``, for the errors.
+    prefix : str, optional
+        The start of every external name, type, macro, include guard and file of the
+        package (:func:`check_prefix`; default :func:`default_prefix`, the controller's
+        name): packages of different prefixes link into one program.
+    vectors : dict, optional
+        The package's test vectors, :func:`workbench.sim.sil_reference.sil_vectors` of
+        ``loop`` in ``precision`` (computed by the simulation, which sits above this
+        module; ``workbench codegen`` always passes them): written as ``wb_vectors.c/.h``,
+        ``vectors.csv`` and ``vectors_main.c`` (``make vectors``, ``make vectors-qemu``).
+        ``None``: a package without them.
 
     Raises
     ------
     ValueError
-        For a law that commands no force, another precision, or a delay line longer than
+        For a law that commands no force, a plant without an actuator rating, a bad
+        ``prefix``, another precision, or a delay line longer than
         :data:`MAX_PACKAGE_DELAY_STEPS` control periods; nothing is written then. For a
         directory that cannot be written (a full disk, a quota, a read-only file system:
         ``out: cannot write DIR (reason)``), or a file there the command did not write;
@@ -480,23 +527,37 @@ def write_package(out: Path, loop, precision: str = "double", name: str = "out")
             f"tau must be <= {MAX_PACKAGE_DELAY_STEPS * settings.control_period:.12g} s for "
             f"the C package at control_period {settings.control_period:.12g} s (at most "
             f"{MAX_PACKAGE_DELAY_STEPS} periods in the delay line; got {settings.tau:.12g})")
+    prefix = default_prefix(loop) if prefix is None else check_prefix(prefix)
     fields = _fields(loop, precision)  # before anything is written: a bad number raises
+    fields["PREFIX"] = prefix
     out = Path(out).resolve()
     functions = casadi_functions(loop)
     control = package_control_function(loop, fields["CONTROL_FUNCTION"])
+    if vectors is not None:
+        fields.update(vector_fields(vectors, precision))
     # A full disk, a quota or a read-only directory: one line naming the option, the old
     # package intact and no debris (the shared mechanism of every output directory).
-    with building(out, PACKAGE_FILES, name) as tmp:
+    with building(out, package_files(prefix, vectors is not None), name) as tmp:
+        # Generated under the templates' names, renamed as a whole below.
+        scratch = tmp / ".generated"
+        scratch.mkdir()
         _generate([functions["wb_plant"], functions["wb_outputs"], functions["wb_rk4"],
-                   _bump_function()], "wb_model", tmp, "double", "double", None)
-        _generate([control], "wb_control_gen", tmp, "wb_ctrl_real", precision,
+                   _bump_function()], "wb_model", scratch, "double", "double", None)
+        _generate([control], "wb_control_gen", scratch, "wb_ctrl_real", precision,
                   "wb_precision.h")
-        texts = {"wb_delay_line.h": packaged_delay_line(),
-                 "wb_control_gen.h": (tmp / "wb_control_gen.h").read_text(),
-                 "wb_control_gen.c": (tmp / "wb_control_gen.c").read_text()}
+        texts = {"wb_delay_line.h": packaged_delay_line()}
+        if vectors is not None:
+            texts["vectors.csv"] = vectors_csv(vectors, loop.plant.state_names)
+        for generated in ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h"):
+            texts[generated] = (scratch / generated).read_text()
+        shutil.rmtree(scratch)
         for template_name, target in _TEMPLATES:
+            if vectors is None and target in _VECTOR_FILES:
+                continue
             texts[target] = string.Template(template(template_name)).substitute(fields)
-        identity = configuration_id(texts[n] for n in _ID_FILES)
+        texts = {prefixed(target, prefix): prefixed(text, prefix)
+                 for target, text in texts.items()}
+        identity = configuration_id(texts[prefixed(n, prefix)] for n in _ID_FILES)
         for target, text in texts.items():
             (tmp / target).write_text(text.replace(_ID_PLACEHOLDER, identity))
     return out
@@ -524,7 +585,52 @@ def build_demo(package: Path, target: str = "demo", extra_cflags: str = "") -> P
     return executable
 
 
-def run_demo(executable: Path, wrapper: tuple[str, ...] = ()) -> dict[str, float]:
+def run_vectors(package: Path, target: str = "host") -> dict[str, float]:
+    """Build and run the package's test vectors: ``target="host"`` (``make vectors``: the
+    key=value lines of ``vectors_main.c``) or ``"qemu"`` (``make vectors-qemu``: a
+    Cortex-M4F build under ``qemu-arm``; ``{"failed": n}`` from its exit status).
+
+    Raises :class:`~workbench.codegen.compiler.CompilerError` (one self-contained first
+    line) when a tool is missing or the build fails; a failed vector is not an error here
+    (the caller reads ``failed``).
+    """
+    if shutil.which("make") is None:
+        raise CompilerError("make not found: install make to run the package's vectors")
+    package = Path(package)
+    if target == "host":
+        env = {**os.environ, "CC": find_compiler()}
+        done = subprocess.run(["make", "-s", "-C", str(package), "vectors_run"],
+                              capture_output=True, text=True, env=env)
+        if done.returncode != 0:
+            raise CompilerError(f"building the vectors failed: "
+                                f"{first_error_line(done.stderr + done.stdout)}\n"
+                                f"{done.stdout}{done.stderr}")
+        return run_demo(package / "vectors_run", allow_failure=True)
+    if target != "qemu":
+        raise ValueError(f"target must be host or qemu (got {target!r})")
+    from workbench.codegen.firmware_build import cross_compiler, qemu
+    compiler, emulator = cross_compiler(), qemu()
+    if compiler is None or emulator is None:
+        raise CompilerError("the vectors on the Cortex-M4F need arm-none-eabi-gcc and "
+                            "qemu-arm (Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi, "
+                            "qemu-user)")
+    env = {**os.environ, "ARM_CC": compiler, "QEMU": emulator}
+    done = subprocess.run(["make", "-s", "-C", str(package), "firmware/vectors.elf"],
+                          capture_output=True, text=True, env=env)
+    elf = package / "firmware" / "vectors.elf"
+    if done.returncode != 0 or not elf.is_file():
+        raise CompilerError(f"building the vectors for the Cortex-M4F failed: "
+                            f"{first_error_line(done.stderr + done.stdout)}\n"
+                            f"{done.stdout}{done.stderr}")
+    ran = subprocess.run([emulator, str(elf)], capture_output=True, text=True)
+    if ran.returncode == 255:
+        raise CompilerError("the vectors on the Cortex-M4F: the controller could not be "
+                            "initialised")
+    return {"failed": float(ran.returncode)}
+
+
+def run_demo(executable: Path, wrapper: tuple[str, ...] = (),
+             allow_failure: bool = False) -> dict[str, float]:
     """Run a demo and parse its ``key=value`` lines.
 
     Raises :class:`~workbench.codegen.compiler.CompilerError` (one self-contained first
@@ -537,7 +643,7 @@ def run_demo(executable: Path, wrapper: tuple[str, ...] = ()) -> dict[str, float
     except OSError as exc:
         raise CompilerError(f"the demo {executable} cannot be run: {exc.strerror or exc}"
                             ) from None
-    if done.returncode != 0:
+    if done.returncode != 0 and not allow_failure:
         first = first_error_line(done.stderr + done.stdout) or "no message"
         raise CompilerError(f"the demo {executable} failed (exit status {done.returncode}): "
                             f"{first}\n{done.stdout}{done.stderr}")

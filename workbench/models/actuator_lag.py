@@ -76,6 +76,7 @@ def with_actuator_lag(plant: Plant, name: str, label: str, parameters: type,
     return Plant(
         name=name, label=label, parameters=parameters, numbers=numbers,
         model=lambda: lag_model(plant.symbolic), static_load=plant.static_load,
-        travel_limit=plant.travel_limit, source_key=source_key,
+        travel_limit=plant.travel_limit, actuator_rating=plant.actuator_rating,
+        source_key=source_key,
         description=f"{plant.description}; the force through a first-order actuator "
                     "ḟ_a = ω_a(u(t − τ) − f_a)")

@@ -143,6 +143,11 @@ class Plant:
         and the limit of the tyre-load constraint (Eq. 4a).
     travel_limit : callable or None
         ``travel_limit(p)`` [m]: the suspension working space of Eq. 4b.
+    actuator_rating : callable or None
+        ``actuator_rating(p) -> (u_max [N], u_rate_max [N/s])``: the largest force of the
+        actuator either way and its fastest change, the embedded controller's default
+        command limits (:func:`workbench.codegen.write_package`). ``None``: the plant
+        declares none, and a package of it needs them given.
     description : str
     source_key : tuple or None
         What identifies the source among the workbench's own (the built-in plants): the
@@ -158,6 +163,7 @@ class Plant:
     model: Callable[[], PlantModel]
     static_load: Callable[[Parameters], float]
     travel_limit: Callable[[Parameters], float] | None = None
+    actuator_rating: Callable[[Parameters], tuple[float, float]] | None = None
     description: str = ""
     source_key: tuple | None = None
 

@@ -34,6 +34,8 @@ QUARTER_CAR_RANGES = {
     "c_s": Interval(0.0, 1e7, "N·s/m"), "c_u": Interval(0.0, 1e7, "N·s/m"),
     "g": Interval(0.0, 100.0, "m/s²", open_low=True),
     "z_max": Interval(0.0, 10.0, "m", open_low=True),
+    "u_max": Interval(0.0, 1e10, "N", open_low=True),
+    "u_rate_max": Interval(0.0, 1e14, "N/s", open_low=True),
 }
 
 @dataclass(frozen=True)
@@ -76,6 +78,16 @@ class QuarterCarParameters(Parameters):
         Suspension working space [m] of Eq. 4b. Not given in the paper; 0.08 m is the
         rattle space of the quarter-car benchmarks this controller family is tested on
         (an assumption).
+    u_max : float
+        Actuator rating [N]: the largest force it delivers, either way. Not given in the
+        paper, which models an ideal actuator (and so do the simulations: they never clip
+        the command). 3 kN (an assumption) is above every built-in controller's peak
+        command on the bump and the ISO C road (1.9 kN at most, measured) with margin;
+        the embedded controller limits its command to it by default.
+    u_rate_max : float
+        Actuator rating [N/s]: the fastest change of its force. 500 kN/s (an assumption)
+        is six times the steepest command of the built-in controllers on those roads
+        (80 kN/s, measured); the embedded controller's default rate limit.
     """
 
     m_s: float = 324.0
@@ -87,6 +99,8 @@ class QuarterCarParameters(Parameters):
     c_u: float = 500.0
     g: float = 9.81
     z_max: float = 0.08
+    u_max: float = 3_000.0
+    u_rate_max: float = 500_000.0
 
     ranges: ClassVar[dict[str, Interval]] = QUARTER_CAR_RANGES
 
@@ -117,6 +131,10 @@ def _travel_limit(vehicle: QuarterCarParameters) -> float:
     return vehicle.z_max
 
 
+def _actuator_rating(vehicle: QuarterCarParameters) -> tuple[float, float]:
+    return vehicle.u_max, vehicle.u_rate_max
+
+
 def quarter_car_declaration(name: str, label: str, model, source_key: tuple | None
                             ) -> Plant:
     """A quarter car of parameters :class:`QuarterCarParameters` with the symbolic source
@@ -124,6 +142,7 @@ def quarter_car_declaration(name: str, label: str, model, source_key: tuple | No
     return Plant(name=name, label=label, parameters=QuarterCarParameters,
                  numbers=quarter_car_numbers,
                  model=model, static_load=_static_load, travel_limit=_travel_limit,
+                 actuator_rating=_actuator_rating,
                  source_key=source_key,
                  description="Eq. 2: sprung and unsprung mass, spring and damper, tyre; "
                              "the actuator force u(t − τ) between the masses")

@@ -18,7 +18,8 @@ int main(void) {
   long k;
   int i, failed = 0;
   for (i = 0; i < WB_NX; ++i) x[i] = (wb_ctrl_real)(1e-3 * (i + 1));
-  if (wb_controller_init(&c, ring, WB_RING_SIZE, NULL) != WB_OK) return 1;
+  const wb_controller_limits limits = wb_controller_default_limits();
+  if (wb_controller_init(&c, ring, WB_RING_SIZE, &limits) != WB_OK) return 1;
   clock_gettime(CLOCK_MONOTONIC, &t0);
   for (k = 0; k < calls; ++k) {
     /* Small states that change every call (two of them; the others stay put). */

@@ -15,6 +15,7 @@
  *   ./demo ROAD.csv   a road of `workbench road --step <dt/2> --duration <T>`: a header
  *                     line, then t,q,qdot at t = 0, dt/2, dt, ... (2 * WB_STEPS + 1 rows)
  */
+${FP_PRAGMAS}
 #include <math.h>
 #include <stdio.h>
 
@@ -105,11 +106,12 @@ int main(int argc, char** argv) {
   double sum_acc2 = 0, sum_u2 = 0, max_travel = 0, u_applied = 0;
   wb_ctrl_real xc[WB_NX], ref[3] = {0, 0, 0}, u = 0, arriving = 0;
   wb_controller controller;
+  const wb_controller_limits limits = wb_controller_default_limits();
   long k, samples = WB_STEPS, flagged = 0;
   int i, diverged = 0, status, from_file = argc > 1;
   if (from_file && read_road(argv[1]) != 0) return 2;
   if (wb_controller_init(&controller, demo_ring, sizeof demo_ring / sizeof demo_ring[0],
-                         NULL) != WB_OK) {
+                         &limits) != WB_OK) {
     fprintf(stderr, "wb_controller_init failed\n");
     return 1;
   }

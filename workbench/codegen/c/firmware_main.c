@@ -7,6 +7,7 @@
  * with newlib (nosys.specs), it shows what the controller pulls in: the size of the
  * firmware, and (in float) that no double-precision helper (__aeabi_d*) is linked.
  */
+${FP_PRAGMAS}
 #include "wb_controller.h"
 
 static wb_ctrl_real firmware_ring[WB_RING_SIZE]; /* the delay line's storage */
@@ -17,8 +18,10 @@ volatile int firmware_status;
 
 int main(void) {
   wb_ctrl_real x[WB_NX], ref[3] = {0, 0, 0}, u = 0;
+  /* the actuator rating's limits; set limits.x_abs_max and x_step_max to the sensors' */
+  const wb_controller_limits limits = wb_controller_default_limits();
   int i;
-  if (wb_controller_init(&firmware_controller, firmware_ring, WB_RING_SIZE, NULL) != WB_OK) {
+  if (wb_controller_init(&firmware_controller, firmware_ring, WB_RING_SIZE, &limits) != WB_OK) {
     return 1;
   }
   for (;;) { /* every WB_CONTROL_PERIOD seconds */

@@ -1,5 +1,6 @@
 /* The generated law around its memory, the delay line, the input checks and the command
  * limits (see wb_controller.h). */
+${FP_PRAGMAS}
 #include "wb_controller.h"
 
 #include <math.h>
@@ -8,14 +9,18 @@
 
 #if ${IS_FLOAT}
 #define WB_HUGE HUGE_VALF
+#define WB_REAL_MAX FLT_MAX
+#define WB_FABS fabsf
 #else
 #define WB_HUGE HUGE_VAL
+#define WB_REAL_MAX DBL_MAX
+#define WB_FABS fabs
 #endif
 
 /* Ready: initialised, on storage of at least WB_RING_SIZE elements, the ring index in
  * range (a corrupted struct is refused rather than indexed). */
 static int wb_ready(const wb_controller* c) {
-  return c->ready == WB_READY && c->line.ring != NULL && c->capacity >= (size_t)WB_RING_SIZE
+  return c->ready == WB_READY && c->line.ring != NULL
          && c->line.size == (size_t)WB_DELAY_STEPS && wb_delay_line_valid(&c->line);
 }
 
@@ -27,11 +32,49 @@ static int wb_all_finite(const wb_ctrl_real* v, int n) {
   return 1;
 }
 
+static wb_ctrl_real wb_sum(const wb_ctrl_real* v, int n) {
+  wb_ctrl_real sum = 0;
+  int i;
+  for (i = 0; i < n; ++i) sum += v[i];
+  return sum;
+}
+
 static int wb_limits_valid(const wb_controller_limits* limits) {
-  /* written so that a NaN fails every test; [u_min, u_max] must hold a finite command
-   * (u_min = u_max = +inf would let +inf out) */
-  return limits->u_min <= limits->u_max && limits->u_min < WB_HUGE
-         && limits->u_max > -WB_HUGE && limits->rate_max > 0;
+  int i;
+  /* written so that a NaN fails every test */
+  if (!(isfinite(limits->u_min) && isfinite(limits->u_max) && isfinite(limits->rate_max)
+        && limits->u_min <= limits->u_max && limits->rate_max > 0
+        && limits->hold_periods <= WB_MAX_HOLD_PERIODS)) {
+    return 0;
+  }
+  for (i = 0; i < WB_NX; ++i) {
+    if (!(limits->x_abs_max[i] > 0 && limits->x_abs_max[i] <= WB_REAL_MAX
+          && limits->x_step_max[i] > 0)) {
+      return 0;
+    }
+  }
+  return 1;
+}
+
+/* 0 if x is plausible: within the ranges (|x[i]| <= x_abs_max[i] <= the largest finite
+ * value: also the test of finiteness), and within the rate of its last plausible value
+ * (x_step_max per period since then; none before the first); else the status flag. */
+static int wb_implausible(const wb_controller* c, const wb_ctrl_real x[WB_NX]) {
+  int i;
+  for (i = 0; i < WB_NX; ++i) {
+    if (!(WB_FABS(x[i]) <= c->limits.x_abs_max[i])) {
+      return wb_all_finite(x, WB_NX) ? WB_STATUS_INPUT_IMPLAUSIBLE : WB_STATUS_INPUT_INVALID;
+    }
+  }
+  if (c->state_age > 0u) {
+    const wb_ctrl_real age = (wb_ctrl_real)c->state_age;
+    for (i = 0; i < WB_NX; ++i) {
+      if (!(WB_FABS(x[i] - c->last_state[i]) <= c->limits.x_step_max[i] * age)) {
+        return WB_STATUS_INPUT_IMPLAUSIBLE;
+      }
+    }
+  }
+  return 0;
 }
 
 /* The safe command: 0, or the limit nearest to it. */
@@ -43,10 +86,15 @@ static wb_ctrl_real wb_safe_command(const wb_controller_limits* limits) {
 
 wb_controller_limits wb_controller_default_limits(void) {
   wb_controller_limits limits;
-  limits.u_min = -WB_HUGE;
-  limits.u_max = WB_HUGE;
-  limits.rate_max = WB_HUGE;
+  int i;
+  limits.u_min = -WB_RATED_FORCE;
+  limits.u_max = WB_RATED_FORCE;
+  limits.rate_max = WB_RATED_FORCE_RATE * WB_CONTROL_PERIOD;
   limits.hold_periods = WB_DEFAULT_HOLD_PERIODS;
+  for (i = 0; i < WB_NX; ++i) {
+    limits.x_abs_max[i] = WB_REAL_MAX; /* every finite value */
+    limits.x_step_max[i] = WB_HUGE;
+  }
   return limits;
 }
 
@@ -57,12 +105,10 @@ int wb_controller_init(wb_controller* c, wb_ctrl_real* ring, size_t ring_length,
   c->line.ring = NULL;
   c->line.size = 0;
   c->line.head = 0;
-  c->capacity = 0;
   if (!ring || ring_length < (size_t)WB_RING_SIZE) return WB_ERR_STORAGE;
-  c->limits = limits ? *limits : wb_controller_default_limits();
-  if (!wb_limits_valid(&c->limits)) return WB_ERR_LIMITS;
+  if (!limits || !wb_limits_valid(limits)) return WB_ERR_LIMITS;
+  c->limits = *limits;
   wb_delay_line_init(&c->line, ring, (size_t)WB_DELAY_STEPS);
-  c->capacity = ring_length;
   c->ready = WB_READY;
   return wb_controller_reset(c, NULL, wb_safe_command(&c->limits));
 }
@@ -94,6 +140,16 @@ int wb_controller_reset(wb_controller* c, const wb_ctrl_real* memory,
   wb_delay_line_fill(&c->line, u_in_flight);
   c->last_command = u_in_flight;
   c->faulty_periods = 0;
+  for (i = 0; i < WB_NX; ++i) c->last_state[i] = 0;
+  c->state_age = 0u;
+  return WB_OK;
+}
+
+int wb_controller_set_limits(wb_controller* c, const wb_controller_limits* limits) {
+  if (!c) return WB_ERR_CONTROLLER;
+  if (!wb_ready(c)) return WB_ERR_NOT_READY;
+  if (!limits || !wb_limits_valid(limits)) return WB_ERR_LIMITS;
+  c->limits = *limits;
   return WB_OK;
 }
 
@@ -127,7 +183,7 @@ int wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
   wb_ctrl_real w[${CONTROL_FUNCTION}_SZ_W + 1];
   wb_ctrl_real integral, arriving, wanted = 0, sent;
   wb_ctrl_real increment[WB_MEMORY_SIZE], signals[WB_SIGNALS_SIZE];
-  int i, status = WB_OK;
+  int i, accepted = 0, status = WB_OK;
   if (u) *u = 0;
   if (u_arriving) *u_arriving = 0;
   if (!c) return WB_ERR_CONTROLLER;
@@ -137,19 +193,30 @@ int wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
    * exchange; the memory update after the law (which still reads the memory). */
   integral = WB_CONTROL_PERIOD * c->line.in_flight;
   arriving = wb_delay_line_oldest(&c->line);
-  if (!wb_all_finite(x, WB_NX) || !wb_all_finite(ref, 3)) {
-    status |= WB_STATUS_INPUT_INVALID;
-  } else {
+  status = wb_implausible(c, x);
+  if (!status && !wb_all_finite(ref, 3)) status = WB_STATUS_INPUT_INVALID;
+  if (!status) {
+    accepted = 1;
     arg[0] = x; arg[1] = ref; arg[2] = &integral; arg[3] = &arriving; arg[4] = c->memory;
     res[0] = &wanted; res[1] = increment; res[2] = signals;
     for (i = 0; i < WB_MEMORY_SIZE; ++i) increment[i] = 0;
     for (i = 0; i < WB_SIGNALS_SIZE; ++i) signals[i] = 0;
-    if (${CONTROL_FUNCTION}(arg, res, iw, w, 0) != 0 || !isfinite(wanted)
-        || !wb_all_finite(increment, WB_NM) || !wb_all_finite(signals, WB_NS)) {
+    /* one test of every output: a sum of finite values that overflows is a fault too
+     * (values near the largest float are no force, memory or signal) */
+    if (${CONTROL_FUNCTION}(arg, res, iw, w, 0) != 0
+        || !isfinite(wanted + wb_sum(increment, WB_NM) + wb_sum(signals, WB_NS))) {
       status |= WB_STATUS_LAW_FAULT;
     }
   }
-  if (status) { /* a faulty period: hold the last command, then go to 0 */
+  /* periods since the last plausible measurement; after more than WB_MAX_HOLD_PERIODS
+   * it says nothing of the state's rate any more: none (0) */
+  if (accepted) {
+    for (i = 0; i < WB_NX; ++i) c->last_state[i] = x[i];
+    c->state_age = 1u;
+  } else if (c->state_age > 0u) {
+    c->state_age = c->state_age <= WB_MAX_HOLD_PERIODS ? c->state_age + 1u : 0u;
+  }
+  if (status) { /* a faulty period: hold the last command, then go to the safe one */
     c->faulty_periods = c->faulty_periods < c->limits.hold_periods
                         ? c->faulty_periods + 1 : c->limits.hold_periods + 1;
     if (c->faulty_periods > c->limits.hold_periods) status |= WB_STATUS_SAFE_COMMAND;
@@ -157,18 +224,22 @@ int wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
                                                : c->last_command;
   } else {
     c->faulty_periods = 0;
-    /* m += increment, compensated: in float an increment below half an ulp of m would
-     * otherwise be lost at every step (the adaptation would stall). */
-    for (i = 0; i < WB_NM; ++i) {
-      wb_delay_line_add(&c->memory[i], &c->memory_error[i], increment[i]);
-    }
     for (i = 0; i < WB_NS; ++i) c->signals[i] = signals[i];
   }
   sent = wb_limit(c, wanted, &status);
-  if (!isfinite(sent)) { /* only with limits changed in the struct after init: never send
-                            a non-finite command, hold the last one (always finite) */
+  if (!isfinite(sent)) { /* only with limits corrupted in the struct after init: never
+                            send a non-finite command, hold the last one (always finite) */
     sent = c->last_command;
     status |= WB_STATUS_LAW_FAULT;
+  }
+  if (!status) {
+    /* m += increment, compensated: in float an increment below half an ulp of m would
+     * otherwise be lost at every step (the adaptation would stall). Not while the
+     * command is clipped: the actuator does not deliver what the law assumes (the
+     * adaptation would wind up). */
+    for (i = 0; i < WB_NM; ++i) {
+      wb_delay_line_add(&c->memory[i], &c->memory_error[i], increment[i]);
+    }
   }
   arriving = wb_delay_line_exchange_compensated(&c->line, sent);
   c->last_command = sent;

@@ -48,13 +48,42 @@
  * Usage:
  *   static wb_ctrl_real ring[WB_RING_SIZE];
  *   static wb_controller c;
- *   if (wb_controller_init(&c, ring, WB_RING_SIZE, NULL) != WB_OK) { ... }
+ *   wb_controller_limits limits = wb_controller_default_limits(); (the actuator rating)
+ *   limits.x_abs_max[WB_STATE_...] = ...;   (the sensors' ranges: see Limits below)
+ *   if (wb_controller_init(&c, ring, WB_RING_SIZE, &limits) != WB_OK) { ... }
  *   every WB_CONTROL_PERIOD seconds:
  *     status = wb_controller_step(&c, x, ref, &u, NULL);   (status < 0: u is 0)
  *
+ * Limits. The command is always limited: wb_controller_init refuses NULL limits and
+ * limits that are not finite. The defaults (wb_controller_default_limits) are the
+ * actuator rating the plant declares, WB_RATED_FORCE and WB_RATED_FORCE_RATE (a
+ * largest change per period of WB_RATED_FORCE_RATE * WB_CONTROL_PERIOD), and hold
+ * WB_DEFAULT_HOLD_PERIODS faulty periods before the safe command. A measurement is
+ * implausible when |x[i]| > limits.x_abs_max[i] (the sensor's range) or it changed by
+ * more than limits.x_step_max[i] per period since the last plausible one (the fastest
+ * the state can move): the step then treats it as an invalid input
+ * (WB_STATUS_INPUT_IMPLAUSIBLE). The defaults check finiteness only (x_abs_max the
+ * largest finite value, x_step_max HUGE_VAL): only the integrator knows the sensors; set
+ * them. While the command is
+ * clipped (saturation or rate limit) or the period is faulty, the law's memory (the
+ * adaptation, e.g. theta_hat) is frozen: it would otherwise adapt to a force the
+ * actuator never delivered (wind-up). The limits change at run time with
+ * wb_controller_set_limits (checked the same way), from the context that steps.
+ *
+ * Floating point: the sources pin the contraction of a*b+c into fused multiply-adds off
+ * (GCC: #pragma GCC optimize, clang: #pragma clang fp contract), so that the numbers do
+ * not depend on -ffp-contract, -march or -std: the same on every target and with the
+ * compilers' default flags as in the verified build.
+ *
+ * Concurrency: c->signals, c->memory and the status are written by wb_controller_step
+ * one value at a time. Read them from the context that steps, or copy them there (a
+ * reader in another interrupt or thread can see half of a step's values).
+ *
  * The exported symbols end in the precision and the package's configuration id
  * (WB_SYMBOL_SUFFIX, e.g. wb_controller_step_${SYMBOL}): this header links only with the
- * objects of this very package.
+ * objects of this very package. Every external symbol, type, macro and include guard
+ * starts with the package's prefix (workbench codegen --prefix, here ${PREFIX}):
+ * packages of other prefixes live side by side in one program, even in one file.
  */
 #ifndef WB_CONTROLLER_H
 #define WB_CONTROLLER_H
@@ -82,6 +111,7 @@ extern "C" {
 #define wb_controller_step wb_controller_step_${SYMBOL}
 #define wb_controller_missed wb_controller_missed_${SYMBOL}
 #define wb_controller_default_limits wb_controller_default_limits_${SYMBOL}
+#define wb_controller_set_limits wb_controller_set_limits_${SYMBOL}
 
 /* Generated for: ${CONFIGURATION} */
 #define WB_CONTROL_PERIOD ${CONTROL_PERIOD} /* s */
@@ -122,8 +152,10 @@ ${SIGNAL_MACROS}
 #define WB_OK 0                    /* done, nothing to report */
 #define WB_ERR_STORAGE (-1)        /* ring storage NULL or shorter than WB_RING_SIZE */
 #define WB_ERR_CONTROLLER (-2)     /* the controller pointer is NULL */
-#define WB_ERR_LIMITS (-3)         /* limits NaN, u_min > u_max, u_min = +inf or u_max =
-                                      -inf (no finite command), or rate_max <= 0 */
+#define WB_ERR_LIMITS (-3)         /* limits NULL; u_min, u_max or rate_max not finite;
+                                      u_min > u_max; rate_max <= 0; hold_periods above
+                                      WB_MAX_HOLD_PERIODS; an x_abs_max not finite or
+                                      <= 0; an x_step_max NaN or <= 0 */
 #define WB_ERR_NOT_READY (-4)      /* not initialised, or its state is corrupt (ring index) */
 #define WB_ERR_ARGUMENT (-5)       /* a NULL x, ref or u; reset: a value not finite, a
                                       memory outside WB_MEMORY_MIN..MAX, u_in_flight
@@ -139,26 +171,37 @@ ${SIGNAL_MACROS}
                                       rate limit and the saturation) */
 #define WB_STATUS_SATURATED 8      /* the command was clipped to [u_min, u_max] */
 #define WB_STATUS_RATE_LIMITED 16  /* the command's change was clipped to rate_max */
+#define WB_STATUS_INPUT_IMPLAUSIBLE 32 /* x outside limits.x_abs_max, or changed faster
+                                      than limits.x_step_max: as an invalid input */
+/* (SATURATED or RATE_LIMITED, or a faulty period: the law's memory was not updated.) */
 
 /* Limits of the command sent (and stored in the delay line: the window integral is that
- * of the commands actually sent). The law's own memory update still sees the law's
- * command (no anti-windup). */
+ * of the commands actually sent) and of the plausible measurements (see Limits above). */
 typedef struct {
-  wb_ctrl_real u_min;      /* lowest command [N] (-HUGE_VAL: none; not +HUGE_VAL) */
-  wb_ctrl_real u_max;      /* highest command [N] (HUGE_VAL: none; not -HUGE_VAL) */
-  wb_ctrl_real rate_max;   /* largest change of the command per period [N] (HUGE_VAL: none) */
+  wb_ctrl_real u_min;      /* lowest command [N], finite */
+  wb_ctrl_real u_max;      /* highest command [N], finite, >= u_min */
+  wb_ctrl_real rate_max;   /* largest change of the command per period [N], finite, > 0 */
   unsigned int hold_periods; /* faulty or missed periods in a row with the last command
-                                held before the command goes to 0 */
+                                held before the safe command; <= WB_MAX_HOLD_PERIODS */
+  wb_ctrl_real x_abs_max[WB_NX];  /* plausible |x[i]|, finite (FLT_MAX or DBL_MAX: any
+                                     finite value) */
+  wb_ctrl_real x_step_max[WB_NX]; /* plausible change of x[i] per period (HUGE_VAL: any) */
 } wb_controller_limits;
 
-/* No saturation, no rate limit, hold_periods = WB_DEFAULT_HOLD_PERIODS. */
+/* The actuator rating the plant declares: the default command limits. */
+#define WB_RATED_FORCE ${RATED_FORCE}           /* N */
+#define WB_RATED_FORCE_RATE ${RATED_FORCE_RATE} /* N/s */
 #define WB_DEFAULT_HOLD_PERIODS 10u
+/* The longest hold: one second of control periods (an actuator holding a stale force
+ * longer is not held, it is uncontrolled); more is refused (WB_ERR_LIMITS). */
+#define WB_MAX_HOLD_PERIODS ${MAX_HOLD_PERIODS}u
 
 typedef struct {
   wb_delay_line line;       /* commands u_{k-d} ... u_{k-1} in the caller's storage and their
                                running sum */
-  size_t capacity;          /* elements of the storage (>= WB_RING_SIZE once initialised) */
   wb_controller_limits limits;
+  wb_ctrl_real last_state[WB_NX];        /* the last plausible measurement */
+  unsigned int state_age;                /* periods since it (0: none yet) */
   wb_ctrl_real memory[WB_MEMORY_SIZE];   /* the law's memory m for this period */
   wb_ctrl_real memory_error[WB_MEMORY_SIZE]; /* what the memory lost to rounding, negated
                                                 (Kahan): the memory is memory - memory_error */
@@ -170,12 +213,14 @@ typedef struct {
 
 #define WB_READY 0x57424331u
 
-/* The default limits (none; hold WB_DEFAULT_HOLD_PERIODS periods). */
+/* The default limits: the command within +-WB_RATED_FORCE, its change per period within
+ * WB_RATED_FORCE_RATE * WB_CONTROL_PERIOD, hold WB_DEFAULT_HOLD_PERIODS periods, every
+ * finite measurement plausible. */
 wb_controller_limits wb_controller_default_limits(void);
 
-/* Initialise: checks the storage and the limits (NULL: wb_controller_default_limits()),
- * then wb_controller_reset(c, NULL, u0), u0 the safe command: 0, or the limit nearest to
- * it if 0 is outside [u_min, u_max]. ring: storage of ring_length elements (at least
+/* Initialise: checks the storage and the limits (required: see Limits above), then
+ * wb_controller_reset(c, NULL, u0), u0 the safe command: 0, or the limit nearest to it
+ * if 0 is outside [u_min, u_max]. ring: storage of ring_length elements (at least
  * WB_RING_SIZE; the first WB_RING_SIZE are used), owned by the caller, valid and not used
  * otherwise while the controller runs. Returns WB_OK, WB_ERR_CONTROLLER (c NULL),
  * WB_ERR_STORAGE or WB_ERR_LIMITS; on an error the controller is not ready (every step
@@ -214,6 +259,13 @@ int wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
  * command too long; the next faulty step commands 0), WB_ERR_CONTROLLER or
  * WB_ERR_NOT_READY. */
 int wb_controller_missed(wb_controller* c);
+
+/* New limits, checked as wb_controller_init checks them (nothing changed on an error):
+ * the next step limits its command with them (a last command outside the new
+ * [u_min, u_max] is clipped at once: the saturation acts after the rate limit). Call it
+ * from the context that steps (or with it masked). Returns WB_OK, WB_ERR_CONTROLLER,
+ * WB_ERR_NOT_READY or WB_ERR_LIMITS. */
+int wb_controller_set_limits(wb_controller* c, const wb_controller_limits* limits);
 
 #ifdef __cplusplus
 } /* extern "C" */
