@@ -184,9 +184,11 @@ def test_float_build(packages, controller, plant):
 
 #: Writable static state of the application files of a package (the controller has none).
 APPLICATION_STATICS = {"demo.c": {"demo_ring", "demo_road"},
+                       # (and the vector table: const, but in a section of its own,
+                       # which nm of a host object shows as data)
                        "firmware_main.c": {"firmware_ring", "firmware_controller",
                                            "firmware_state", "firmware_command",
-                                           "firmware_status"}}
+                                           "firmware_status", "firmware_vectors"}}
 
 
 @pytest.mark.parametrize(("controller", "plant"), CASES, ids=IDS)

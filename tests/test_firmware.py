@@ -1122,3 +1122,27 @@ def test_vectors_pass_on_the_cortex_m4f(adaptive_vectors, tmp_path):
     moved["u"][10] += 3 * moved["tolerance"][10]
     package = package_of_prefix(tmp_path / "moved", loop, "float", vectors=moved)
     assert run_vectors(package, "qemu") == {"failed": 1}  # the exit status counts it
+
+
+@needs_arm
+def test_the_firmware_is_a_flashable_stm32f4_image(packages):
+    # The image at 0x08000000: the vector table first (initial stack at the top of the
+    # 128 kB RAM, the reset and SysTick handlers as Thumb addresses of the image's own
+    # functions), the controller linked in; the binary is the flash content.
+    package = packages("adaptive", "float")
+    built = build_firmware(package)
+    image = built["image"]
+    elf = package / "firmware" / "firmware.elf"
+    nm = re.sub(r"gcc(-[\d.]+)?$", "nm", cross_compiler())
+    symbols = {parts[2]: int(parts[0], 16) for parts in
+               (line.split() for line in subprocess.run([nm, str(elf)], capture_output=True,
+                                                        text=True, check=True).stdout
+                .splitlines()) if len(parts) == 3}
+    data = (package / "firmware" / "firmware.bin").read_bytes()
+    words = [int.from_bytes(data[4 * i:4 * i + 4], "little") for i in range(16)]
+    assert words[0] == 0x2002_0000 == image["initial_stack"]
+    assert words[1] == symbols["wb_reset_handler"] | 1 == image["reset_handler"]
+    assert words[15] == symbols["wb_systick_handler"] | 1
+    assert symbols["firmware_vectors"] == 0x0800_0000
+    assert image["flash_bytes"] == len(data) >= built["controller"]["text"] // 2
+    assert any(name.startswith("wb_controller_step_") for name in symbols)

@@ -55,6 +55,12 @@ def run(args) -> int:
     files = package_files(prefix)
     print(f"wrote {len(files)} files ({args.precision}, prefix {prefix}) to {out}: "
           f"{', '.join(files)}")
+    u_max, u_rate_max = loop.plant.actuator_rating(loop.plant_params)
+    print(f"default limits: the actuator rating, |u| <= {u_max:g} N, {u_rate_max:g} N/s "
+          f"({u_rate_max * loop.settings.control_period:g} N per control period); "
+          "measurements: finite (set the sensors' ranges, x_abs_max and x_step_max: "
+          "README.md)" + ("; the law's memory frozen while the command is clipped"
+                          if loop.law.memory else ""))
     if args.verify:
         _verify(out, loop, args.precision)
     if args.target == "cortex-m4f":
@@ -114,6 +120,10 @@ def _cross_compile(out: Path, precision: str) -> None:
           f"controller (struct and ring) {built['ram_bytes']} B; stack per step "
           f"{built['stack_per_step_bytes']} B ({' > '.join(built['stack_path'])}); "
           f"linked firmware.elf text {built['elf']['text']} B")
+    image = built["image"]
+    print(f"flashable image firmware.bin for an {image['part']}: {image['flash_bytes']} B of "
+          f"flash; initial stack {image['initial_stack']:#010x}, reset handler "
+          f"{image['reset_handler']:#010x}")
     helpers = built["double_symbols"]
     print("double-precision helpers: " + (", ".join(helpers) if helpers else "none"))
     if precision == "float" and helpers:

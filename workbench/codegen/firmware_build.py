@@ -1,5 +1,5 @@
-"""The package cross-compiled for a Cortex-M4F: sizes, stack per step, double helpers,
-instructions per step.
+"""The package cross-compiled for a Cortex-M4F: the flashable image of an STM32F407,
+sizes, stack per step, double helpers, instructions per step.
 
 :func:`build_firmware` runs the package's ``make firmware`` (``arm-none-eabi-gcc
 -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -O2``, newlib's
@@ -7,7 +7,10 @@ instructions per step.
 
 * ``text``/``data``/``bss`` of the controller's objects and of the linked
   ``firmware.elf`` (``arm-none-eabi-size``), and the RAM of one controller (the struct
-  and its ring, from the ELF's symbol sizes);
+  and its ring, from the ELF's symbol sizes); the image ``firmware.bin`` (``objcopy -O
+  binary``) for an STM32F407, linked with ``stm32f4.ld`` at 0x08000000 with
+  ``firmware_main.c``'s vector table, reset handler and SysTick at the control period:
+  its size, its initial stack pointer and reset vector read back and checked;
 * the stack of one ``wb_controller_step``: the deepest path of the call graph GCC writes
   with ``-fcallgraph-info=su`` (each function's frame from the compiler), the library
   functions it calls (``fmaxf``, …) added from the ELF's disassembly (the bytes their
@@ -183,7 +186,9 @@ def build_firmware(package: Path) -> dict:
     -------
     dict
         ``{"precision", "objects": {name: {text, data, bss}}, "controller": {text, data,
-        bss} (the two objects), "elf": {…}, "ram_bytes" (struct and ring),
+        bss} (the two objects), "elf": {…}, "image": {flash_bytes, initial_stack,
+        reset_handler, part} (the flashable image, ``firmware.bin``), "ram_bytes"
+        (struct and ring),
         "stack_per_step_bytes", "stack_path", "double_symbols": sorted list}``.
 
     Raises
@@ -205,7 +210,7 @@ def build_firmware(package: Path) -> dict:
     step = re.search(rf"#define {prefix}_controller_step (\w+)",
                      (package / f"{prefix}_controller.h").read_text()).group(1)
     env = {**os.environ, "ARM_CC": compiler, "ARM_SIZE": _tool(compiler, "size"),
-           "ARM_NM": _tool(compiler, "nm")}
+           "ARM_NM": _tool(compiler, "nm"), "ARM_OBJCOPY": _tool(compiler, "objcopy")}
     done = subprocess.run(["make", "-s", "-C", str(package), "firmware"], capture_output=True,
                           text=True, env=env)
     firmware = package / "firmware"
@@ -240,10 +245,31 @@ def build_firmware(package: Path) -> dict:
         frames.setdefault(name, frame)
         calls.setdefault(name, library_calls[name])
     stack, path = _deepest(step, frames, calls)
-    return {"precision": precision, "objects": {o.name: sizes[o.name] for o in objects},
+    image = _image(package / "firmware" / "firmware.bin", linked, prefix)
+    return {"precision": precision, "image": image, "objects": {o.name: sizes[o.name] for o in objects},
             "controller": controller, "elf": sizes[elf.name], "ram_bytes": ram,
             "stack_per_step_bytes": stack, "stack_path": list(path),
             "double_symbols": double, "make_returncode": done.returncode}
+
+
+#: Where the STM32F407's flash and RAM start (``stm32f4.ld``).
+FLASH_ORIGIN, RAM_ORIGIN, RAM_BYTES = 0x0800_0000, 0x2000_0000, 128 * 1024
+
+
+def _image(binary: Path, linked: dict[str, int], prefix: str) -> dict:
+    """What the flashable image holds at 0x08000000, read back from ``firmware.bin``: its
+    size and the first two vector-table entries (the initial stack pointer, the top of
+    RAM; the reset handler, a Thumb address in flash), checked."""
+    if not binary.is_file():
+        raise CompilerError(f"make firmware wrote no {binary.name}")
+    data = binary.read_bytes()
+    stack, reset = int.from_bytes(data[0:4], "little"), int.from_bytes(data[4:8], "little")
+    if stack != RAM_ORIGIN + RAM_BYTES or not (reset & 1 and FLASH_ORIGIN < reset
+                                                 < FLASH_ORIGIN + len(data)):
+        raise CompilerError(f"{binary.name} has no vector table at its start (stack "
+                            f"{stack:#x}, reset {reset:#x})")
+    return {"flash_bytes": len(data), "initial_stack": stack, "reset_handler": reset,
+            "part": "STM32F407 (flash 0x08000000, 1 MB; RAM 0x20000000, 128 kB)"}
 
 
 _COUNT_SOURCE = r"""

@@ -101,7 +101,7 @@ MAX_PACKAGE_DELAY_STEPS = 100_000
 PACKAGE_FILES = ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h",
                  "wb_precision.h", "wb_delay_line.h", "wb_controller.c", "wb_controller.h",
                  "wb_vectors.c", "wb_vectors.h", "vectors.csv", "demo.c", "firmware_main.c",
-                 "vectors_main.c", "Makefile", "README.md")
+                 "stm32f4.ld", "vectors_main.c", "Makefile", "README.md")
 
 #: The files of the test vectors (:mod:`workbench.codegen.vector_files`).
 _VECTOR_FILES = ("wb_vectors.c", "wb_vectors.h", "vectors.csv", "vectors_main.c")
@@ -137,7 +137,8 @@ _DELAY_LINE_PACKAGED = """/* This copy belongs to a controller package: its real
 #: Templates filled in by :func:`write_package`, and the file each becomes.
 _TEMPLATES = (("wb_precision.h", "wb_precision.h"), ("wb_controller.h", "wb_controller.h"),
               ("wb_controller.c", "wb_controller.c"), ("demo.c", "demo.c"),
-              ("firmware_main.c", "firmware_main.c"), ("Makefile.in", "Makefile"),
+              ("firmware_main.c", "firmware_main.c"), ("stm32f4.ld", "stm32f4.ld"),
+              ("Makefile.in", "Makefile"),
               ("wb_vectors.c", "wb_vectors.c"), ("wb_vectors.h", "wb_vectors.h"),
               ("vectors_main.c", "vectors_main.c"),
               ("package_README.md", "README.md"))
@@ -409,6 +410,7 @@ def _fields(loop, precision: str) -> dict[str, str]:
         "PLANT_LABEL": _comment(plant.label),
         "CONTROL_PERIOD": _c_real(settings.control_period, "the control period", precision),
         "MD_CONTROL_PERIOD": f"{settings.control_period:g}",
+        "CONTROL_PERIOD_NS": str(max(1, round(settings.control_period * 1e9))),
         "DELAY_STEPS": str(delay),
         "MAX_DELAY_STEPS": str(MAX_PACKAGE_DELAY_STEPS),
         "RING_BYTES": str(real_bytes * max(delay, 1)),
