@@ -245,8 +245,9 @@ def build_firmware(package: Path) -> dict:
         frames.setdefault(name, frame)
         calls.setdefault(name, library_calls[name])
     stack, path = _deepest(step, frames, calls)
-    image = _image(package / "firmware" / "firmware.bin", linked, prefix)
-    return {"precision": precision, "image": image, "objects": {o.name: sizes[o.name] for o in objects},
+    image = _image(package / "firmware" / "firmware.bin")
+    return {"precision": precision, "image": image,
+            "objects": {o.name: sizes[o.name] for o in objects},
             "controller": controller, "elf": sizes[elf.name], "ram_bytes": ram,
             "stack_per_step_bytes": stack, "stack_path": list(path),
             "double_symbols": double, "make_returncode": done.returncode}
@@ -256,7 +257,7 @@ def build_firmware(package: Path) -> dict:
 FLASH_ORIGIN, RAM_ORIGIN, RAM_BYTES = 0x0800_0000, 0x2000_0000, 128 * 1024
 
 
-def _image(binary: Path, linked: dict[str, int], prefix: str) -> dict:
+def _image(binary: Path) -> dict:
     """What the flashable image holds at 0x08000000, read back from ``firmware.bin``: its
     size and the first two vector-table entries (the initial stack pointer, the top of
     RAM; the reset handler, a Thumb address in flash), checked."""
