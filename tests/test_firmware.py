@@ -27,6 +27,7 @@ from workbench.codegen.firmware_build import (
 from workbench.codegen.firmware_source import (
     CASADI_OPTIONS,
     FP_PRAGMAS,
+    MATH_FUNCTIONS,
     firmware_source,
     single_precision_literals,
     unused_parameters_cast,
@@ -1146,3 +1147,22 @@ def test_the_firmware_is_a_flashable_stm32f4_image(packages):
     assert symbols["firmware_vectors"] == 0x0800_0000
     assert image["flash_bytes"] == len(data) >= built["controller"]["text"] // 2
     assert any(name.startswith("wb_controller_step_") for name in symbols)
+
+
+@needs_arm
+@pytest.mark.parametrize("controller", ["adaptive", "lqr"])
+def test_the_controller_calls_no_c_library_function(packages, controller):
+    # GCC turns zeroing loops into memset calls (-ftree-loop-distribute-patterns) unless
+    # the sources say otherwise; fmaxf/fminf are inline. What the controller's objects
+    # leave undefined is the law (between the two objects) and math.h at most.
+    package = packages(controller, "float")
+    build_firmware(package)
+    nm = re.sub(r"gcc(-[\d.]+)?$", "nm", cross_compiler())
+    undefined = set()
+    for name in ("wb_controller.o", "wb_control_gen.o"):
+        out = subprocess.run([nm, "-u", str(package / "firmware" / name)],
+                             capture_output=True, text=True, check=True).stdout
+        undefined |= {line.split()[-1] for line in out.splitlines() if line.strip()}
+    libm = {f"{f}f" for f in MATH_FUNCTIONS}
+    assert {s for s in undefined if not s.startswith("wb_control_f32_")} <= libm, undefined
+    assert "memset" not in undefined and "fmaxf" not in undefined
