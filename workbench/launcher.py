@@ -24,5 +24,13 @@ def main() -> int:
     return cli_main(sys.argv[1:])
 
 
+def run() -> None:
+    """The console script: :func:`main`, then the process's end
+    (:func:`workbench.cli.process_exit.exit_process`)."""
+    status = main()
+    from workbench.cli.process_exit import exit_process
+    exit_process(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

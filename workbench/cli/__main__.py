@@ -1,8 +1,7 @@
 """``python -m workbench.cli``: the command line (:func:`workbench.cli.main`)."""
 
-import sys
-
 from workbench.cli import main
+from workbench.cli.process_exit import exit_process
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())
