@@ -948,7 +948,8 @@ def test_two_controllers_and_both_precisions_in_one_program(tmp_path):
 
 def test_prefix_is_checked():
     from workbench.codegen.package_prefix import check_prefix
-    for bad in ("", "Adaptive", "9x", "a__b", "a_", "x" * 17, "int", "sig_a", "e2", "lc"):
+    for bad in ("", "Adaptive", "9x", "a__b", "a_", "x" * 17, "int", "sig_a", "e2", "lc",
+                "strut", "memo", "tov", "isx", "cnd", "thrd_x"):
         with pytest.raises(ValueError, match="prefix"):
             check_prefix(bad)
     assert check_prefix("adaptive_f") == "adaptive_f" and check_prefix("e") == "e"
@@ -1166,3 +1167,64 @@ def test_the_controller_calls_no_c_library_function(packages, controller):
     libm = {f"{f}f" for f in MATH_FUNCTIONS}
     assert {s for s in undefined if not s.startswith("wb_control_f32_")} <= libm, undefined
     assert "memset" not in undefined and "fmaxf" not in undefined
+
+
+_RELOAD = r"""
+#include <stdio.h>
+#define main firmware_main
+#include "firmware_main.c"
+#undef main
+uint32_t wb_data_load, wb_data_start, wb_data_end, wb_bss_start, wb_bss_end, wb_stack_top;
+int main(void) {
+  printf("reload=%lu\n", (unsigned long)FIRMWARE_SYSTICK_RELOAD);
+  return 0;
+}
+"""
+
+
+@needs_compiler
+@pytest.mark.parametrize("period", [1e-4, 1e-3, 0.25])
+def test_systick_counts_one_control_period(period, tmp_path):
+    # 16 MHz core clock: period * 16e6 cycles (1e-3 s used to wrap in 32 bits: 3114).
+    settings = SimulationSettings(control_period=period, dt=min(period, 1e-3), tau=period,
+                                  duration=2 * period)
+    package = write_package(tmp_path / "p", ClosedLoop.build("lqr", settings=settings),
+                            "float")
+    (package / "reload.c").write_text(_RELOAD)
+    exe = tmp_path / "reload"
+    subprocess.run([*compiler_command(), "-std=c99", "-I", str(package), "-o", str(exe),
+                    str(package / "reload.c"), str(package / "wb_controller.c"),
+                    str(package / "wb_control_gen.c"), "-lm"], check=True)
+    assert run_demo(exe)["reload"] == round(period * 16e6) - 1
+
+
+@needs_compiler
+def test_a_long_control_period_keeps_valid_default_limits(tmp_path):
+    # One second of periods is 5 at 0.2 s: the ceiling of the hold stays at the default
+    # hold (10), else the default limits would be refused.
+    settings = SimulationSettings(control_period=0.2, tau=0.4, dt=1e-3, duration=1.0)
+    package = write_package(tmp_path / "p", ClosedLoop.build("lqr", settings=settings))
+    assert run_demo(build_demo(package, "demo"))["samples"] == 1000
+
+
+@needs_compiler
+def test_both_precisions_of_one_prefix_link_together(tmp_path):
+    # Compiled separately (their headers share the prefix's type names), the objects of
+    # the float and the double package of one controller link into one program: every
+    # external symbol carries the precision and the configuration id.
+    from workbench.sim.sil_reference import sil_vectors
+    loop = ClosedLoop.build("lqr")
+    objects = []
+    for precision in ("float", "double"):
+        package = package_of_prefix(tmp_path / precision, loop, precision,
+                                    vectors=sil_vectors(loop, precision))
+        for name in ("lqr_controller.c", "lqr_control_gen.c", "lqr_vectors.c"):
+            obj = tmp_path / f"{precision}-{name}.o"
+            subprocess.run([*compiler_command(), *STRICT, "-O2", "-c", str(package / name),
+                            "-o", str(obj)], check=True)
+            objects.append(obj)
+    main = tmp_path / "main.c"
+    main.write_text("int main(void) { return 0; }\n")
+    done = subprocess.run([*compiler_command(), "-o", str(tmp_path / "both"), str(main),
+                           *map(str, objects), "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -88,6 +88,10 @@ def _verify(out: Path, loop, precision: str) -> None:
     print(f"python backend rms_sprung_acc = {shown}")
     print(f"{'demo (' + precision + ')':<15}rms_sprung_acc = "
           f"{demo['rms_sprung_acc']:.17g} ({gap(demo['rms_sprung_acc'])})")
+    if demo.get("flagged_steps", 0):
+        print(f"(the demo's controller reported a status in {demo['flagged_steps']:.0f} "
+              "steps — its limits bound: the demo's actuator is limited, the python "
+              "backend's ideal, so the gap is theirs, not an error of the C)")
     _print_vectors(vectors, "on this machine")
 
 

@@ -401,7 +401,8 @@ def _fields(loop, precision: str) -> dict[str, str]:
         "RATED_FORCE": _c_real(rating[0], "the actuator rating u_max", precision),
         "RATED_FORCE_RATE": _c_real(rating[1], "the actuator rating u_rate_max", precision),
         "MD_RATED_FORCE": f"{rating[0]:g}", "MD_RATED_FORCE_RATE": f"{rating[1]:g}",
-        "MAX_HOLD_PERIODS": str(max(1, round(1.0 / settings.control_period))),
+        # one second of periods, and never below the default hold (10 periods)
+        "MAX_HOLD_PERIODS": str(max(10, round(1.0 / settings.control_period))),
         "FP_PRAGMAS": FP_PRAGMAS.rstrip(),
         "CONFIGURATION": _comment(configuration),
         "CONTROLLER_NAME": _comment(loop.controller.name),

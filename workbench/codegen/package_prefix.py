@@ -38,13 +38,21 @@ _RESERVED_MACRO_STARTS = ("LC_", "SIG", "INT", "UINT", "PRI", "SCN", "ATOMIC_", 
 
 _PREFIX = re.compile(r"[a-z][a-z0-9]*(_[a-z0-9]+)*")
 
+#: Beginnings of external names the C standard reserves for its library (C11 7.31:
+#: ``str``, ``mem``, ``wcs``, ``is``, ``to`` and a lower-case letter; the threads' and
+#: atomics' names), so not a prefix: ``strut_controller_step`` is one of them.
+_RESERVED_NAME = re.compile(r"(str|mem|wcs|is|to)[a-z]|(cnd|mtx|thrd|tss|atomic|"
+                            r"memory_order)_")
+
 
 def check_prefix(prefix: str) -> str:
     """``prefix`` if it can start every external name of a package, else ``ValueError``
     naming the rule: lower-case ASCII letters, digits and single inner underscores,
-    starting with a letter, at most :data:`MAX_PREFIX_LENGTH` characters, and not a
-    beginning the C standard reserves for its macros once upper-cased (``sig``, ``int``,
-    ``e``…)."""
+    starting with a letter, at most :data:`MAX_PREFIX_LENGTH` characters, not a
+    beginning the C standard reserves for its library's names (``str…``, ``mem…``,
+    ``is…``, ``to…``) nor for its macros once upper-cased (``sig``, ``int``, ``e``…).
+    Two packages in one file need prefixes that do not extend one another through ``_``
+    (``x`` and ``x_max``: ``X_MAX_DELAY_STEPS`` would be both's)."""
     if not isinstance(prefix, str) or not _PREFIX.fullmatch(prefix):
         raise ValueError(f"prefix must be lower-case letters, digits and single inner "
                          f"underscores, starting with a letter (got {prefix!r})")
@@ -52,6 +60,10 @@ def check_prefix(prefix: str) -> str:
         raise ValueError(f"prefix must be at most {MAX_PREFIX_LENGTH} characters, so that "
                          f"the external names stay distinct in 31 (got {len(prefix)}: "
                          f"{prefix!r})")
+    if _RESERVED_NAME.match(prefix + "_"):
+        raise ValueError(f"prefix {prefix!r}: the C standard reserves external names "
+                         f"starting {_RESERVED_NAME.match(prefix + '_').group(0)!r} for its "
+                         "library; choose another")
     upper = prefix.upper() + "_"
     for start in _RESERVED_MACRO_STARTS:
         if upper.startswith(start) and (start != "E" or upper[1:2].isalnum()):

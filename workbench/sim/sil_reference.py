@@ -53,6 +53,9 @@ def sil_vectors(loop, precision: str) -> dict:
     x = np.column_stack([result.series[str(s)][at] for s in loop.plant.states])
     u = np.asarray(result.series["u"][at], dtype=float)
     ref = np.zeros((at.size, 3))
+    if loop.plant.actuator_rating is None:
+        raise ValueError(f"plant {loop.plant.name} declares no actuator rating (Plant."
+                         "actuator_rating): the embedded controller's command needs limits")
     u_max, u_rate_max = loop.plant.actuator_rating(loop.plant_params)
     steps = np.abs(np.diff(np.concatenate([[0.0], u])))
     rated = bool(np.max(np.abs(u)) <= u_max

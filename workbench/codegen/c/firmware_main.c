@@ -23,9 +23,10 @@ ${FP_PRAGMAS}
 /* SysTick counts core clock cycles: the reload for one control period, which must fit its
  * 24 bits (a control period of at most 1.04 s at 16 MHz). */
 #define FIRMWARE_CONTROL_PERIOD_NS ${CONTROL_PERIOD_NS}u /* WB_CONTROL_PERIOD, rounded */
-#define FIRMWARE_SYSTICK_RELOAD \
-  ((FIRMWARE_CORE_CLOCK_HZ / 1000u) * FIRMWARE_CONTROL_PERIOD_NS / 1000000u - 1u)
-#if (FIRMWARE_CORE_CLOCK_HZ / 1000u) * FIRMWARE_CONTROL_PERIOD_NS / 1000000u > 0x1000000u
+/* (in 64 bits: clock times period overflows 32 bits above 268 us at 16 MHz) */
+#define FIRMWARE_SYSTICK_RELOAD ((uint32_t)((uint64_t)FIRMWARE_CORE_CLOCK_HZ \
+  * FIRMWARE_CONTROL_PERIOD_NS / 1000000000u - 1u))
+#if FIRMWARE_CORE_CLOCK_HZ * FIRMWARE_CONTROL_PERIOD_NS / 1000000000 > 0x1000000
 #error "the control period does not fit SysTick's 24 bits at this core clock"
 #endif
 

@@ -17,6 +17,9 @@
 extern "C" {
 #endif
 
+/* The symbol carries the precision and the configuration id, as the controller's. */
+#define wb_vectors_run wb_vectors_run_${SYMBOL}
+
 #define WB_VECTOR_STEPS ${VECTOR_STEPS}L /* control periods */
 #define WB_VECTOR_RATED ${VECTOR_RATED}  /* 1: default limits, every status must be 0 */
 
