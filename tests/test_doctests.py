@@ -15,7 +15,8 @@ WITH_EXAMPLES = ["core.params", "core.deprecation", "models.quarter_car", "model
                  "controllers.lqr", "controllers.registry", "closed_loop", "codegen.lowering",
                  "codegen.casadi_loop", "sim.delay_line", "roads.profiles", "roads.catalog",
                  "sim.simulation", "sim.metrics", "paper.published", "paper.omitted_values",
-                 "explore.scenarios", "", "lti.loop_analysis"]
+                 "explore.scenarios", "", "lti.loop_analysis", "codegen.package_prefix",
+                 "codegen.vector_files", "codegen.firmware_build", "sim.sil_reference"]
 #: Every module of the package (examples anywhere are run).
 ALL = ["", *sorted(m.name.removeprefix("workbench.") for m in
                   pkgutil.walk_packages(workbench.__path__, "workbench.")

@@ -137,7 +137,9 @@ def _cross_compile(out: Path, precision: str) -> None:
         law = sum(v for k, v in counts.items() if k != "total" and "_control_" in k
                   and "_controller_" not in k)
         print(f"instructions per step (qemu-arm): {counts['total']:.0f} ({law:.0f} in the "
-              "law, the rest in the wrapper: checks, limits, delay line, status)")
+              "law, the rest in the wrapper: checks, limits, delay line, status); about "
+              f"{counts['cycles']:.0f} cycles (Cortex-M4 timings, no wait states: "
+              f"{counts['cycles'] / 168:.1f} us at 168 MHz)")
         _print_vectors(vectors, "on the Cortex-M4F (qemu-arm)")
     else:
         print("qemu-arm not installed: no instruction count and no test vectors on the "

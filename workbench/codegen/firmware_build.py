@@ -308,10 +308,72 @@ void count_start(void) {
 """
 
 
+#: Cortex-M4 cycles of an instruction by mnemonic (the Cortex-M4 Technical Reference
+#: Manual's timings, no flash wait states): an estimate, see :func:`estimated_cycles`.
+_CYCLES = (("vdiv", 14), ("vsqrt", 14), ("vml", 3), ("vfm", 3), ("vfnm", 3), ("vnml", 3),
+           ("sdiv", 7), ("udiv", 7), ("ldrd", 3), ("strd", 3), ("ldr", 2), ("vldr", 2),
+           ("umull", 1), ("smull", 1))
+#: Cycles a taken branch costs beyond its own (the pipeline refill; 1 to 3 on the M4).
+BRANCH_PENALTY = 2
+
+
+def _cycles_of(mnemonic: str, operands: str) -> int:
+    """Cycles of one instruction (without a taken branch's refill)."""
+    if mnemonic.startswith(("push", "pop", "ldm", "stm", "vpush", "vpop", "vldm", "vstm")):
+        registers = 0
+        for r in operands.strip("{} ").split(","):
+            span = re.match(r"\s*[rsd](\d+)-[rsd](\d+)", r)
+            registers += (int(span.group(2)) - int(span.group(1)) + 1) if span else 1
+        return 1 + registers
+    for prefix, cycles in _CYCLES:
+        if mnemonic.startswith(prefix):
+            return cycles
+    return 1
+
+
+def _instruction_table(objdump_tool: str, elf: Path) -> dict[int, tuple[str, str, int]]:
+    """address -> (mnemonic, operands, size in bytes) of every instruction of ``elf``."""
+    out = _run([objdump_tool, "-d", "--no-show-raw-insn", str(elf)])
+    table = {}
+    for line in out.splitlines():
+        found = re.match(r"^\s+([0-9a-f]+):\t(\S+)\s*(.*)$", line)
+        if found:
+            table[int(found.group(1), 16)] = (found.group(2), found.group(3), 0)
+    addresses = sorted(table)
+    for here, after in zip(addresses, [*addresses[1:], addresses[-1] + 2], strict=True):
+        mnemonic, operands, _ = table[here]
+        table[here] = (mnemonic, operands, after - here)
+    return table
+
+
+def estimated_cycles(trace: list[int], table: dict[int, tuple[str, str, int]]) -> float:
+    """Cycles of the executed instructions ``trace`` (their addresses, in order): each by
+    :data:`_CYCLES` (1 for the others), plus :data:`BRANCH_PENALTY` where the next
+    instruction is not the one after it (a taken branch, a call, a return). An estimate:
+    no wait states, no bus contention, the M4's pipelining of consecutive loads not
+    credited.
+
+    Examples
+    --------
+    >>> table = {0: ("adds", "r0, #1", 2), 2: ("vdiv.f32", "s0, s1, s2", 4),
+    ...          6: ("b.n", "10", 2), 10: ("pop", "{r4, r5, pc}", 2)}
+    >>> estimated_cycles([0, 2, 6, 10], table)  # 1 + 14 + (1 + 2 taken) + (1 + 3)
+    22.0
+    """
+    total = 0
+    for here, after in zip(trace, [*trace[1:], None], strict=True):
+        mnemonic, operands, size = table.get(here, ("?", "", 2))
+        total += _cycles_of(mnemonic, operands)
+        if after is not None and after != here + size:
+            total += BRANCH_PENALTY
+    return float(total)
+
+
 def instructions_per_step(package: Path, steps: int = 200) -> dict[str, float]:
     """Instructions per ``wb_controller_step`` under ``qemu-arm`` (see the module
-    docstring): ``{"total", <function>: …}`` per step, the functions of the controller and
-    the library it calls. Raises :class:`CompilerError` without the cross compiler or
+    docstring): ``{"total", "cycles", <function>: …}`` per step, the functions of the
+    controller and the library it calls, and the cycles :func:`estimated_cycles` estimates
+    for them. Raises :class:`CompilerError` without the cross compiler or
     qemu-arm."""
     compiler, emulator = cross_compiler(), qemu()
     if compiler is None or emulator is None:
@@ -338,14 +400,20 @@ def instructions_per_step(package: Path, steps: int = 200) -> dict[str, float]:
                 _run([emulator, "-one-insn-per-tb", "-d", "exec,nochain", "-D", str(log),
                       str(elf)])
             per_function: dict[str, int] = {}
+            trace: list[int] = []
             with open(log) as handle:
                 for line in handle:
                     if line.startswith("Trace"):
                         name = line.rsplit(None, 1)[-1]
+                        if name != "count_start":  # the controller, not the driver
+                            trace.append(int(line.split("[", 1)[1].split("/")[1], 16))
                         per_function[name] = per_function.get(name, 0) + 1
+            per_function["cycles"] = estimated_cycles(
+                trace, _instruction_table(_tool(compiler, "objdump"), elf))
             counts.append(per_function)
+    cycles = (counts[1].pop("cycles") - counts[0].pop("cycles")) / steps
     names = set(counts[0]) | set(counts[1])
     result = {n: (counts[1].get(n, 0) - counts[0].get(n, 0)) / steps for n in names
               if n != "count_start"}
     result = {n: v for n, v in sorted(result.items(), key=lambda kv: -kv[1]) if v}
-    return {"total": sum(result.values()), **result}
+    return {"total": sum(result.values()), "cycles": cycles, **result}
