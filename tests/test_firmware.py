@@ -1107,6 +1107,17 @@ def test_vectors_pass_and_can_fail(adaptive_vectors, tmp_path):
     moved["u"][2000] += 3 * moved["tolerance"][2000]
     out = run_vectors(package_of_prefix(tmp_path / "moved", loop, "float", vectors=moved))
     assert out["failed"] == 1 and out["first_failure"] == 2000
+    # The adaptation switched off (theta_hat never changes): the commands stay within
+    # their tolerances, the law's signals (theta_hat among them) do not.
+    frozen = package_of_prefix(tmp_path / "frozen", loop, "float", vectors=adaptive_vectors,
+                               prefix="wb")
+    wrapper = frozen / "wb_controller.c"
+    text = wrapper.read_text()
+    update = "wb_delay_line_add(&c->memory[i], &c->memory_error[i], increment[i])"
+    assert text.count(update) == 1
+    wrapper.write_text(text.replace(update, update.replace("increment[i]",
+                                                           "(wb_ctrl_real)0")))
+    assert run_vectors(frozen)["failed"] > 100
     # The vectors of these gains against a package of other gains: it fails.
     other = ClosedLoop.build("adaptive", controller_params=AdaptiveParameters(k1=12.0))
     out = run_vectors(package_of_prefix(tmp_path / "other", other, "float",

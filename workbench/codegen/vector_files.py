@@ -12,8 +12,11 @@ numbers for any other harness.
 The run (:data:`VECTOR_ROAD`, :data:`VECTOR_DURATION`) is the bump of Eq. 20 moved to start
 one delay after the beginning (its 5 s with 1 s of rest before the bump would be 50 000
 steps, 1.6 MB of flash in float; this is 4 000 steps, the whole bump and its settling:
-128 kB in float), the loop's own settings otherwise, reference 0. Each control period k
-gives the measured state ``x_k`` and the python backend's command ``u_k``. The
+128 kB in float, 224 kB with the adaptive law's three signals), the loop's own settings
+otherwise, reference 0. Each control period k gives the measured state ``x_k``, the
+python backend's command ``u_k`` and the law's signals after the step (``theta_hat``,
+``e1``, ``e2``: the memory's course shows in them, which the command's tolerance alone
+would let pass), each signal with the tolerance of the same rule on its own scale. The
 controller runs with its default limits (the actuator rating) when the reference stays
 within them — then every step must also report status 0 — and with limits that never
 bind otherwise (the reference's actuator is ideal), which the header says.
@@ -97,7 +100,22 @@ static const wb_ctrl_real wb_vector_u[{len(u)}] = {{
 }};
 static const wb_ctrl_real wb_vector_tolerance[{len(u)}] = {{
   {_c_values(vectors["tolerance"], precision)}
+}};
+/* the law's signals after the step (c.signals, WB_SIGNAL_* order), and their tolerances */
+static const wb_ctrl_real wb_vector_signals[{len(u)}][WB_SIGNALS_SIZE] = {{
+{_rows(vectors["signals"], precision)}
+}};
+static const wb_ctrl_real wb_vector_signal_tolerance[{len(u)}][WB_SIGNALS_SIZE] = {{
+{_rows(vectors["signal_tolerance"], precision)}
 }};"""
+
+
+def _rows(values, precision: str) -> str:
+    """C rows of a steps × n array (one 0 per row where n is 0: arrays of length 1)."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 1 or values.shape[1] == 0:
+        values = np.zeros((values.shape[0], 1))
+    return "\n".join(f"  {{{_c_values(row, precision)}}}," for row in values)
 
 
 def vector_fields(vectors: dict, precision: str) -> dict[str, str]:
@@ -117,13 +135,17 @@ def vector_fields(vectors: dict, precision: str) -> dict[str, str]:
 
 
 def vectors_csv(vectors: dict, state_names) -> str:
-    """The vectors as CSV: ``k``, the states, the reference, ``u``, ``tolerance``
-    (shortest round-trip decimals of the double reference)."""
-    header = ["k", *state_names, "x1r", "x1r_dot", "x1r_ddot", "u", "tolerance"]
+    """The vectors as CSV: ``k``, the states, the reference, ``u``, ``tolerance``, the
+    law's signals and their tolerances (shortest round-trip decimals of the double
+    reference)."""
+    names = vectors["signal_names"]
+    header = ["k", *state_names, "x1r", "x1r_dot", "x1r_ddot", "u", "tolerance", *names,
+              *(f"{n}_tolerance" for n in names)]
     lines = [",".join(header)]
     for k in range(len(vectors["u"])):
         values = [*vectors["x"][k], *vectors["ref"][k], vectors["u"][k],
-                  vectors["tolerance"][k]]
+                  vectors["tolerance"][k], *vectors["signals"][k][:len(names)],
+                  *vectors["signal_tolerance"][k][:len(names)]]
         lines.append(",".join([str(k), *(repr(float(v)) for v in values)]))
     if any(not math.isfinite(float(v)) for v in vectors["u"]):
         raise ValueError("test vectors must be finite")

@@ -32,6 +32,8 @@ def sil_vectors(loop, precision: str) -> dict:
     -------
     dict
         ``x`` (steps × states), ``ref`` (steps × 3), ``u`` and ``tolerance`` (steps),
+        ``signals`` and ``signal_tolerance`` (steps × the law's signals, after each step;
+        each column's tolerance by the same rule), ``signal_names``,
         ``rated`` (bool: the run stays within the actuator rating, so the controller
         runs with its default limits and every status must be 0), ``operations`` (of
         the law: the tolerance's ``n``), ``duration``, ``road``.
@@ -60,6 +62,16 @@ def sil_vectors(loop, precision: str) -> dict:
     steps = np.abs(np.diff(np.concatenate([[0.0], u])))
     rated = bool(np.max(np.abs(u)) <= u_max
                  and np.max(steps) <= u_rate_max * settings.control_period)
+    # The law's logged signals after each step (the paper's theta_hat, e1, e2): the
+    # memory's course shows in them, which the command alone hides (an adaptation
+    # switched off passes the commands' tolerance).
+    signals = np.column_stack([np.asarray(result.series[name][at], dtype=float)
+                               for name in loop.law.signals] or [np.zeros(at.size)])
+    signal_tolerance = np.column_stack([tolerance(column, precision, operations)
+                                        for column in signals.T])
     return {"x": x, "ref": ref, "u": u, "tolerance": tolerance(u, precision, operations),
-            "rated": rated, "operations": operations, "duration": at.size * settings.control_period,
-            "road": VECTOR_ROAD}
+            "signals": signals[:, :len(loop.law.signals)],
+            "signal_tolerance": signal_tolerance[:, :len(loop.law.signals)],
+            "signal_names": list(loop.law.signals),
+            "rated": rated, "operations": operations,
+            "duration": at.size * settings.control_period, "road": VECTOR_ROAD}

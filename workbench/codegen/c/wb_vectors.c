@@ -36,12 +36,21 @@ long wb_vectors_run(wb_ctrl_real* ring, size_t ring_length, long* first_failure,
   if (wb_controller_init(&c, ring, ring_length, &limits) != WB_OK) return -1;
   for (k = 0; k < WB_VECTOR_STEPS; ++k) {
     wb_ctrl_real gap, ratio;
+    int i, signal_failed = 0;
     status = wb_controller_step(&c, wb_vector_x[k], wb_vector_ref[k], &u, NULL);
     gap = WB_VECTOR_FABS(u - wb_vector_u[k]);
     ratio = gap / wb_vector_tolerance[k];
     if (ratio > largest) largest = ratio;
+    /* the law's signals (its memory's course shows in them) */
+    for (i = 0; i < WB_NS; ++i) {
+      const wb_ctrl_real off = WB_VECTOR_FABS(c.signals[i] - wb_vector_signals[k][i]);
+      const wb_ctrl_real part = off / wb_vector_signal_tolerance[k][i];
+      if (part > largest) largest = part;
+      if (!(off <= wb_vector_signal_tolerance[k][i])) signal_failed = 1;
+    }
     /* written so that a NaN fails */
-    if (!(gap <= wb_vector_tolerance[k]) || status < 0 || (WB_VECTOR_RATED && status != 0)) {
+    if (!(gap <= wb_vector_tolerance[k]) || signal_failed || status < 0
+        || (WB_VECTOR_RATED && status != 0)) {
       if (first < 0) first = k;
       ++failed;
     }
