@@ -121,7 +121,7 @@ def test_float_source_has_no_double_left():
     c, h = firmware_source(raw_c, raw_h, "g", "wb_ctrl_real", "float", "wb_precision.h")
     code = re.sub(r"/\*.*?\*/", "", c, flags=re.S)
     # no fmax/fmin call of either precision: compared inline, as newlib's fmaxf does
-    assert not re.search(r"\bfm(ax|in)f?\(", code) and "(isnan(y) || x > y) ? x : y" in code
+    assert not re.search(r"\bfm(ax|in)f?\(", code) and "(isnan(y) || (x > y)) ? x : y" in code
     literals = re.findall(r"(?<![\w.])\d+\.\d*(?:[eE][+-]?\d+)?f?", code)
     assert literals and all(v.endswith("f") for v in literals), literals
     assert not re.search(r"\bcasadi_(real|int)\b|\blong\b", c + h)

@@ -21,6 +21,11 @@ whatever the real type. :func:`firmware_source` turns it into:
   with the constants only they read (:func:`entry_points_only`);
 * ``casadi_fmax``/``casadi_fmin`` compared inline, with ``fmax``'s value for every pair
   of inputs (NaN included), instead of a library call (:func:`inline_min_max`);
+* the MISRA C:2012 form (:func:`misra_form`, ``docs/misra.md``): comparison and logic
+  results in ``bool`` registers (no comparison stored in a real, no real used as a
+  condition: no ``-Wfloat-equal`` either), result stores braced and tested against
+  ``NULL``, one declaration a line, no pre-C99 branch; a statement of another form is an
+  error;
 * for ``float``: every floating literal with the ``f`` suffix and every ``math.h`` call in
   its ``f`` form (``fmaxf``, ``sqrtf``, …), so that nothing is computed in double — checked
   here (a double call left is an error) and by the cross-compiled tests
@@ -39,8 +44,9 @@ from __future__ import annotations
 
 import re
 
-__all__ = ["CASADI_OPTIONS", "FP_PRAGMAS", "MATH_FUNCTIONS", "entry_points_only", "firmware_source",
-           "inline_min_max", "single_precision_literals", "unused_parameters_cast"]
+__all__ = ["CASADI_OPTIONS", "FP_PRAGMAS", "MATH_FUNCTIONS", "boolean_registers", "c99_only",
+           "entry_points_only", "firmware_source", "inline_min_max", "misra_form",
+           "single_precision_literals", "unused_parameters_cast"]
 
 #: casadi ``CodeGenerator`` options of the package's generated files.
 CASADI_OPTIONS = {"casadi_int": "int", "static_aux": True, "with_export": False}
@@ -205,13 +211,13 @@ def inline_min_max(code: str) -> str:
     ...                      "#if A\n  return x>y ? x : y;\n#else\n  return fmax(x, y);"
     ...                      "\n#endif\n}\n"))
     static double casadi_fmax(double x, double y) {
-      return (isnan(y) || x > y) ? x : y;
+      return (isnan(y) || (x > y)) ? x : y;
     }
     <BLANKLINE>
     """
     for name, relation in _MIN_MAX.items():
         code = re.sub(rf"(static \w+ {name}\(\w+ x, \w+ y\) \{{)\n.*?\n\}}\n",
-                      rf"\1\n  return (isnan(y) || x {relation} y) ? x : y;\n}}\n", code,
+                      rf"\1\n  return (isnan(y) || (x {relation} y)) ? x : y;\n}}\n", code,
                       flags=re.S)
     return code
 
@@ -285,7 +291,7 @@ def firmware_source(c_text: str, h_text: str, stem: str, real: str, precision: s
     c_out, h_out = (re.sub(r"\n{3,}", "\n\n", t) for t in texts)
     if keep is not None:
         c_out, h_out = entry_points_only(c_out, h_out, keep)
-    c_out = unused_parameters_cast(c_out)
+    c_out = unused_parameters_cast(misra_form(c_out, precision))
     guard = f"{stem.upper()}_H"
     include = f'#include "{real_header}"\n' if real_header else ""
     h_out = (f"#ifndef {guard}\n#define {guard}\n{include}{h_out.rstrip()}\n"
@@ -303,3 +309,245 @@ def _code_only(text: str) -> str:
     compilers' own ``__GNUC__``, ``__clang__``)."""
     code = _COMMENT.sub(" ", text)
     return re.sub(r"\b__(cplusplus|STDC_VERSION__|clang__|GNUC__)\b", " ", code)
+
+
+# ---------------------------------------------------------------- MISRA C:2012 form
+#
+# casadi writes an SX Function's body as straight-line code, one operation a statement:
+# ``aN=(aX<aY);``, ``aN=(aX&&aY);``, ``aN=(!aX);``, ``aN=(aC?aX:0);`` store comparison
+# results in reals and use reals as conditions (MISRA C:2012 10.1, 10.3, 14.4; GCC's
+# -Wfloat-equal on the implied tests against 0); ``if (res[0]!=0) res[0][0]=a00;`` has
+# no braces and tests a pointer against 0 (15.6, 11.9); ``T a00, a01, …;`` declares
+# several objects a line (12.3). :func:`misra_form` rewrites every statement of that
+# vocabulary, and refuses any other (another casadi version, another kind of Function):
+# a statement it does not know is an error, never passed through.
+
+_REGISTER = r"a\d+"
+# an operand: a register or a floating literal (casadi inlines some constants: (2.*a11))
+_OPERAND = r"(?:a\d+|-?(?:\d+\.\d*|\d+)(?:[eE][+-]?\d+)?f?)"
+_STATEMENT = re.compile(rf"^  ({_REGISTER})=(.*);$")
+_STORE = re.compile(rf"^  if \(res\[(\d+)\]!=0\) res\[\1\]\[(\d+)\]=({_OPERAND});$")
+_ARGUMENT = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+_BINARY = re.compile(rf"\(({_OPERAND})([-+*/])({_OPERAND})\)")
+_COMPARISON = re.compile(rf"\(({_OPERAND})(<=|<|>=|>|==|!=)({_OPERAND})\)")
+_LOGIC = re.compile(rf"\(({_OPERAND})(&&|\|\|)({_OPERAND})\)")
+_NOT = re.compile(rf"\(!({_OPERAND})\)")
+_NEGATION = re.compile(rf"\(-({_REGISTER})\)")
+_IF_ELSE_ZERO = re.compile(rf"\(({_OPERAND})\?({_OPERAND}):0\)")
+_CALL = re.compile(rf"(\w+)\(({_OPERAND}(?:,{_OPERAND})*)\)")
+#: The body of one of casadi's functions of a Function (``casadi_f0``, …).
+_LAW_HEAD = re.compile(r"^static int (casadi_f\d+)\(const (\w+)\*\* arg, \2\*\* res, int\* iw, "
+                       r"\2\* w, int mem\) \{\n", re.M)
+#: casadi's helpers the package's files may contain, as :func:`misra_form` leaves them.
+_HELPERS = {
+    "casadi_sq": r"static (\w+) casadi_sq\(\1 x\) \{ return x\*x;\}\n",
+    "casadi_fmax": r"static (\w+) casadi_fmax\(\1 x, \1 y\) \{\n"
+                   r"  return \(isnan\(y\) \|\| \(x > y\)\) \? x : y;\n\}\n",
+    "casadi_fmin": r"static (\w+) casadi_fmin\(\1 x, \1 y\) \{\n"
+                   r"  return \(isnan\(y\) \|\| \(x < y\)\) \? x : y;\n\}\n",
+    "casadi_fabs": r"static (\w+) casadi_fabs\(\1 x\) \{\n  return fabsf?\(x\);\n\}\n",
+}
+_PRE_C99 = re.compile(r"\{\n/\* Pre-c99 compatibility \*/\n#if __STDC_VERSION__ < 199901L\n"
+                      r"[^#]*#else\n([^#]*)#endif\n\}")
+
+
+def c99_only(code: str) -> str:
+    r"""``code`` without casadi's ``/* Pre-c99 compatibility */`` branches of its helpers
+    (``casadi_fabs``, …): the C99 branch kept (the package is C99).
+
+    Examples
+    --------
+    >>> print(c99_only("static double casadi_fabs(double x) {\n/* Pre-c99 compatibility */"
+    ...                "\n#if __STDC_VERSION__ < 199901L\n  return x>0 ? x : -x;\n#else\n"
+    ...                "  return fabs(x);\n#endif\n}\n"), end="")
+    static double casadi_fabs(double x) {
+      return fabs(x);
+    }
+    """
+    code = _PRE_C99.sub(r"{\n\1}", code)
+    if "__STDC_VERSION__" in code:
+        raise ValueError("casadi's generated C has a pre-C99 branch of an unknown form")
+    return code
+
+
+class _Registers:
+    """The kind of every register at one point of a straight-line body: ``bool`` (the
+    result of a comparison or of logic, in ``bN``) or real (``aN``)."""
+
+    def __init__(self, one: str, zero: str):
+        self.one, self.zero = one, zero
+        self.boolean: dict[str, bool] = {}
+
+    def _known(self, name: str) -> bool:
+        if name not in self.boolean:
+            raise ValueError(f"casadi's generated C reads the register {name} before it "
+                             "writes it")
+        return self.boolean[name]
+
+    def value(self, operand: str) -> str:
+        """``operand`` read as a real."""
+        if re.fullmatch(_REGISTER, operand) and self._known(operand):
+            return f"(b{operand[1:]} ? {self.one} : {self.zero})"
+        return operand
+
+    def condition(self, operand: str) -> str:
+        """``operand`` read as a condition (C's truth: not equal to 0, NaN true)."""
+        if re.fullmatch(_REGISTER, operand) and self._known(operand):
+            return f"b{operand[1:]}"
+        return f"({operand} != {self.zero})"
+
+
+def _statement(registers: _Registers, target: str, expression: str) -> tuple[str, bool]:
+    """``(C, is_bool)``: casadi's ``target=expression;`` with its registers typed."""
+    value, condition = registers.value, registers.condition
+    zero = registers.zero
+    if m := _ARGUMENT.fullmatch(expression):
+        i, j = m.groups()
+        return f"{target}=(arg[{i}] != NULL) ? arg[{i}][{j}] : {zero};", False
+    if m := _COMPARISON.fullmatch(expression):
+        a, op, b = m.groups()
+        return f"b{target[1:]}=({value(a)} {op} {value(b)});", True
+    if m := _LOGIC.fullmatch(expression):
+        a, op, b = m.groups()
+        return f"b{target[1:]}=({condition(a)} {op} {condition(b)});", True
+    if m := _NOT.fullmatch(expression):
+        return f"b{target[1:]}=(!{condition(m.group(1))});", True
+    if m := _IF_ELSE_ZERO.fullmatch(expression):
+        c, x = m.groups()
+        return f"{target}=({condition(c)} ? {value(x)} : {zero});", False
+    if m := _BINARY.fullmatch(expression):
+        a, op, b = m.groups()
+        return f"{target}=({value(a)}{op}{value(b)});", False
+    if m := _NEGATION.fullmatch(expression):
+        return f"{target}=(-{value(m.group(1))});", False
+    if m := _CALL.fullmatch(expression):
+        name, operands = m.groups()
+        if not (name in _HELPERS or name.rstrip("f") in MATH_FUNCTIONS):
+            raise ValueError(f"casadi's generated C calls {name}, which misra_form does "
+                             "not know")
+        return f"{target}={name}({','.join(value(o) for o in operands.split(','))});", False
+    if re.fullmatch(_OPERAND, expression):
+        return f"{target}={value(expression)};", False
+    raise ValueError(f"casadi's generated C has a statement misra_form does not know: "
+                     f"{target}={expression};")
+
+
+def boolean_registers(body: str, real: str, one: str, zero: str) -> str:
+    r"""casadi's straight-line ``body`` (of a ``casadi_f<N>``) with every comparison and
+    logic result in a ``bool`` register ``bN``, every register declared on its own line,
+    and the result stores braced and tested against ``NULL``.
+
+    A ``bool`` read as a real becomes ``(bN ? one : zero)``, a real read as a condition
+    ``(aN != zero)``: C's own conversions, written out, so the numbers are the same.
+
+    Parameters
+    ----------
+    body : str
+        The text between the function's braces, as casadi writes it.
+    real : str
+        The registers' real type.
+    one, zero : str
+        1 and 0 as literals of ``real`` (``1.0f``/``0.0f`` in float).
+
+    Raises
+    ------
+    ValueError
+        For a statement outside casadi's vocabulary this function knows.
+
+    Examples
+    --------
+    >>> body = ("\n  float a0, a1, a2;\n  a0=arg[0]? arg[0][0] : 0;\n  a1=2.f;\n"
+    ...         "  a2=(a0<a1);\n  a2=(!a2);\n  a1=(a2?a0:0);\n  a0=(a0+a2);\n"
+    ...         "  if (res[0]!=0) res[0][0]=a1;\n  return 0;\n")
+    >>> print(boolean_registers(body, "float", "1.0f", "0.0f"), end="")
+    <BLANKLINE>
+      float a0;
+      float a1;
+      bool b2;
+      a0=(arg[0] != NULL) ? arg[0][0] : 0.0f;
+      a1=2.f;
+      b2=(a0 < a1);
+      b2=(!b2);
+      a1=(b2 ? a0 : 0.0f);
+      a0=(a0+(b2 ? 1.0f : 0.0f));
+      if (res[0] != NULL) { res[0][0]=a1; }
+      return 0;
+    >>> boolean_registers("  float a0, a1;\n  a0=(a1%a0);\n", "float", "1.0f", "0.0f")
+    Traceback (most recent call last):
+    ...
+    ValueError: casadi's generated C has a statement misra_form does not know: a0=(a1%a0);
+    """
+    registers = _Registers(one, zero)
+    declared: list[str] = []
+    real_written, bool_written = set(), set()
+    out: list[str | None] = []
+    declaration = re.compile(rf"^  {re.escape(real)} ((?:{_REGISTER})(?:, {_REGISTER})*);$")
+    for line in body.split("\n"):
+        if m := declaration.match(line):
+            declared += m.group(1).split(", ")
+            if None not in out:
+                out.append(None)  # where the declarations go
+            continue
+        if line.strip() in ("", "return 0;"):
+            out.append(line)
+        elif m := _STORE.match(line):
+            i, j, operand = m.groups()
+            out.append(f"  if (res[{i}] != NULL) {{ res[{i}][{j}]={registers.value(operand)}; }}")
+        elif m := _STATEMENT.match(line):
+            target, expression = m.groups()
+            if target not in declared:
+                raise ValueError(f"casadi's generated C writes the undeclared register "
+                                 f"{target}")
+            text, is_bool = _statement(registers, target, expression)
+            registers.boolean[target] = is_bool
+            (bool_written if is_bool else real_written).add(target)
+            out.append("  " + text)
+        else:
+            raise ValueError(f"casadi's generated C has a statement misra_form does not "
+                             f"know: {line.strip()!r}")
+    declarations = ([f"  {real} {r};" for r in declared if r in real_written]
+                    + [f"  bool b{r[1:]};" for r in declared if r in bool_written])
+    if None in out:
+        at = out.index(None)
+        out[at:at + 1] = declarations
+    elif declarations:
+        raise ValueError("casadi's generated C declares no registers")
+    return "\n".join(out)
+
+
+def misra_form(code: str, precision: str) -> str:
+    """casadi's generated ``code`` (its helpers and the bodies of its functions, after
+    :func:`inline_min_max` and, in float, :func:`single_precision_literals`) in a form
+    without the MISRA C:2012 findings casadi's style causes (``docs/misra.md``):
+    :func:`c99_only`, :func:`boolean_registers` on every ``casadi_f<N>`` body, and
+    ``<stdbool.h>``/``<stddef.h>`` included. The same numbers: only C's implicit
+    conversions are written out.
+
+    Raises
+    ------
+    ValueError
+        For a helper or a statement this function does not know (another casadi version
+        or another kind of Function): nothing is passed through unchecked.
+    """
+    one, zero = ("1.0f", "0.0f") if precision == "float" else ("1.0", "0.0")
+    code = c99_only(code)
+    out, last = [], 0
+    for match in _LAW_HEAD.finditer(code):
+        end = _body_end(code, match.end() - 2)  # the head ends with "{\n"
+        out.append(code[last:match.end()])
+        out.append(boolean_registers(code[match.end():end - 1], match.group(2), one, zero))
+        out.append("}")
+        last = end
+    out.append(code[last:])
+    code = "".join(out)
+    for match in re.finditer(r"^static \w+ (casadi_\w+)\(", code, flags=re.M):
+        name = match.group(1)
+        if re.fullmatch(r"casadi_f\d+", name):
+            continue
+        if name not in _HELPERS or not re.compile(_HELPERS[name]).match(code, match.start()):
+            raise ValueError(f"casadi's generated C has a helper misra_form does not know: "
+                             f"{name}")
+    if "#include <math.h>\n" not in code:
+        raise ValueError("casadi's generated C does not include <math.h>")
+    return code.replace("#include <math.h>\n",
+                        "#include <math.h>\n#include <stdbool.h>\n#include <stddef.h>\n", 1)
