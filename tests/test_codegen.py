@@ -154,11 +154,15 @@ def test_package_is_complete_and_demo_matches_python(packages, controller, plant
     assert sorted(p.name for p in package.iterdir() if not p.name.startswith(".")) \
         == sorted(package_files("wb", vectors=False))
     # The one C delay line, as the c backend's loop uses it: the same code, the real type
-    # fixed to the package's (no double default an earlier #include could pick).
+    # fixed to the package's (no double default an earlier #include could pick), without
+    # the batched-lane functions of simulate_lanes.c.
     packaged = (package / "wb_delay_line.h").read_text()
     assert packaged == packaged_delay_line()
     shared = template("wb_delay_line.h")
-    assert packaged[packaged.index("typedef struct"):] == shared[shared.index("typedef struct"):]
+    lanes = shared.index("/* (Not in a controller package's copy")
+    assert packaged[packaged.index("typedef struct"):] \
+        == shared[shared.index("typedef struct"):lanes] + "#endif\n"
+    assert "wb_delay_lines_" in shared[lanes:] and "wb_delay_lines_" not in packaged
     assert "#define WB_DELAY_LINE_REAL wb_ctrl_real" in packaged
     demo = run_demo(build_demo(package, "demo"))
     reference = packages.reference(controller, plant)

@@ -958,7 +958,7 @@ _LIMITED = ("  const wb_controller_limits limits = wb_controller_default_limits(
             "  wb_controller_limits limits = wb_controller_default_limits();\n"
             "  limits.u_min = -300; limits.u_max = 300;\n")
 #: The wrapper's memory update as it was without anti-windup: also while clipped.
-_NO_FREEZE = ("  if (!status) {\n    /* m += increment",
+_NO_FREEZE = ("  if (status == 0) {\n    /* m += increment",
               "  if (!(status & ~(WB_STATUS_SATURATED | WB_STATUS_RATE_LIMITED))) {\n"
               "    /* m += increment")
 

@@ -73,7 +73,12 @@ from workbench.codegen.compiler import (
     template,
 )
 from workbench.codegen.firmware_build import DOUBLE_HELPER_ERE
-from workbench.codegen.firmware_source import CASADI_OPTIONS, FP_PRAGMAS, firmware_source
+from workbench.codegen.firmware_source import (
+    CASADI_OPTIONS,
+    FP_PRAGMAS,
+    firmware_source,
+    single_precision_literals,
+)
 from workbench.codegen.package_prefix import (
     c_identifier,
     check_prefix,
@@ -133,6 +138,14 @@ _DELAY_LINE_PACKAGED = """/* This copy belongs to a controller package: its real
 #define WB_DELAY_LINE_REAL wb_ctrl_real
 #define WB_DELAY_LINE_PACKAGED 1
 """
+
+#: Where the shared ``wb_delay_line.h``'s batched-lane functions start (to its last line,
+#: ``#endif``).
+_DELAY_LINES_MARK = "/* (Not in a controller package's copy, packaged_delay_line"
+
+#: The templates in the package's precision, their literals written in double (``0.0``)
+#: and ``f``-suffixed in a float package (no double arithmetic, MISRA C:2012 10.3/10.4).
+_REAL_TEMPLATES = ("wb_controller.c", "wb_vectors.c")
 
 #: Templates filled in by :func:`write_package`, and the file each becomes.
 _TEMPLATES = (("wb_precision.h", "wb_precision.h"), ("wb_controller.h", "wb_controller.h"),
@@ -238,14 +251,20 @@ def memory_bounds(update, values) -> tuple[float, float]:
     return low, high
 
 
-def packaged_delay_line() -> str:
+def packaged_delay_line(precision: str = "double") -> str:
     """The package's ``wb_delay_line.h``: the shared template with its real type fixed to
     ``wb_ctrl_real`` (the template defaults to ``double`` for the simulation backends, so
     an application including it before ``wb_controller.h`` would get another struct
-    layout)."""
+    layout), without the batched-lane functions (``simulate_lanes.c``'s, from
+    :data:`_DELAY_LINES_MARK` on: the controller does not call them), and in ``float`` its
+    literals ``f``-suffixed."""
     text = template("wb_delay_line.h")
-    if text.count(_DELAY_LINE_DEFAULT) != 1:
-        raise ValueError("wb_delay_line.h has no WB_DELAY_LINE_REAL default block")
+    if text.count(_DELAY_LINE_DEFAULT) != 1 or text.count(_DELAY_LINES_MARK) != 1:
+        raise ValueError("wb_delay_line.h has no WB_DELAY_LINE_REAL default block or no "
+                         "batched-lane section")
+    text = text[:text.index(_DELAY_LINES_MARK)] + "#endif\n"
+    if precision == "float":
+        text = single_precision_literals(text)
     text = text.replace(
         " * The includer defines WB_DELAY_LINE_REAL (the floating-point type) before including.\n"
         " * The controller package's copy has it fixed to its wb_ctrl_real instead\n"
@@ -545,7 +564,7 @@ def write_package(out: Path, loop, precision: str = "double", name: str = "out",
                    _bump_function()], "wb_model", scratch, "double", "double", None)
         _generate([control], "wb_control_gen", scratch, "wb_ctrl_real", precision,
                   "wb_precision.h")
-        texts = {"wb_delay_line.h": packaged_delay_line()}
+        texts = {"wb_delay_line.h": packaged_delay_line(precision)}
         if vectors is not None:
             texts["vectors.csv"] = vectors_csv(vectors, loop.plant.state_names)
         for generated in ("wb_model.c", "wb_model.h", "wb_control_gen.c", "wb_control_gen.h"):
@@ -555,6 +574,8 @@ def write_package(out: Path, loop, precision: str = "double", name: str = "out",
             if vectors is None and target in _VECTOR_FILES:
                 continue
             texts[target] = string.Template(template(template_name)).substitute(fields)
+            if precision == "float" and target in _REAL_TEMPLATES:
+                texts[target] = single_precision_literals(texts[target])
         texts = {prefixed(target, prefix): prefixed(text, prefix)
                  for target, text in texts.items()}
         identity = configuration_id(texts[prefixed(n, prefix)] for n in _ID_FILES)

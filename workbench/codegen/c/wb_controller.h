@@ -118,7 +118,7 @@ extern "C" {
 #define WB_DELAY_STEPS ${DELAY_STEPS}       /* tau / control period */
 #define WB_MAX_DELAY_STEPS ${MAX_DELAY_STEPS} /* cap of the generator on WB_DELAY_STEPS */
 /* Elements of ring storage wb_controller_init needs (at least 1, also without delay). */
-#define WB_RING_SIZE (WB_DELAY_STEPS > 0 ? WB_DELAY_STEPS : 1)
+#define WB_RING_SIZE ((WB_DELAY_STEPS > 0) ? WB_DELAY_STEPS : 1)
 /* Bytes of ring storage, WB_RING_SIZE * sizeof(wb_ctrl_real). */
 #define WB_RING_BYTES (WB_RING_SIZE * sizeof(wb_ctrl_real))
 
@@ -134,7 +134,7 @@ ${STATE_MACROS}
  * values at t = 0, in this order (WB_MEMORY_SIZE: array length, at least 1). */
 #define WB_NM ${NM}
 ${MEMORY_MACROS}
-#define WB_MEMORY_SIZE (WB_NM > 0 ? WB_NM : 1)
+#define WB_MEMORY_SIZE ((WB_NM > 0) ? WB_NM : 1)
 #define WB_INITIAL_MEMORY ${INITIAL_MEMORY}
 /* The interval the law keeps each memory value in (its projection, e.g. theta_min <=
  * theta_hat <= theta_max; -FLT_MAX/FLT_MAX or -DBL_MAX/DBL_MAX: none): wb_controller_reset
@@ -146,7 +146,7 @@ ${MEMORY_MACROS}
  * length, at least 1). */
 #define WB_NS ${NS}
 ${SIGNAL_MACROS}
-#define WB_SIGNALS_SIZE (WB_NS > 0 ? WB_NS : 1)
+#define WB_SIGNALS_SIZE ((WB_NS > 0) ? WB_NS : 1)
 
 /* Errors (negative): nothing was done; a step reports the command 0. */
 #define WB_OK 0                    /* done, nothing to report */

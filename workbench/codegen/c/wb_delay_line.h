@@ -44,30 +44,33 @@ static inline void wb_delay_line_init(wb_delay_line* line, WB_DELAY_LINE_REAL* r
   size_t i;
   line->ring = ring;
   line->size = size;
-  line->head = 0;
-  line->in_flight = 0;
-  line->in_flight_error = 0;
-  line->revolution = 0;
-  line->revolution_error = 0;
-  for (i = 0; i < size; ++i) ring[i] = 0;
+  line->head = 0u;
+  line->in_flight = 0.0;
+  line->in_flight_error = 0.0;
+  line->revolution = 0.0;
+  line->revolution_error = 0.0;
+  for (i = 0u; i < size; ++i) {
+    ring[i] = 0.0;
+  }
 }
 
 /* 1 if the line can be used: storage given (or no delay) and head inside the ring. */
 static inline int wb_delay_line_valid(const wb_delay_line* line) {
-  return line->size == 0 || (line->ring != NULL && line->head < line->size);
+  return (line->size == 0u) || ((line->ring != NULL) && (line->head < line->size));
 }
 
 /* Every command in flight = value (a warm start: the actuator already holds a force);
  * head 0, the sum that of the ring. */
 static inline void wb_delay_line_fill(wb_delay_line* line, WB_DELAY_LINE_REAL value) {
   size_t i;
-  line->head = 0;
-  line->in_flight = 0;
-  line->in_flight_error = 0;
-  line->revolution = 0;
-  line->revolution_error = 0;
-  for (i = 0; i < line->size; ++i) {
-    WB_DELAY_LINE_REAL y = value - line->in_flight_error, t = line->in_flight + y;
+  line->head = 0u;
+  line->in_flight = 0.0;
+  line->in_flight_error = 0.0;
+  line->revolution = 0.0;
+  line->revolution_error = 0.0;
+  for (i = 0u; i < line->size; ++i) {
+    const WB_DELAY_LINE_REAL y = value - line->in_flight_error;
+    const WB_DELAY_LINE_REAL t = line->in_flight + y;
     line->in_flight_error = (t - line->in_flight) - y;
     line->in_flight = t;
     line->ring[i] = value;
@@ -77,17 +80,23 @@ static inline void wb_delay_line_fill(wb_delay_line* line, WB_DELAY_LINE_REAL va
 /* u_{k-d}: the command arriving in this period (0 without delay: a law cannot read its
  * own command). */
 static inline WB_DELAY_LINE_REAL wb_delay_line_oldest(const wb_delay_line* line) {
-  return line->size ? line->ring[line->head] : 0; /* 0 converts to the real type */
+  WB_DELAY_LINE_REAL arriving = 0.0; /* (in the real type: no double arithmetic) */
+  if (line->size != 0u) {
+    arriving = line->ring[line->head];
+  }
+  return arriving;
 }
 
 /* Stores this period's command and returns the one arriving now (without delay: the
  * command itself). */
 static inline WB_DELAY_LINE_REAL wb_delay_line_exchange(wb_delay_line* line, WB_DELAY_LINE_REAL u) {
   WB_DELAY_LINE_REAL arriving;
-  if (!line->size) return u;
+  if (line->size == 0u) {
+    return u;
+  }
   arriving = line->ring[line->head];
   line->ring[line->head] = u;
-  line->head = line->head + 1 < line->size ? line->head + 1 : 0;
+  line->head = ((line->head + 1u) < line->size) ? (line->head + 1u) : 0u;
   line->in_flight += u - arriving;
   return arriving;
 }
@@ -96,7 +105,8 @@ static inline WB_DELAY_LINE_REAL wb_delay_line_exchange(wb_delay_line* line, WB_
  * Needs IEEE arithmetic as written (no -ffast-math: it would drop the compensation). */
 static inline void wb_delay_line_add(WB_DELAY_LINE_REAL* sum, WB_DELAY_LINE_REAL* error,
                                      WB_DELAY_LINE_REAL value) {
-  WB_DELAY_LINE_REAL y = value - *error, t = *sum + y;
+  const WB_DELAY_LINE_REAL y = value - *error;
+  const WB_DELAY_LINE_REAL t = *sum + y;
   *error = (t - *sum) - y;
   *sum = t;
 }
@@ -106,25 +116,28 @@ static inline void wb_delay_line_add(WB_DELAY_LINE_REAL* sum, WB_DELAY_LINE_REAL
 static inline WB_DELAY_LINE_REAL wb_delay_line_exchange_compensated(wb_delay_line* line,
                                                                     WB_DELAY_LINE_REAL u) {
   WB_DELAY_LINE_REAL arriving;
-  if (!line->size) return u;
+  if (line->size == 0u) {
+    return u;
+  }
   arriving = line->ring[line->head];
   line->ring[line->head] = u;
   wb_delay_line_add(&line->in_flight, &line->in_flight_error, u);
   wb_delay_line_add(&line->in_flight, &line->in_flight_error, -arriving);
   wb_delay_line_add(&line->revolution, &line->revolution_error, u);
-  if (line->head + 1 < line->size) {
-    line->head = line->head + 1;
+  if ((line->head + 1u) < line->size) {
+    line->head = line->head + 1u;
   } else { /* a revolution: the ring holds exactly the commands summed since head was 0 */
-    line->head = 0;
+    line->head = 0u;
     line->in_flight = line->revolution;
     line->in_flight_error = line->revolution_error;
-    line->revolution = 0;
-    line->revolution_error = 0;
+    line->revolution = 0.0;
+    line->revolution_error = 0.0;
   }
   return arriving;
 }
 
-/* The same delay line for `lanes` runs side by side (the batched loop, simulate_lanes.c):
+/* (Not in a controller package's copy, packaged_delay_line: from here to the end.)
+ * The same delay line for `lanes` runs side by side (the batched loop, simulate_lanes.c):
  * lane j has its own delay d[j] <= rows, its commands in ring[slot * lanes + j] (rows
  * slots of lanes, zero at the start) and its running sum in_flight[j]; the head, the slot
  * this period's commands go to, is common. Lane j's command of period k - d[j] is in slot

@@ -24,8 +24,11 @@ long wb_vectors_run(wb_ctrl_real* ring, size_t ring_length, long* first_failure,
                     wb_ctrl_real* worst) {
   wb_controller c;
   wb_controller_limits limits = wb_controller_default_limits();
-  wb_ctrl_real u = 0, largest = 0;
-  long k, failed = 0, first = -1;
+  wb_ctrl_real u = 0.0;
+  wb_ctrl_real largest = 0.0;
+  long k;
+  long failed = 0;
+  long first = -1;
   int status;
 #if !WB_VECTOR_RATED
   /* the reference exceeds the rating (its actuator is ideal): limits that never bind */
@@ -33,20 +36,33 @@ long wb_vectors_run(wb_ctrl_real* ring, size_t ring_length, long* first_failure,
   limits.u_max = WB_VECTOR_NO_LIMIT;
   limits.rate_max = WB_VECTOR_NO_LIMIT;
 #endif
-  if (wb_controller_init(&c, ring, ring_length, &limits) != WB_OK) return -1;
-  for (k = 0; k < WB_VECTOR_STEPS; ++k) {
-    wb_ctrl_real gap, ratio;
-    status = wb_controller_step(&c, wb_vector_x[k], wb_vector_ref[k], &u, NULL);
-    gap = WB_VECTOR_FABS(u - wb_vector_u[k]);
-    ratio = gap / wb_vector_tolerance[k];
-    if (ratio > largest) largest = ratio;
-    /* written so that a NaN fails */
-    if (!(gap <= wb_vector_tolerance[k]) || status < 0 || (WB_VECTOR_RATED && status != 0)) {
-      if (first < 0) first = k;
-      ++failed;
+  if (wb_controller_init(&c, ring, ring_length, &limits) != WB_OK) {
+    failed = -1;
+  } else {
+    for (k = 0; k < WB_VECTOR_STEPS; ++k) {
+      wb_ctrl_real gap;
+      wb_ctrl_real ratio;
+      status = wb_controller_step(&c, wb_vector_x[k], wb_vector_ref[k], &u, NULL);
+      gap = WB_VECTOR_FABS(u - wb_vector_u[k]);
+      ratio = gap / wb_vector_tolerance[k];
+      if (ratio > largest) {
+        largest = ratio;
+      }
+      /* written so that a NaN fails */
+      if (!(gap <= wb_vector_tolerance[k]) || (status < 0)
+          || ((WB_VECTOR_RATED != 0) && (status != 0))) {
+        if (first < 0) {
+          first = k;
+        }
+        ++failed;
+      }
     }
   }
-  if (first_failure) *first_failure = first;
-  if (worst) *worst = largest;
+  if (first_failure != NULL) {
+    *first_failure = first;
+  }
+  if (worst != NULL) {
+    *worst = largest;
+  }
   return failed;
 }
