@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 import shutil
 import zlib
 from dataclasses import dataclass, field
@@ -18,6 +20,27 @@ matplotlib.use("Agg")
 #: Skips a test (or, as ``pytestmark``, a module) on a machine without a C compiler.
 needs_compiler = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                                     reason="no C compiler")
+
+
+
+def needs_tools(missing: bool, reason: str, required: bool | None = None):
+    """A test's decorator: skip when a tool is ``missing`` — or, where the firmware tests
+    are required (``WB_REQUIRE_FIRMWARE=1``, exported by ``.ci/run`` where it has or could
+    install the toolchain), fail: a CI whose toolchain install failed must not pass by
+    skipping them."""
+    if required is None:
+        required = os.environ.get("WB_REQUIRE_FIRMWARE") == "1"
+    if not missing:
+        return lambda test: test
+    if not required:
+        return pytest.mark.skip(reason=reason)
+
+    def decorate(test):
+        @functools.wraps(test)
+        def failing(*args, **kwargs):
+            pytest.fail(f"WB_REQUIRE_FIRMWARE=1, but {reason}")
+        return failing
+    return decorate
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,6 @@
 """The embedded package as firmware: single precision only on a Cortex-M4F, robust state,
 the API's statuses, C++ linkage, precisions that cannot be mixed, adaptation in float."""
 
-import functools
 import math
 import os
 import re
@@ -12,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import needs_compiler
+from conftest import needs_compiler, needs_tools
 
 from workbench.closed_loop import ClosedLoop
 from workbench.codegen.compiler import STRICT_FLAGS, compiler_command, generate_c, template
@@ -48,26 +47,6 @@ def write_package(out, loop, precision="double", name="out", prefix="wb"):
     those names); the default prefix, the controller's name, has its own tests."""
     return package_of_prefix(out, loop, precision, name, prefix=prefix)
 
-
-
-def needs_tools(missing: bool, reason: str, required: bool | None = None):
-    """A test's decorator: skip when a tool is ``missing`` — or, where the firmware tests
-    are required (``WB_REQUIRE_FIRMWARE=1``, exported by ``.ci/run`` where it has or could
-    install the toolchain), fail: a CI whose toolchain install failed must not pass by
-    skipping them."""
-    if required is None:
-        required = os.environ.get("WB_REQUIRE_FIRMWARE") == "1"
-    if not missing:
-        return lambda test: test
-    if not required:
-        return pytest.mark.skip(reason=reason)
-
-    def decorate(test):
-        @functools.wraps(test)
-        def failing(*args, **kwargs):
-            pytest.fail(f"WB_REQUIRE_FIRMWARE=1, but {reason}")
-        return failing
-    return decorate
 
 
 needs_arm = needs_tools(cross_compiler() is None,

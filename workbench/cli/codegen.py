@@ -128,6 +128,22 @@ def _cross_compile(out: Path, precision: str) -> None:
     else:
         print("qemu-arm not installed: no instruction count and no test vectors on the "
               "target (Debian: qemu-user)")
+    _print_misra(out)
+
+
+def _print_misra(out: Path) -> None:
+    """The MISRA C:2012 check of the controller (cppcheck's addon), where cppcheck is
+    installed: the findings outside the deviation record (``docs/misra.md``)."""
+    from workbench.codegen.misra import cppcheck_version, misra_findings
+    version = cppcheck_version()
+    if version is None:
+        print("cppcheck not installed: no MISRA C:2012 check (Debian: cppcheck)")
+        return
+    findings = misra_findings(out)
+    print(f"MISRA C:2012 (cppcheck {version}): {len(findings)} findings outside the "
+          "deviation record (docs/misra.md)")
+    for finding in findings:
+        print(f"  {Path(finding.file).name}:{finding.line}: {finding.id}")
     print("(make firmware in the package builds the same objects; make vectors-qemu runs "
           "the vectors)")
 
