@@ -1,7 +1,6 @@
 """The embedded package as firmware: single precision only on a Cortex-M4F, robust state,
 the API's statuses, C++ linkage, precisions that cannot be mixed, adaptation in float."""
 
-import functools
 import math
 import os
 import re
@@ -12,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import needs_compiler
+from conftest import needs_compiler, needs_tools
 
 from workbench.closed_loop import ClosedLoop
 from workbench.codegen.compiler import STRICT_FLAGS, compiler_command, generate_c, template
@@ -49,26 +48,6 @@ def write_package(out, loop, precision="double", name="out", prefix="wb"):
     those names); the default prefix, the controller's name, has its own tests."""
     return package_of_prefix(out, loop, precision, name, prefix=prefix)
 
-
-
-def needs_tools(missing: bool, reason: str, required: bool | None = None):
-    """A test's decorator: skip when a tool is ``missing`` — or, where the firmware tests
-    are required (``WB_REQUIRE_FIRMWARE=1``, exported by ``.ci/run`` where it has or could
-    install the toolchain), fail: a CI whose toolchain install failed must not pass by
-    skipping them."""
-    if required is None:
-        required = os.environ.get("WB_REQUIRE_FIRMWARE") == "1"
-    if not missing:
-        return lambda test: test
-    if not required:
-        return pytest.mark.skip(reason=reason)
-
-    def decorate(test):
-        @functools.wraps(test)
-        def failing(*args, **kwargs):
-            pytest.fail(f"WB_REQUIRE_FIRMWARE=1, but {reason}")
-        return failing
-    return decorate
 
 
 needs_arm = needs_tools(cross_compiler() is None,
@@ -122,7 +101,7 @@ def test_float_source_has_no_double_left():
     c, h = firmware_source(raw_c, raw_h, "g", "wb_ctrl_real", "float", "wb_precision.h")
     code = re.sub(r"/\*.*?\*/", "", c, flags=re.S)
     # no fmax/fmin call of either precision: compared inline, as newlib's fmaxf does
-    assert not re.search(r"\bfm(ax|in)f?\(", code) and "(isnan(y) || x > y) ? x : y" in code
+    assert not re.search(r"\bfm(ax|in)f?\(", code) and "(isnan(y) || (x > y)) ? x : y" in code
     literals = re.findall(r"(?<![\w.])\d+\.\d*(?:[eE][+-]?\d+)?f?", code)
     assert literals and all(v.endswith("f") for v in literals), literals
     assert not re.search(r"\bcasadi_(real|int)\b|\blong\b", c + h)
@@ -960,7 +939,7 @@ _LIMITED = ("  const wb_controller_limits limits = wb_controller_default_limits(
             "  wb_controller_limits limits = wb_controller_default_limits();\n"
             "  limits.u_min = -300; limits.u_max = 300;\n")
 #: The wrapper's memory update as it was without anti-windup: also while clipped.
-_NO_FREEZE = ("  if (!status) {\n    /* m += increment",
+_NO_FREEZE = ("  if (status == 0) {\n    /* m += increment",
               "  if (!(status & ~(WB_STATUS_SATURATED | WB_STATUS_RATE_LIMITED))) {\n"
               "    /* m += increment")
 
@@ -1162,21 +1141,26 @@ def test_the_firmware_is_a_flashable_stm32f4_image(packages):
 
 
 @needs_arm
-@pytest.mark.parametrize("controller", ["adaptive", "lqr"])
-def test_the_controller_calls_no_c_library_function(packages, controller):
+@pytest.mark.parametrize(("controller", "precision"),
+                         [("adaptive", "float"), ("lqr", "float"), ("adaptive", "double")])
+def test_the_controller_calls_no_c_library_function(packages, controller, precision):
     # GCC turns zeroing loops into memset calls (-ftree-loop-distribute-patterns) unless
     # the sources say otherwise; fmaxf/fminf are inline. What the controller's objects
     # leave undefined is the law (between the two objects) and math.h at most.
-    package = packages(controller, "float")
-    build_firmware(package)
+    package = packages(controller, precision)
+    built = build_firmware(package)
     nm = re.sub(r"gcc(-[\d.]+)?$", "nm", cross_compiler())
     undefined = set()
     for name in ("wb_controller.o", "wb_control_gen.o"):
         out = subprocess.run([nm, "-u", str(package / "firmware" / name)],
                              capture_output=True, text=True, check=True).stdout
         undefined |= {line.split()[-1] for line in out.splitlines() if line.strip()}
-    libm = {f"{f}f" for f in MATH_FUNCTIONS}
-    assert {s for s in undefined if not s.startswith("wb_control_f32_")} <= libm, undefined
+    libm = {f"{f}f" for f in MATH_FUNCTIONS} | set(MATH_FUNCTIONS)
+    # in double: the soft-double helpers, and the memcpy GCC uses to return the 100-byte
+    # limits of default_limits (not called by a step)
+    allowed = libm | set(built["double_symbols"]) | ({"memcpy"} if precision == "double"
+                                                      else set())
+    assert {s for s in undefined if not s.startswith("wb_control_f")} <= allowed, undefined
     assert "memset" not in undefined and "fmaxf" not in undefined
 
 
@@ -1239,3 +1223,41 @@ def test_both_precisions_of_one_prefix_link_together(tmp_path):
     done = subprocess.run([*compiler_command(), "-o", str(tmp_path / "both"), str(main),
                            *map(str, objects), "-lm"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+_MISSED_AGE = r"""
+#include <stdio.h>
+#include "wb_controller.h"
+static wb_ctrl_real ring[WB_RING_SIZE];
+int main(void) {
+  wb_controller c;
+  wb_controller_limits limits = wb_controller_default_limits();
+  wb_ctrl_real x[WB_NX] = {0}, ref[3] = {0, 0, 0}, u;
+  int i;
+  for (i = 0; i < WB_NX; ++i) limits.x_step_max[i] = (wb_ctrl_real)0.01;
+  if (wb_controller_init(&c, ring, WB_RING_SIZE, &limits) != WB_OK) return 1;
+  printf("rates_marked=%d\n", c.ready == WB_READY_RATES);
+  (void)wb_controller_step(&c, x, ref, &u, NULL);
+  for (i = 0; i < 5; ++i) (void)wb_controller_missed(&c);
+  x[0] = (wb_ctrl_real)0.05; /* 6 periods after the last plausible one: within 0.06 */
+  printf("after_missed=%d\n", wb_controller_step(&c, x, ref, &u, NULL));
+  x[0] = (wb_ctrl_real)0.1; /* 0.05 in one period */
+  printf("too_fast=%d\n", wb_controller_step(&c, x, ref, &u, NULL));
+  limits = wb_controller_default_limits();
+  (void)wb_controller_set_limits(&c, &limits);
+  printf("default_marked=%d\n", c.ready == WB_READY);
+  x[0] = (wb_ctrl_real)0.9; /* no rate limit any more */
+  printf("no_rate=%d\n", wb_controller_step(&c, x, ref, &u, NULL));
+  return 0;
+}
+"""
+
+
+@needs_compiler
+def test_missed_periods_count_for_the_rate_check(packages, tmp_path):
+    out = run_demo(_build(packages("lqr", "float"), _MISSED_AGE, tmp_path, "age"))
+    inputs = 1 | 2 | 32
+    assert out["rates_marked"] == 1 and out["default_marked"] == 1
+    assert int(out["after_missed"]) & inputs == 0  # missed periods widen the allowed step
+    assert int(out["too_fast"]) & inputs == 32
+    assert int(out["no_rate"]) & inputs == 0

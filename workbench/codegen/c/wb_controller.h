@@ -75,7 +75,7 @@
  * not depend on -ffp-contract, -march or -std: the same on every target and with the
  * compilers' default flags as in the verified build.
  *
- * Concurrency: c->signals, c->memory and the status are written by wb_controller_step
+ * Concurrency: c->signals, c->memory and c->last_command are written by wb_controller_step
  * one value at a time. Read them from the context that steps, or copy them there (a
  * reader in another interrupt or thread can see half of a step's values).
  *
@@ -118,7 +118,7 @@ extern "C" {
 #define WB_DELAY_STEPS ${DELAY_STEPS}       /* tau / control period */
 #define WB_MAX_DELAY_STEPS ${MAX_DELAY_STEPS} /* cap of the generator on WB_DELAY_STEPS */
 /* Elements of ring storage wb_controller_init needs (at least 1, also without delay). */
-#define WB_RING_SIZE (WB_DELAY_STEPS > 0 ? WB_DELAY_STEPS : 1)
+#define WB_RING_SIZE ((WB_DELAY_STEPS > 0) ? WB_DELAY_STEPS : 1)
 /* Bytes of ring storage, WB_RING_SIZE * sizeof(wb_ctrl_real). */
 #define WB_RING_BYTES (WB_RING_SIZE * sizeof(wb_ctrl_real))
 
@@ -134,7 +134,7 @@ ${STATE_MACROS}
  * values at t = 0, in this order (WB_MEMORY_SIZE: array length, at least 1). */
 #define WB_NM ${NM}
 ${MEMORY_MACROS}
-#define WB_MEMORY_SIZE (WB_NM > 0 ? WB_NM : 1)
+#define WB_MEMORY_SIZE ((WB_NM > 0) ? WB_NM : 1)
 #define WB_INITIAL_MEMORY ${INITIAL_MEMORY}
 /* The interval the law keeps each memory value in (its projection, e.g. theta_min <=
  * theta_hat <= theta_max; -FLT_MAX/FLT_MAX or -DBL_MAX/DBL_MAX: none): wb_controller_reset
@@ -146,7 +146,7 @@ ${MEMORY_MACROS}
  * length, at least 1). */
 #define WB_NS ${NS}
 ${SIGNAL_MACROS}
-#define WB_SIGNALS_SIZE (WB_NS > 0 ? WB_NS : 1)
+#define WB_SIGNALS_SIZE ((WB_NS > 0) ? WB_NS : 1)
 
 /* Errors (negative): nothing was done; a step reports the command 0. */
 #define WB_OK 0                    /* done, nothing to report */
@@ -167,7 +167,8 @@ ${SIGNAL_MACROS}
 #define WB_STATUS_LAW_FAULT 2      /* the law failed or gave a non-finite value: the
                                       same as an invalid input */
 #define WB_STATUS_SAFE_COMMAND 4   /* more than limits.hold_periods faulty (or missed)
-                                      periods in a row: the command goes to 0 (through the
+                                      periods in a row: the command goes to the safe
+                                      command, 0 or the limit nearest to it (through the
                                       rate limit and the saturation) */
 #define WB_STATUS_SATURATED 8      /* the command was clipped to [u_min, u_max] */
 #define WB_STATUS_RATE_LIMITED 16  /* the command's change was clipped to rate_max */
@@ -208,10 +209,11 @@ typedef struct {
   wb_ctrl_real signals[WB_SIGNALS_SIZE]; /* logged signals of the last good step (0 before) */
   wb_ctrl_real last_command;             /* the command sent last (the warm start before) */
   unsigned int faulty_periods;           /* faulty periods in a row */
-  unsigned int ready;                    /* WB_READY once initialised */
+  unsigned int ready;                    /* WB_READY or WB_READY_RATES once initialised */
 } wb_controller;
 
 #define WB_READY 0x57424331u
+#define WB_READY_RATES 0x57424332u /* ready, and a rate of the measurements is limited */
 
 /* The default limits: the command within +-WB_RATED_FORCE, its change per period within
  * WB_RATED_FORCE_RATE * WB_CONTROL_PERIOD, hold WB_DEFAULT_HOLD_PERIODS periods, every
