@@ -39,11 +39,17 @@ static int wb_all_finite(const wb_ctrl_real* v, int n) {
   return 1;
 }
 
-static wb_ctrl_real wb_sum(const wb_ctrl_real* v, int n) {
-  wb_ctrl_real sum = 0.0;
+/* The sum of the law's outputs: one finiteness test of them all (a non-finite value, or
+ * values that overflow, which are no command, memory or signal). */
+static wb_ctrl_real wb_outputs_sum(wb_ctrl_real u, const wb_ctrl_real* increment,
+                                   const wb_ctrl_real* signals) {
+  wb_ctrl_real sum = u;
   int i;
-  for (i = 0; i < n; ++i) {
-    sum += v[i];
+  for (i = 0; i < WB_NM; ++i) {
+    sum += increment[i];
+  }
+  for (i = 0; i < WB_NS; ++i) {
+    sum += signals[i];
   }
   return sum;
 }
@@ -308,7 +314,7 @@ int wb_controller_step(wb_controller* c, const wb_ctrl_real x[WB_NX],
     /* one test of every output: a sum of finite values that overflows is a fault too
      * (values near the largest float are no force, memory or signal) */
     if ((${CONTROL_FUNCTION}(arg, res, NULL, NULL, 0) != 0)
-        || (isfinite((wanted + wb_sum(increment, WB_NM)) + wb_sum(signals, WB_NS)) == 0)) {
+        || (isfinite(wb_outputs_sum(wanted, increment, signals)) == 0)) {
       status |= WB_STATUS_LAW_FAULT;
     }
   }
