@@ -44,7 +44,7 @@ def configure(parser, plugins=()) -> None:
 def run(args) -> int:
     """Run ``codegen``; the exit status."""
     import workbench as wb
-    from workbench.codegen.package import default_prefix, package_files
+    from workbench.codegen.package import actuator_limits, default_prefix, package_files
     if not args.out.strip():  # Path("") is the working directory: never write there by accident
         raise ValueError("out: the package directory is empty (give --out DIR)")
     loop = closed_loop(args)
@@ -55,7 +55,7 @@ def run(args) -> int:
     files = package_files(prefix)
     print(f"wrote {len(files)} files ({args.precision}, prefix {prefix}) to {out}: "
           f"{', '.join(files)}")
-    u_max, u_rate_max = loop.plant.actuator_rating(loop.plant_params)
+    u_max, u_rate_max = actuator_limits(loop)
     print(f"default limits: the actuator rating, |u| <= {u_max:g} N, {u_rate_max:g} N/s "
           f"({u_rate_max * loop.settings.control_period:g} N per control period); "
           "measurements: finite (set the sensors' ranges, x_abs_max and x_step_max: "

@@ -42,11 +42,24 @@ Examples
 
 from __future__ import annotations
 
+import math
 import re
 
-__all__ = ["CASADI_OPTIONS", "FP_PRAGMAS", "MATH_FUNCTIONS", "boolean_registers", "c99_only",
-           "entry_points_only", "firmware_source", "inline_min_max", "misra_form",
-           "single_precision_literals", "unused_parameters_cast"]
+__all__ = [
+    "CASADI_OPTIONS",
+    "FP_PRAGMAS",
+    "MATH_FUNCTIONS",
+    "boolean_registers",
+    "c99_only",
+    "c_double_literal",
+    "c_real_literal",
+    "entry_points_only",
+    "firmware_source",
+    "inline_min_max",
+    "misra_form",
+    "single_precision_literals",
+    "unused_parameters_cast",
+]
 
 #: casadi ``CodeGenerator`` options of the package's generated files.
 CASADI_OPTIONS = {"casadi_int": "int", "static_aux": True, "with_export": False}
@@ -85,6 +98,24 @@ _MATH_CALL = re.compile(r"\b(" + "|".join(MATH_FUNCTIONS) + r")\s*\(")
 # A function definition's head: return type, name, parameters, then its body's brace.
 _DEFINITION = re.compile(r"^(?:static\s+)?(?:const\s+)?[A-Za-z_][\w\s\*]*?\b([A-Za-z_]\w*)"
                          r"\(([^()]*)\)\s*\{", re.M)
+
+
+def c_double_literal(value: float, what: str) -> str:
+    """A C literal that reads back as exactly ``value`` (repr: the shortest round-trip)."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{what} must be finite for the C package (got {value!r})")
+    return repr(value)
+
+
+def c_real_literal(value: float, what: str, precision: str) -> str:
+    """:func:`c_double_literal`'s literal in the package's precision (``f``-suffixed in float:
+    rounded once, to the nearest float)."""
+    text = c_double_literal(value, what)
+    if precision == "float":
+        text = text if ("." in text or "e" in text) else text + "."
+        return text + "f"
+    return text
 
 
 def _outside_comments(text: str, change) -> str:

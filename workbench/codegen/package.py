@@ -76,6 +76,8 @@ from workbench.codegen.firmware_build import DOUBLE_HELPER_ERE
 from workbench.codegen.firmware_source import (
     CASADI_OPTIONS,
     FP_PRAGMAS,
+    c_double_literal,
+    c_real_literal,
     firmware_source,
     single_precision_literals,
 )
@@ -88,7 +90,8 @@ from workbench.codegen.package_prefix import (
 from workbench.codegen.vector_files import vector_fields, vectors_csv
 from workbench.core.output_directory import building
 
-__all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "PRECISIONS", "build_demo",
+__all__ = ["MAX_PACKAGE_DELAY_STEPS", "PACKAGE_FILES", "PRECISIONS", "actuator_limits",
+           "build_demo",
            "configuration_id", "memory_bounds", "memory_increment", "package_control_function",
            "package_files", "packaged_delay_line", "run_demo", "run_vectors",
            "write_package"]
@@ -185,24 +188,6 @@ def _comment(text: str) -> str:
 def _cell(text) -> str:
     """``text`` safe in a cell of a Markdown table."""
     return " ".join(str(text).split()).replace("|", "\\|")
-
-
-def _c_double(value: float, what: str) -> str:
-    """A C literal that reads back as exactly ``value`` (repr: the shortest round-trip)."""
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{what} must be finite for the C package (got {value!r})")
-    return repr(value)
-
-
-def _c_real(value: float, what: str, precision: str) -> str:
-    """:func:`_c_double`'s literal in the package's precision (``f``-suffixed in float:
-    rounded once, to the nearest float)."""
-    text = _c_double(value, what)
-    if precision == "float":
-        text = text if ("." in text or "e" in text) else text + "."
-        return text + "f"
-    return text
 
 
 def memory_increment(update, memory):
@@ -391,7 +376,7 @@ def _bound_text(value: float, precision: str, sign: str) -> str:
     bound: every finite value is inside)."""
     if math.isinf(value):
         return f"{sign}{'FLT_MAX' if precision == 'float' else 'DBL_MAX'}"
-    return _c_real(value, "a bound of the memory", precision)
+    return c_real_literal(value, "a bound of the memory", precision)
 
 
 def _fields(loop, precision: str) -> dict[str, str]:
@@ -404,7 +389,7 @@ def _fields(loop, precision: str) -> dict[str, str]:
     memory_names = [str(m) for m in law.memory]
     signal_names = list(law.signals)
     outputs = list(plant.outputs)
-    initial = [_c_real(v, f"initial value of the memory {m}", precision)
+    initial = [c_real_literal(v, f"initial value of the memory {m}", precision)
                for m, v in zip(memory_names, law.initial, strict=True)]
     bounds = [memory_bounds(loop.substituted(update), loop.values) for update in law.update]
     for name, value, (low, high) in zip(memory_names, law.initial, bounds, strict=True):
@@ -415,10 +400,10 @@ def _fields(loop, precision: str) -> dict[str, str]:
                      f"{plant.name} ({plant.label}), tau {settings.tau:g} s, control period "
                      f"{settings.control_period:g} s, dt {settings.dt:g} s")
     bounded = [int(s in plant.bounded) for s in plant.states]
-    rating = _actuator_rating(loop)
+    rating = actuator_limits(loop)
     return {
-        "RATED_FORCE": _c_real(rating[0], "the actuator rating u_max", precision),
-        "RATED_FORCE_RATE": _c_real(rating[1], "the actuator rating u_rate_max", precision),
+        "RATED_FORCE": c_real_literal(rating[0], "the actuator rating u_max", precision),
+        "RATED_FORCE_RATE": c_real_literal(rating[1], "the actuator rating u_rate_max", precision),
         "MD_RATED_FORCE": f"{rating[0]:g}", "MD_RATED_FORCE_RATE": f"{rating[1]:g}",
         # one second of periods, and never below the default hold (10 periods)
         "MAX_HOLD_PERIODS": str(max(10, round(1.0 / settings.control_period))),
@@ -428,7 +413,7 @@ def _fields(loop, precision: str) -> dict[str, str]:
         "CONTROLLER_LABEL": _comment(loop.controller.label),
         "PLANT_NAME": _comment(plant.name),
         "PLANT_LABEL": _comment(plant.label),
-        "CONTROL_PERIOD": _c_real(settings.control_period, "the control period", precision),
+        "CONTROL_PERIOD": c_real_literal(settings.control_period, "the control period", precision),
         "MD_CONTROL_PERIOD": f"{settings.control_period:g}",
         "CONTROL_PERIOD_NS": str(max(1, round(settings.control_period * 1e9))),
         "DELAY_STEPS": str(delay),
@@ -453,7 +438,7 @@ def _fields(loop, precision: str) -> dict[str, str]:
         "MEMORY_MAX": "{" + (", ".join(_bound_text(hi, precision, "") for _, hi in bounds)
                              if bounds else "0") + "}",
         "BOUNDED": "{" + ", ".join(map(str, bounded)) + "}",
-        "DT": _c_double(settings.dt, "dt"),
+        "DT": c_double_literal(settings.dt, "dt"),
         "STEPS": str(settings.steps),
         "STEPS_PER_CONTROL": str(settings.steps_per_control),
         "OUTPUT_SPRUNG_ACC": str(outputs.index("sprung_acc")),
@@ -478,7 +463,7 @@ def _fields(loop, precision: str) -> dict[str, str]:
     }
 
 
-def _actuator_rating(loop) -> tuple[float, float]:
+def actuator_limits(loop) -> tuple[float, float]:
     """``(u_max [N], u_rate_max [N/s])`` the plant declares, checked: the default limits
     of the package's command."""
     rate = loop.plant.actuator_rating
@@ -622,14 +607,7 @@ def run_vectors(package: Path, target: str = "host") -> dict[str, float]:
         raise CompilerError("make not found: install make to run the package's vectors")
     package = Path(package)
     if target == "host":
-        env = {**os.environ, "CC": find_compiler()}
-        done = subprocess.run(["make", "-s", "-C", str(package), "vectors_run"],
-                              capture_output=True, text=True, env=env)
-        if done.returncode != 0:
-            raise CompilerError(f"building the vectors failed: "
-                                f"{first_error_line(done.stderr + done.stdout)}\n"
-                                f"{done.stdout}{done.stderr}")
-        return run_demo(package / "vectors_run", allow_failure=True)
+        return run_demo(build_demo(package, "vectors_run"), allow_failure=True)
     if target != "qemu":
         raise ValueError(f"target must be host or qemu (got {target!r})")
     from workbench.codegen.firmware_build import cross_compiler, qemu

@@ -38,6 +38,8 @@ import math
 
 import numpy as np
 
+from workbench.codegen.firmware_source import c_real_literal
+
 __all__ = ["UNIT_ROUNDOFF", "VECTOR_BUMP_START", "VECTOR_DURATION", "VECTOR_ROAD",
            "tolerance", "vector_fields", "vectors_csv", "vectors_data"]
 
@@ -71,14 +73,8 @@ def tolerance(u: np.ndarray, precision: str, operations: int) -> np.ndarray:
 
 
 def _c_values(values, precision: str) -> str:
-    suffix = "f" if precision == "float" else ""
-    out = []
-    for v in np.ravel(values):
-        text = repr(float(v))
-        if suffix and "." not in text and "e" not in text:
-            text += "."
-        out.append(text + suffix)
-    return ", ".join(out)
+    """The numbers of ``values`` as C literals of the package's precision."""
+    return ", ".join(c_real_literal(v, "a test vector", precision) for v in np.ravel(values))
 
 
 def vectors_data(vectors: dict, precision: str) -> str:

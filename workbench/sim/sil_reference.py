@@ -42,7 +42,7 @@ def sil_vectors(loop, precision: str) -> dict:
     commands on those inputs are still what the package must compute).
     """
     from workbench.closed_loop import ClosedLoop
-    from workbench.codegen.package import package_control_function
+    from workbench.codegen.package import actuator_limits, package_control_function
     from workbench.roads.profiles import Bump
     from workbench.sim.simulation import simulate
     settings = loop.settings.replace(duration=VECTOR_DURATION)
@@ -55,10 +55,7 @@ def sil_vectors(loop, precision: str) -> dict:
     x = np.column_stack([result.series[str(s)][at] for s in loop.plant.states])
     u = np.asarray(result.series["u"][at], dtype=float)
     ref = np.zeros((at.size, 3))
-    if loop.plant.actuator_rating is None:
-        raise ValueError(f"plant {loop.plant.name} declares no actuator rating (Plant."
-                         "actuator_rating): the embedded controller's command needs limits")
-    u_max, u_rate_max = loop.plant.actuator_rating(loop.plant_params)
+    u_max, u_rate_max = actuator_limits(loop)
     steps = np.abs(np.diff(np.concatenate([[0.0], u])))
     rated = bool(np.max(np.abs(u)) <= u_max
                  and np.max(steps) <= u_rate_max * settings.control_period)
